@@ -1,0 +1,1 @@
+"""ehs_bringup: launch files, composed executables and the command-line tools of ehs_adrc."""

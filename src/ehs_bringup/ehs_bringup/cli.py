@@ -1,0 +1,28 @@
+"""The Python subcommands of ./ehs (run inside the built environment)."""
+from __future__ import annotations
+
+import sys
+
+COMMANDS = {
+    "demo": ("ehs_bringup.lockstep_demo", "the main job: a lockstep closed loop across processes, with metrics"),
+}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("help-more", "-h", "--help"):
+        print("Python subcommands of ./ehs:")
+        for name, (_mod, doc) in COMMANDS.items():
+            print(f"  {name:12s} {doc}")
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"ehs: unknown subcommand '{name}'; valid: setup, demo, test, run, sh, "
+              f"{', '.join(n for n in COMMANDS if n != 'demo')} (./ehs --help)", file=sys.stderr)
+        return 2
+    import importlib
+    return importlib.import_module(COMMANDS[name][0]).main(rest)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,88 @@
+"""Start node executables as separate processes, optionally pinned and at SCHED_FIFO.
+
+Used by the demo and the tests to run the graph the way ``ros2 run`` would on a
+machine without ros2cli: each node is its installed console script.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+
+def install_prefix() -> Path:
+    """The colcon install/ directory of the current environment."""
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        p = Path(prefix)
+        if (p / "lib" / "ehs_plant_sim").exists():
+            return p.parent
+    root = os.environ.get("EHS_ROOT")
+    if root and (Path(root) / "install").exists():
+        return Path(root) / "install"
+    raise RuntimeError("ehs packages are not installed in this environment (run ./ehs setup)")
+
+
+def executable(pkg: str, exe: str) -> str:
+    path = install_prefix() / pkg / "lib" / pkg / exe
+    if not path.exists():
+        found = shutil.which(exe)
+        if found:
+            return found
+        raise RuntimeError(f"no executable {exe} in package {pkg} ({path})")
+    return str(path)
+
+
+@dataclass(frozen=True)
+class RtOptions:
+    """Scheduling of a child process: CPU set and SCHED_FIFO priority (0 = normal)."""
+    cpus: tuple = ()
+    fifo_priority: int = 0
+
+
+def rt_check(opts: RtOptions) -> str:
+    """'' if the options can be applied here, else a warning saying why not."""
+    if opts.fifo_priority:
+        try:
+            cur = os.sched_getscheduler(0)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(opts.fifo_priority))
+            os.sched_setscheduler(0, cur, os.sched_param(0))
+        except (PermissionError, OSError) as e:
+            return (f"SCHED_FIFO priority {opts.fifo_priority} not permitted ({e.strerror}); running at normal "
+                    "priority. Allow it with `ulimit -r 99` / an rtprio entry in /etc/security/limits.conf.")
+    if opts.cpus:
+        avail = os.sched_getaffinity(0)
+        missing = [c for c in opts.cpus if c not in avail]
+        if missing:
+            return f"CPUs {missing} not available (have {sorted(avail)}); not pinning"
+    return ""
+
+
+def _preexec(opts: RtOptions):
+    def apply():
+        if opts.cpus:
+            try:
+                os.sched_setaffinity(0, set(opts.cpus))
+            except OSError:
+                pass
+        if opts.fifo_priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(opts.fifo_priority))
+            except OSError:
+                pass
+    return apply
+
+
+def start(pkg: str, exe: str, args: list, log_path: Path, opts: RtOptions = RtOptions(),
+          env: dict | None = None) -> subprocess.Popen:
+    log = open(log_path, "w")
+    cmd = [executable(pkg, exe), *args]
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env or os.environ.copy(),
+                            preexec_fn=_preexec(opts) if (opts.cpus or opts.fifo_priority) else None)
+
+
+def python_module(module: str, args: list, log_path: Path) -> subprocess.Popen:
+    log = open(log_path, "w")
+    return subprocess.Popen([sys.executable, "-m", module, *args], stdout=log, stderr=subprocess.STDOUT)

@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ehs_bringup</name>
+  <version>0.1.0</version>
+  <description>Launch files, composed executables and the command-line tools (demo, experiments) of ehs_adrc.</description>
+  <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ehs_core</exec_depend>
+  <exec_depend>ehs_ros</exec_depend>
+  <exec_depend>ehs_msgs</exec_depend>
+  <exec_depend>ehs_plant_sim</exec_depend>
+  <exec_depend>ehs_controllers</exec_depend>
+  <exec_depend>ehs_observers</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

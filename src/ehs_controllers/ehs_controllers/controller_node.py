@@ -1,0 +1,127 @@
+"""Controller node: one controller (and its observer) selected by YAML.
+
+Subscribes ``ehs/sensor_state``; for every new sample it calls
+:class:`ehs_core.simulation.ControlStack` (guard -> observer -> controller ->
+saturation) and publishes ``ehs/command`` (valve voltage or pump speed, chosen by
+the model), ``ehs/controller_state`` and ``ehs/estimate``.
+
+Safety: bad samples (NaN, invalid, out of range, stale) give the safe value with
+the reason on the command, on ``ehs/controller_state`` and on /diagnostics.  The
+node sends the safe value once more when it stops, on SIGINT/SIGTERM too.
+``~/reset`` (std_srvs/Trigger) clears a latched fault.
+"""
+from __future__ import annotations
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_msgs.msg import UInt64
+from std_srvs.srv import Trigger
+
+from ehs_core.config import controller_config, controller_specs
+from ehs_core.signals import safe_command
+from ehs_core.simulation import ControlStack
+from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState, StateEstimate
+from ehs_ros import convert, diag, topics
+from ehs_ros.params import ParamBinder
+from ehs_ros.runner import run
+
+
+class ControllerNode(Node):
+    def __init__(self, name: str = "ehs_controller"):
+        super().__init__(name)
+        self.binder = ParamBinder(self, controller_config, controller_specs)
+        self.cfg = cfg = self.binder.config
+        self.stack = ControlStack(cfg)
+        self.mode = cfg.input_kind
+        self.lockstep = cfg.run.mode == "lockstep"
+        self.dt = cfg.run.dt
+        self.done = False
+        self.exit_code = 0
+        self.last_k = None
+        self.last_cmd_msg = None
+        self.faults = 0
+        self.samples = 0
+        self.last_reason = ""
+        self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+        self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
+        self.pub_est = None
+        if cfg.observer_type != "none":
+            self.pub_est = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{cfg.observer_type}",
+                                                 topics.TELEMETRY)
+        self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor, topics.LOOP)
+        self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
+        self.create_service(Trigger, "~/reset", self.on_reset)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(f"{cfg.controller_type} on {cfg.nominal.type} ({cfg.nominal.param_set}), "
+                               f"observer {cfg.observer_type}, output {self.mode} |u| <= {cfg.output_limit:g}")
+
+    def start(self):
+        pass
+
+    def on_sensor(self, msg: SensorState):
+        if self.last_k is not None and msg.sample == self.last_k and self.last_cmd_msg is not None:
+            self.pub_cmd.publish(self.last_cmd_msg)     # a lockstep resend: answer again, do not step
+            return
+        pending = self.binder.take_pending()
+        if pending is not None:                          # new gains, applied between two ticks
+            self.stack.set_controller_params(pending.controller_params)
+            self.get_logger().info("parameters updated")
+        if self.lockstep:
+            m = convert.measurement(msg, t=msg.sample * self.dt)   # canonical sample time t_k = k dt
+            now = None
+        else:
+            m = convert.measurement(msg)
+            now = self.get_clock().now().nanoseconds * 1e-9
+        out = self.stack.step(m, now)
+        c = out.command
+        cmd = convert.command_msg(c, m.k, m.t, self.mode)
+        self.pub_cmd.publish(cmd)
+        self.last_cmd_msg = cmd
+        self.last_k = msg.sample
+        self.samples += 1
+        if c.safe:
+            self.faults += 1
+            if c.reason != self.last_reason:
+                self.get_logger().error(f"safe state: {c.reason}")
+                self.last_reason = c.reason
+        self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c))
+        if self.pub_est is not None:
+            self.pub_est.publish(convert.estimate_msg(out.estimates[0], m.k, m.t))
+
+    def on_done(self, msg: UInt64):
+        self.get_logger().info(f"plant reports end of run at sample {msg.data}")
+        self.done = True
+
+    def on_reset(self, _req, resp):
+        was = self.stack.guard.latched
+        self.stack.reset()
+        self.last_reason = ""
+        resp.success = True
+        resp.message = f"cleared: {was}" if was else "no latched fault"
+        self.get_logger().info(f"reset: {resp.message}")
+        return resp
+
+    def publish_diagnostics(self):
+        latched = self.stack.guard.latched
+        level = diag.ERROR if latched else diag.OK
+        st = diag.status(f"{self.get_name()}: controller", self.cfg.controller_type, level,
+                         latched or "ok", {"samples": self.samples, "safe_state_samples": self.faults})
+        self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
+
+    def on_exit(self):
+        """Leave the actuator in its safe state: send the safe value once more."""
+        c = safe_command(self.cfg.output.safe_value, 0.0, "controller stopped")
+        k = (self.last_k + 1) if self.last_k is not None else 0
+        self.pub_cmd.publish(convert.command_msg(c, k, k * self.dt, self.mode))
+        # deliver it (and the telemetry a recorder may still be draining) before the participant goes
+        for pub in filter(None, (self.pub_cmd, self.pub_state, self.pub_est)):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
+
+
+def main(args=None):
+    raise SystemExit(run(ControllerNode, "ehs_controller", args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,423 @@
+"""Scenario and node configuration: one schema for YAML, ROS parameters and batch runs.
+
+A scenario file is a standard ROS 2 parameters file, so the same file works with
+``ros2 run ... --ros-args --params-file``, ``ros2 launch`` and the offline runner::
+
+    /**:                      # shared by every node
+      ros__parameters:
+        run:   {name, dt, duration, mode, window_t0, window_t1}
+        model: {type, param_set, params: {...}}      # the NOMINAL model
+    ehs_plant:
+      ros__parameters:
+        plant: {param_set, substeps, initial_angle, input_limit, params: {...}}   # the TRUE plant
+        disturbance: {d1: {...}, d2: {...}, tau: {...}}
+        sensors: {...}
+        lockstep: {...}
+    ehs_controller:
+      ros__parameters:
+        trajectory: {...}
+        controller: {type, params: {...}}
+        observer: {type, params: {...}}
+        guard: {...}
+        output: {limit, safe_value}
+
+Loading is strict: an unknown key, a missing key, a wrong type or an out-of-range
+value raises :class:`~ehs_core.params.ConfigError` naming the parameter.
+Named parameter sets (``param_set: table_3_1``) are YAML files under
+``config/plants``; ``params`` overrides single values on top of the set.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from .disturbances import DisturbanceParams
+from .params import ConfigError, ParamSpec, check_ranges, from_mapping, pfield, specs
+from .registry import CONTROLLERS, OBSERVERS, PLANTS, plant_params_class
+from .safety import GuardParams
+from .sensors import SensorParams
+from .trajectories import TrajectoryParams
+from .yamlio import YAMLError, safe_load
+
+PLANT_NODE = "ehs_plant"
+CONTROLLER_NODE = "ehs_controller"
+SHARED = "/**"
+# Parameters every rclpy node may carry that are not ours.
+ROS_BUILTIN_PREFIXES = ("use_sim_time", "qos_overrides.", "start_type_description_service")
+
+
+# --------------------------------------------------------------------------- files
+def config_dirs() -> list[Path]:
+    """Where named configuration files are searched, in order."""
+    dirs = []
+    if os.environ.get("EHS_CONFIG_DIR"):
+        dirs.append(Path(os.environ["EHS_CONFIG_DIR"]))
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        dirs.append(Path(prefix) / "share" / "ehs_core" / "config")
+    dirs.append(Path(__file__).resolve().parents[3] / "config")   # source checkout
+    return dirs
+
+
+def find_config(rel: str) -> Path:
+    p = Path(rel)
+    if p.is_absolute() or p.exists():
+        if p.exists():
+            return p
+        raise ConfigError("", f"file not found: {rel}")
+    for d in config_dirs():
+        if (d / rel).exists():
+            return d / rel
+    raise ConfigError("", f"'{rel}' not found under any of: {', '.join(map(str, config_dirs()))}")
+
+
+def load_yaml(path) -> Any:
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError("", f"file not found: {path}")
+    try:
+        with open(path) as f:
+            return safe_load(f)
+    except YAMLError as e:
+        raise ConfigError("", f"{path}: not valid YAML: {e}") from None
+
+
+def load_param_set(name: str, model: str):
+    """A named, validated parameter set (config/plants/<name>.yaml)."""
+    path = find_config(f"plants/{name}.yaml")
+    doc = load_yaml(path)
+    if not isinstance(doc, Mapping) or "params" not in doc or "model" not in doc:
+        raise ConfigError("", f"{path}: a parameter set needs 'model' and 'params'")
+    if doc["model"] != model:
+        raise ConfigError("param_set", f"set '{name}' is for model '{doc['model']}', not '{model}'")
+    return from_mapping(plant_params_class(model), doc["params"], f"{name}.params")
+
+
+def param_set_names(model: str | None = None) -> list[str]:
+    names = set()
+    for d in config_dirs():
+        for f in (d / "plants").glob("*.yaml"):
+            try:
+                doc = load_yaml(f)
+            except ConfigError:
+                continue
+            if isinstance(doc, Mapping) and (model is None or doc.get("model") == model):
+                names.add(f.stem)
+    return sorted(names)
+
+
+def node_parameters(doc: Any, node: str, source: str = "") -> dict:
+    """The nested parameters a node sees in a ROS params file: '/**' merged with its own."""
+    if not isinstance(doc, Mapping):
+        raise ConfigError("", f"{source}: a parameters file is a mapping of node names")
+    out: dict = {}
+    for key in (SHARED, node, f"/{node}"):
+        sec = doc.get(key)
+        if sec is None:
+            continue
+        if not isinstance(sec, Mapping) or "ros__parameters" not in sec:
+            raise ConfigError(key, f"{source}: section '{key}' needs a 'ros__parameters' mapping")
+        _deep_merge(out, sec["ros__parameters"] or {})
+    return out
+
+
+def _deep_merge(dst: dict, src: Mapping):
+    for k, v in src.items():
+        if isinstance(v, Mapping) and isinstance(dst.get(k), dict):
+            _deep_merge(dst[k], v)
+        elif isinstance(v, Mapping):
+            dst[k] = {}
+            _deep_merge(dst[k], v)
+        else:
+            dst[k] = v
+
+
+def strip_ros_builtins(params: dict) -> dict:
+    return {k: v for k, v in params.items() if not k.startswith(ROS_BUILTIN_PREFIXES)}
+
+
+# -------------------------------------------------------------------------- schema
+@dataclass(frozen=True)
+class RunParams:
+    name: str = pfield("run", doc="scenario name (appears in bags and reports)", runtime=False)
+    dt: float = pfield(0.001, doc="sample period of the loop (thesis: 1 ms)", unit="s", lo=1e-6, hi=0.1,
+                       runtime=False)
+    duration: float = pfield(10.0, doc="length of the run", unit="s", lo=0.0, lo_open=True, runtime=False)
+    mode: str = pfield("lockstep", doc="lockstep (deterministic, /clock) or realtime (wall clock)",
+                       choices=("lockstep", "realtime"), runtime=False)
+    window_t0: float = pfield(0.0, doc="start of the steady-state metrics window", unit="s", lo=0.0)
+    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run", unit="s", lo=0.0)
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.window_t1 and self.window_t1 <= self.window_t0:
+            raise ConfigError("window_t1", f"must exceed window_t0 ({self.window_t0}) or be 0")
+        if self.window_t0 >= self.duration:
+            raise ConfigError("window_t0", f"must be inside the run (duration {self.duration} s)")
+
+    @property
+    def n_samples(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    @property
+    def window(self) -> tuple[float, float]:
+        return self.window_t0, (self.window_t1 or self.duration)
+
+
+@dataclass(frozen=True)
+class PlantSection:
+    param_set: str = pfield(doc="named TRUE parameter set of the simulated plant (config/plants)", runtime=False)
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample (chosen by a convergence check)", lo=1, hi=10000)
+    initial_angle: float = pfield(0.0, doc="initial angle", unit="rad")
+    initial_p_mean: float = pfield(2.0e6, doc="initial mean chamber pressure (EHA)", unit="Pa", lo=0.0)
+    input_limit: float = pfield(0.0, doc="actuator input saturation |u| (0 = model default)", unit="V or rad/s",
+                                lo=0.0)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+@dataclass(frozen=True)
+class LockstepParams:
+    wait_for_subscribers: int = pfield(1, doc="command publishers to wait for before sample 0", lo=0)
+    wait_for_telemetry: int = pfield(0, doc="ground-truth subscribers (recorders) to wait for before sample 0",
+                                     lo=0)
+    start_timeout: float = pfield(60.0, doc="give up if nobody answers before this", unit="s", lo=0.0, lo_open=True)
+    resend_timeout: float = pfield(0.5, doc="re-publish a sample not answered within this", unit="s",
+                                   lo=0.0, lo_open=True)
+    max_resends: int = pfield(20, doc="resends of one sample before the run aborts", lo=0)
+    truth_every: int = pfield(1, doc="publish ground truth every N samples (0 = never)", lo=0)
+    joint_state_every: int = pfield(1, doc="publish sensor_msgs/JointState every N samples (0 = never)", lo=0)
+    clock: bool = pfield(True, doc="publish /clock (sim time) in lockstep")
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+@dataclass(frozen=True)
+class OutputParams:
+    limit: float = pfield(0.0, doc="controller output saturation |u| (0 = model default: 10 V or omega_max)",
+                          unit="V or rad/s", lo=0.0)
+    safe_value: float = pfield(0.0, doc="command output on a fault (0 V / 0 rad/s)", unit="V or rad/s")
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.limit and abs(self.safe_value) > self.limit:
+            raise ConfigError("safe_value", f"must lie within +/-limit ({self.limit})")
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """A model type with its validated parameter set (after overrides)."""
+    type: str
+    param_set: str
+    params: Any
+
+    @property
+    def model(self):
+        return PLANTS.resolve(self.type)(self.params)
+
+
+def _section(d: Mapping, key: str, path: str = "") -> dict:
+    v = d.get(key, {})
+    if v is None:
+        return {}
+    if not isinstance(v, Mapping):
+        raise ConfigError(f"{path}{key}", f"expected a mapping, got {type(v).__name__} {v!r}")
+    return dict(v)
+
+
+def _model_choice(sec: dict, path: str, type_key: str, model_type: str | None = None) -> ModelChoice:
+    sec = dict(sec)
+    mtype = model_type if model_type is not None else sec.pop(type_key, None)
+    if model_type is not None:
+        sec.pop(type_key, None)
+    if mtype is None:
+        raise ConfigError(f"{path}.{type_key}", f"missing; valid: {', '.join(PLANTS.names())}")
+    if mtype not in PLANTS:
+        PLANTS.check(mtype)
+    set_name = sec.pop("param_set", None)
+    if set_name is None:
+        raise ConfigError(f"{path}.param_set", f"missing; sets for '{mtype}': {', '.join(param_set_names(mtype))}")
+    try:
+        base = load_param_set(set_name, mtype)
+    except ConfigError as e:
+        raise ConfigError(f"{path}.param_set", e.message) from None
+    over = sec.pop("params", {}) or {}
+    params = from_mapping(plant_params_class(mtype), over, f"{path}.params", base=base)
+    return ModelChoice(mtype, set_name, params), sec
+
+
+def _algo(sec: dict, path: str, registry, default_type: str | None = None):
+    sec = dict(sec)
+    name = sec.pop("type", default_type)
+    if name is None:
+        raise ConfigError(f"{path}.type", f"missing; valid: {', '.join(registry.names())}")
+    if not isinstance(name, str):
+        raise ConfigError(f"{path}.type", f"expected a string, got {name!r}")
+    registry.check(name)
+    cls = registry.resolve(name)
+    params = from_mapping(cls.Params, sec.pop("params", {}) or {}, f"{path}.params")
+    if sec:
+        k = next(iter(sec))
+        raise ConfigError(f"{path}.{k}", "unknown parameter; valid keys: type, params")
+    return name, cls, params
+
+
+def _check_unknown(d: Mapping, allowed: tuple, prefix: str = ""):
+    for k in d:
+        if k not in allowed:
+            import difflib
+            close = difflib.get_close_matches(str(k), allowed, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else f"; valid: {', '.join(allowed)}"
+            raise ConfigError(f"{prefix}{k}", f"unknown parameter{hint}")
+
+
+@dataclass(frozen=True)
+class PlantNodeConfig:
+    run: RunParams
+    nominal: ModelChoice
+    plant: PlantSection
+    true: ModelChoice
+    disturbance: DisturbanceParams
+    sensors: SensorParams
+    lockstep: LockstepParams
+
+    @property
+    def input_limit(self) -> float:
+        if self.plant.input_limit > 0:
+            return self.plant.input_limit
+        return default_limit(self.true)
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    run: RunParams
+    nominal: ModelChoice
+    trajectory: TrajectoryParams
+    controller_type: str
+    controller_params: Any
+    observer_type: str
+    observer_params: Any
+    guard: GuardParams
+    output: OutputParams
+
+    @property
+    def output_limit(self) -> float:
+        return self.output.limit if self.output.limit > 0 else default_limit(self.nominal)
+
+    @property
+    def input_kind(self) -> str:
+        return PLANTS.resolve(self.nominal.type).input_kind
+
+
+def default_limit(choice: ModelChoice) -> float:
+    """+/-10 V on the servo valve (3.36); the pump speed limit on the EHA."""
+    if choice.type == "eha":
+        return choice.params.omega_max
+    return 10.0
+
+
+def plant_config(d: Mapping) -> PlantNodeConfig:
+    d = dict(d)
+    _check_unknown(d, ("run", "model", "plant", "disturbance", "sensors", "lockstep"))
+    run = from_mapping(RunParams, _section(d, "run"), "run")
+    nominal, rest = _model_choice(_section(d, "model"), "model", "type")
+    _check_unknown(rest, (), "model.")
+    psec = _section(d, "plant", "")
+    true_over = psec.pop("params", {}) or {}
+    plant = from_mapping(PlantSection, psec, "plant")
+    true, _ = _model_choice({"param_set": plant.param_set, "params": true_over}, "plant", "type", nominal.type)
+    return PlantNodeConfig(
+        run=run, nominal=nominal, plant=plant, true=true,
+        disturbance=from_mapping(DisturbanceParams, _section(d, "disturbance"), "disturbance"),
+        sensors=from_mapping(SensorParams, _section(d, "sensors"), "sensors"),
+        lockstep=from_mapping(LockstepParams, _section(d, "lockstep"), "lockstep"),
+    )
+
+
+def controller_config(d: Mapping) -> ControllerNodeConfig:
+    d = dict(d)
+    _check_unknown(d, ("run", "model", "trajectory", "controller", "observer", "guard", "output"))
+    run = from_mapping(RunParams, _section(d, "run"), "run")
+    nominal, rest = _model_choice(_section(d, "model"), "model", "type")
+    _check_unknown(rest, (), "model.")
+    if "trajectory" not in d:
+        raise ConfigError("trajectory.type", "missing: every controller needs a reference trajectory")
+    traj = from_mapping(TrajectoryParams, _section(d, "trajectory"), "trajectory")
+    ctype, _ccls, cparams = _algo(_section(d, "controller"), "controller", CONTROLLERS)
+    otype, _ocls, oparams = _algo(_section(d, "observer"), "observer", OBSERVERS, default_type="none")
+    return ControllerNodeConfig(
+        run=run, nominal=nominal, trajectory=traj,
+        controller_type=ctype, controller_params=cparams,
+        observer_type=otype, observer_params=oparams,
+        guard=from_mapping(GuardParams, _section(d, "guard"), "guard"),
+        output=from_mapping(OutputParams, _section(d, "output"), "output"),
+    )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario file: the configuration of each node."""
+    path: str
+    plant: PlantNodeConfig
+    controller: ControllerNodeConfig
+
+
+def load_scenario(path) -> Scenario:
+    doc = load_yaml(find_config(str(path)) if not Path(path).exists() else path)
+    src = str(path)
+    try:
+        pc = plant_config(node_parameters(doc, PLANT_NODE, src))
+        cc = controller_config(node_parameters(doc, CONTROLLER_NODE, src))
+    except ConfigError as e:
+        raise ConfigError(e.path, f"{e.message} (in {src})") from None
+    if cc.run != pc.run:
+        raise ConfigError("run", f"{src}: plant and controller see different run.* (put run under '/**')")
+    return Scenario(src, pc, cc)
+
+
+# ------------------------------------------------------------------- ROS mirroring
+def _selector(name: str, value: str, doc: str, choices) -> ParamSpec:
+    return ParamSpec(name, str, value, doc, "", None, None, tuple(choices), False)
+
+
+def _model_specs(prefix: str, choice: ModelChoice, with_type: bool) -> list[ParamSpec]:
+    out = []
+    if with_type:
+        out.append(_selector(f"{prefix}.type", choice.type, "model of the plant (2.6) or (2.15)", PLANTS.names()))
+    out.append(ParamSpec(f"{prefix}.param_set", str, choice.param_set, "named parameter set (config/plants)",
+                         "", None, None, None, False))
+    out.extend(specs(type(choice.params), f"{prefix}.params.", choice.params))
+    return out
+
+
+def plant_specs(c: PlantNodeConfig) -> list[ParamSpec]:
+    """Every parameter of the plant node, with its current value as default."""
+    out = specs(RunParams, "run.", c.run)
+    out += _model_specs("model", c.nominal, True)
+    out += [s for s in specs(PlantSection, "plant.", c.plant)]
+    out += specs(type(c.true.params), "plant.params.", c.true.params)
+    out += specs(DisturbanceParams, "disturbance.", c.disturbance)
+    out += specs(SensorParams, "sensors.", c.sensors)
+    out += specs(LockstepParams, "lockstep.", c.lockstep)
+    return out
+
+
+def controller_specs(c: ControllerNodeConfig) -> list[ParamSpec]:
+    out = specs(RunParams, "run.", c.run)
+    out += _model_specs("model", c.nominal, True)
+    out += specs(TrajectoryParams, "trajectory.", c.trajectory)
+    out.append(_selector("controller.type", c.controller_type, "controller algorithm", CONTROLLERS.names()))
+    out += specs(type(c.controller_params), "controller.params.", c.controller_params)
+    out.append(_selector("observer.type", c.observer_type, "observer algorithm", OBSERVERS.names()))
+    out += specs(type(c.observer_params), "observer.params.", c.observer_params)
+    out += specs(GuardParams, "guard.", c.guard)
+    out += specs(OutputParams, "output.", c.output)
+    return out
+
+
+def is_finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)

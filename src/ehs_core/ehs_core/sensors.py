@@ -1,0 +1,95 @@
+"""Sensor models of the simulator: what the bench's transducers would report.
+
+* Encoder (Autonics E40H8-5000): ``ppr`` pulses per revolution, x``quadrature``
+  decoding (20000 counts/rev by default).  An incremental count is the last edge
+  passed: counts = floor(direction * (angle - zero) * counts_per_rad).
+* Pressure transmitters (KOBOLD SEN-8700, 4-20 mA): Gaussian noise, a measuring
+  range outside which the reading saturates and is flagged invalid, and an ADC of
+  ``bits`` over the range (0 = no quantization).
+
+Disabled sensors report the exact value (the thesis's Ch. 3-5 simulations).
+Noise comes from a seeded ``random.Random``: runs are repeatable.
+"""
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from .params import ConfigError, check_ranges, pfield
+from .signals import Measurement
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    enabled: bool = pfield(False, doc="quantize the angle like the incremental encoder", runtime=False)
+    ppr: int = pfield(5000, doc="pulses per revolution", lo=1, runtime=False)
+    quadrature: int = pfield(4, doc="decoding factor", choices=(1, 2, 4), runtime=False)
+    zero_offset: float = pfield(0.0, doc="angle at which the count is zero", unit="rad")
+    direction: float = pfield(1.0, doc="count direction", choices=(1.0, -1.0))
+
+    def __post_init__(self):
+        check_ranges(self)
+
+    @property
+    def counts_per_rad(self) -> float:
+        return self.ppr * self.quadrature / (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class PressureSensorParams:
+    enabled: bool = pfield(False, doc="apply noise, range and quantization", runtime=False)
+    noise_std: float = pfield(0.0, doc="standard deviation of additive Gaussian noise", unit="Pa", lo=0.0)
+    range_min: float = pfield(0.0, doc="lower end of the measuring range (4 mA)", unit="Pa")
+    range_max: float = pfield(2.5e7, doc="upper end of the measuring range (20 mA)", unit="Pa")
+    bits: int = pfield(12, doc="ADC resolution over the range; 0 = none", lo=0, hi=32)
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.range_max <= self.range_min:
+            raise ConfigError("range_max", f"must exceed range_min ({self.range_min})")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    encoder: EncoderParams = pfield(EncoderParams(), doc="angle sensor")
+    pressure: PressureSensorParams = pfield(PressureSensorParams(), doc="both pressure transmitters")
+    seed: int = pfield(0, doc="seed of the noise generator", lo=0, runtime=False)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class SensorModel:
+    def __init__(self, p: SensorParams):
+        self.p = p
+        self._rng = random.Random(p.seed)
+        self._cpr = p.encoder.counts_per_rad
+
+    def counts(self, angle: float) -> int:
+        e = self.p.encoder
+        return math.floor(e.direction * (angle - e.zero_offset) * self._cpr)
+
+    def angle_from_counts(self, counts: int) -> float:
+        e = self.p.encoder
+        return e.direction * counts / self._cpr + e.zero_offset
+
+    def _pressure(self, value: float) -> tuple[float, bool]:
+        ps = self.p.pressure
+        if not ps.enabled:
+            return value, True
+        v = value + (self._rng.gauss(0.0, ps.noise_std) if ps.noise_std > 0.0 else 0.0)
+        valid = ps.range_min <= v <= ps.range_max
+        v = min(max(v, ps.range_min), ps.range_max)
+        if ps.bits > 0:
+            lsb = (ps.range_max - ps.range_min) / (2 ** ps.bits - 1)
+            v = ps.range_min + round((v - ps.range_min) / lsb) * lsb
+        return v, valid
+
+    def measure(self, k: int, t: float, angle: float, p1: float, p2: float) -> Measurement:
+        counts = self.counts(angle)
+        a = self.angle_from_counts(counts) if self.p.encoder.enabled else angle
+        q1, v1 = self._pressure(p1)
+        q2, v2 = self._pressure(p2)
+        return Measurement(k=k, t=t, angle=a, p1=q1, p2=q2, encoder_counts=counts,
+                           angle_valid=True, p1_valid=v1, p2_valid=v2)

@@ -1,0 +1,22 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "ehs_observers"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="ehs_adrc maintainers",
+    maintainer_email="maintainers@ehs-adrc.org",
+    description="State and disturbance observers of the thesis (Levant, DOB, ESO, UDE, ESMO, NN-DOB) and the observer node.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)

@@ -1,0 +1,198 @@
+"""Simulated plant node: publishes the sensor topics of either actuator model.
+
+Modes (``run.mode``):
+
+* ``lockstep``: sample k is published (with ``/clock`` = t_k); the plant integrates
+  to k+1 only after the command answering sample k arrives.  Deterministic, runs
+  as fast as the graph allows, ends after ``run.duration`` with ``ehs/run_done``.
+* ``realtime``: 1 kHz on the wall clock (absolute-deadline loop thread).  The last
+  command is held; a command that has not arrived by the next tick is counted
+  as missed.
+
+All physics is :class:`ehs_core.simulation.PlantSimulator`; this file only
+converts and publishes.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import UInt64
+
+from ehs_core.config import plant_config, plant_specs
+from ehs_core.simulation import PlantSimulator
+from ehs_msgs.msg import ActuatorCommand, PlantTruth, SensorState
+from ehs_ros import convert, diag, topics
+from ehs_ros.params import ParamBinder
+from ehs_ros.runner import run
+from sensor_msgs.msg import JointState
+
+
+class PlantNode(Node):
+    def __init__(self, name: str = "ehs_plant"):
+        super().__init__(name)
+        self.binder = ParamBinder(self, plant_config, plant_specs)
+        self.cfg = cfg = self.binder.config
+        self.sim = PlantSimulator(cfg)
+        self.n = cfg.run.n_samples
+        self.mode = cfg.run.mode
+        self.done = False
+        self.exit_code = 0
+        self.ls = cfg.lockstep
+        self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP)
+        self.pub_truth = self.create_publisher(PlantTruth, topics.TRUTH, topics.TELEMETRY)
+        self.pub_js = self.create_publisher(JointState, topics.JOINT_STATES, topics.TELEMETRY)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.LOOP)
+        self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
+        self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        self.started = False
+        self.last_pub = 0.0
+        self.resends = 0
+        self.stale_commands = 0
+        self.missed = 0
+        self.safe_commands = 0
+        self.t_start = None
+        self.t_first = None
+        self.steps_per_s = 0.0
+        self.u_hold = 0.0
+        self.answered = -1
+        self.lock = threading.Lock()
+        self._thread = None
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(
+            f"{cfg.run.name}: {cfg.true.type} plant ({cfg.true.param_set}), {self.mode}, "
+            f"{self.n} samples of {cfg.run.dt * 1e3:g} ms, {cfg.plant.substeps} RK4 sub-steps")
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self):
+        self.create_timer(0.01, self.poll)
+
+    def poll(self):
+        """Start once the graph is connected; afterwards resend unanswered samples (lockstep)."""
+        now = time.monotonic()
+        if not self.started:
+            if self.t_start is None:
+                self.t_start = now
+            ready = (self.sub_cmd.get_publisher_count() >= self.ls.wait_for_subscribers and
+                     self.pub_sensor.get_subscription_count() >= self.ls.wait_for_subscribers and
+                     self.pub_truth.get_subscription_count() >= self.ls.wait_for_telemetry)
+            if ready:
+                self.started = True
+                self.t_first = time.monotonic()
+                self.get_logger().info("graph connected: sample 0")
+                if self.mode == "lockstep":
+                    self.publish_sample()
+                else:
+                    self._thread = threading.Thread(target=self.realtime_loop, daemon=True)
+                    self._thread.start()
+            elif now - self.t_start > self.ls.start_timeout:
+                self.get_logger().error(f"no controller connected within {self.ls.start_timeout} s")
+                self.finish(4)
+            return
+        if self.mode == "lockstep" and not self.done and now - self.last_pub > self.ls.resend_timeout:
+            self.resends += 1
+            if self.resends > self.ls.max_resends:
+                self.get_logger().error(f"sample {self.sim.k} unanswered after {self.ls.max_resends} resends")
+                self.finish(5)
+                return
+            self.get_logger().warn(f"sample {self.sim.k} unanswered for {self.ls.resend_timeout} s: resending")
+            self.publish_sample()
+
+    def publish_sample(self):
+        """Sensor sample first (it is on the loop's critical path), then /clock and telemetry,
+        which the plant prepares while the controller computes."""
+        sim = self.sim
+        m = sim.measure()
+        k = sim.k
+        self.pub_sensor.publish(convert.sensor_msg(m))
+        self.last_pub = time.monotonic()
+        if self.mode == "lockstep" and self.ls.clock:
+            c = Clock()
+            c.clock = convert.stamp(m.t)
+            self.pub_clock.publish(c)
+        if self.ls.truth_every and k % self.ls.truth_every == 0:
+            tr = sim.truth()
+            self.pub_truth.publish(convert.truth_msg(tr))
+        if self.ls.joint_state_every and k % self.ls.joint_state_every == 0:
+            self.pub_js.publish(convert.joint_state_msg(m))
+
+    def on_command(self, msg: ActuatorCommand):
+        if msg.safe_state:
+            self.safe_commands += 1
+        if self.mode != "lockstep":
+            with self.lock:
+                self.u_hold = msg.value
+                self.answered = msg.sample
+            return
+        if not self.started or self.done or msg.sample != self.sim.k:
+            self.stale_commands += 1
+            return
+        self.resends = 0
+        if self.sim.k >= self.n:          # samples 0..n are published, as in run_offline
+            self.finish(0)
+            return
+        self.sim.advance(msg.value)
+        self.publish_sample()
+
+    def realtime_loop(self):
+        """1 kHz on the wall clock: sleep to absolute deadlines, hold the last command."""
+        dt = self.cfg.run.dt
+        t0 = time.monotonic()
+        self.publish_sample()
+        while not self.done and self.sim.k < self.n:
+            deadline = t0 + (self.sim.k + 1) * dt
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            with self.lock:
+                u, answered = self.u_hold, self.answered
+            if answered != self.sim.k:
+                self.missed += 1
+            self.sim.advance(u)
+            self.publish_sample()
+        self.finish(0)
+
+    def finish(self, code: int):
+        if self.done:
+            return
+        self.exit_code = code
+        if self.t_first is not None and self.sim.k > 0:
+            self.steps_per_s = self.sim.k / (time.monotonic() - self.t_first)
+        msg = UInt64()
+        msg.data = self.sim.k
+        self.pub_done.publish(msg)
+        self.get_logger().info(
+            f"run ended at sample {self.sim.k} (code {code}); resends {self.resends}, "
+            f"stale commands {self.stale_commands}, missed {self.missed}, safe-state commands {self.safe_commands}, "
+            f"{self.steps_per_s:.0f} steps/s")
+        self.publish_diagnostics()
+        self.done = True
+
+    def publish_diagnostics(self):
+        level = diag.OK if self.exit_code == 0 else diag.ERROR
+        msg = "running" if self.started and not self.done else ("done" if self.done else "waiting for controller")
+        st = diag.status(f"{self.get_name()}: plant", "sim", level, msg, {
+            "sample": self.sim.k, "missed_commands": self.missed, "stale_commands": self.stale_commands,
+            "resends": self.resends, "safe_state_commands": self.safe_commands,
+            "steps_per_s": f"{self.steps_per_s:.1f}"})
+        self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
+
+    def on_exit(self):
+        if not self.done:
+            self.finish(self.exit_code)
+        # Recorders may still be draining: wait until every reader has every sample, so that
+        # a bag holds the whole run (bounded, so a dead reader cannot hold the exit).
+        for pub in (self.pub_sensor, self.pub_truth, self.pub_js, self.pub_done, self.pub_diag):
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+
+
+def main(args=None):
+    raise SystemExit(run(PlantNode, "ehs_plant", args))
+
+
+if __name__ == "__main__":
+    main()

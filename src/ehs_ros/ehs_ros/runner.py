@@ -1,0 +1,88 @@
+"""Start, spin and stop a node with a clear error on bad configuration and a
+guaranteed safe final action on SIGINT/SIGTERM.
+
+rclpy's own signal handlers shut the context down at once, after which nothing
+can be published; a controller must still send its safe command.  So rclpy is
+initialised without signal handlers, SIGINT/SIGTERM set a flag, the executor
+spins in short slices, and on exit the node's ``on_exit()`` runs while the
+context is still valid.
+"""
+from __future__ import annotations
+
+import gc
+import os
+import signal
+import sys
+import traceback
+
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+
+from ehs_core.params import ConfigError
+
+
+class Stop:
+    def __init__(self):
+        self.requested = False
+        self.signal = None
+
+    def __call__(self, signum, _frame):
+        self.requested = True
+        self.signal = signum
+
+
+def make_executor(kind: str = "events"):
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def run(node_cls, name: str, args=None, executor: str = "events") -> int:
+    """Construct ``node_cls(name)``, spin until it is done or signalled; return an exit code.
+
+    Exit codes: 0 done, 2 configuration error, 3 runtime failure, 130/143 signal.
+    """
+    stop = Stop()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    old_int = signal.signal(signal.SIGINT, stop)
+    old_term = signal.signal(signal.SIGTERM, stop)
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_cls(name)
+        except ConfigError as e:
+            print(f"{name}: configuration error: {e}", file=sys.stderr, flush=True)
+            return 2
+        ex = make_executor(executor)
+        ex.add_node(node)
+        node.start()
+        if os.environ.get("EHS_GC", "freeze") == "freeze":
+            gc.collect()
+            gc.freeze()        # start-up objects never get scanned again
+            gc.disable()       # no collector pauses in the loop (the hot path creates no cycles)
+        timeout = float(os.environ.get("EHS_SPIN_TIMEOUT", "0.05"))
+        while rclpy.ok() and not stop.requested and not node.done:
+            ex.spin_once(timeout_sec=timeout)
+        code = node.exit_code
+        if stop.requested:
+            node.get_logger().info(f"signal {stop.signal}: stopping")
+            code = 128 + int(stop.signal)
+    except Exception:          # noqa: BLE001 - report, then still run the safe exit path
+        traceback.print_exc()
+        code = 3
+    finally:
+        if node is not None:
+            try:
+                node.on_exit()
+            except Exception:  # noqa: BLE001
+                traceback.print_exc()
+                code = code or 3
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+    return code

@@ -1,0 +1,23 @@
+"""Topic names and QoS profiles of the node graph (remap them with --ros-args -r)."""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+SENSOR_STATE = "ehs/sensor_state"
+COMMAND = "ehs/command"
+JOINT_STATES = "ehs/joint_states"
+TRUTH = "ehs/truth"
+CONTROLLER_STATE = "ehs/controller_state"
+ESTIMATE = "ehs/estimate"
+RUN_DONE = "ehs/run_done"
+DIAGNOSTICS = "/diagnostics"
+CLOCK = "/clock"
+
+# Lockstep needs every sample and every command: reliable, deep enough for bursts.
+LOOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Telemetry (truth, controller state, estimates, joint states): reliable, with a history deep
+# enough (10 s at 1 kHz) that a recorder which falls behind catches up instead of losing samples.
+TELEMETRY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# End-of-run marker: latched so a late subscriber still sees it.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
