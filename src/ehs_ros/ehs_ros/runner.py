@@ -45,7 +45,11 @@ def run(node_cls, name: str, args=None, executor: str = "events") -> int:
     Exit codes: 0 done, 2 configuration error, 3 runtime failure, 130/143 signal.
     """
     stop = Stop()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as e:     # noqa: BLE001 - rcl reports an unreadable --params-file here
+        print(f"{name}: cannot start: {e}".rstrip(), file=sys.stderr, flush=True)
+        return 2
     old_int = signal.signal(signal.SIGINT, stop)
     old_term = signal.signal(signal.SIGTERM, stop)
     node = None

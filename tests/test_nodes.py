@@ -1,0 +1,292 @@
+"""The node graph, with real rclpy nodes in real processes (no mocks of ROS)."""
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import pytest
+
+from conftest import short_scenario, start_node
+
+pytestmark = pytest.mark.ros
+
+
+def wait_for(cond, timeout=20.0, step=0.02):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return True
+        time.sleep(step)
+    return False
+
+
+def run_to_exit(p, timeout=60):
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    except Exception:
+        p.kill()
+        out, _ = p.communicate()
+    return p.returncode, out or ""
+
+
+# ---------------------------------------------------------------- configuration errors
+def test_plant_node_with_bad_yaml_exits_naming_the_parameter(tmp_path):
+    def edit(doc):
+        doc["ehs_plant"]["ros__parameters"]["plant"]["params"] = {"J": -0.2}
+    f = short_scenario(tmp_path, edit=edit)
+    code, out = run_to_exit(start_node("ehs_plant_sim", "plant_node", f))
+    assert code == 2, out
+    assert "plant.params.J" in out and "-0.2" in out
+    assert "Traceback" not in out
+
+
+def test_controller_node_with_unknown_controller_lists_valid_ones(tmp_path):
+    def edit(doc):
+        doc["ehs_controller"]["ros__parameters"]["controller"]["type"] = "pidd"
+    f = short_scenario(tmp_path, edit=edit)
+    code, out = run_to_exit(start_node("ehs_controllers", "controller_node", f))
+    assert code == 2, out
+    assert "controller.type" in out and "pidd" in out and "pidvff" in out
+    assert "Traceback" not in out
+
+
+def test_node_with_unknown_key_suggests_the_right_one(tmp_path):
+    f = short_scenario(tmp_path)
+    code, out = run_to_exit(start_node("ehs_controllers", "controller_node", f,
+                                       "-p", "controller.params.kpp:=3.0"))
+    assert code == 2, out
+    assert "controller.params.kpp" in out and "kp" in out
+
+
+def test_node_with_unparsable_yaml(tmp_path):
+    f = tmp_path / "broken.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    run: {dt: [\n")
+    code, out = run_to_exit(start_node("ehs_plant_sim", "plant_node", f))
+    assert code == 2 and "params file" in out and "Traceback" not in out
+
+
+# ---------------------------------------------------------------- lockstep determinism
+class Collector:
+    """Keeps the ground truth the plant published, per sample.  PlantTruth of sample k+1 carries
+    the input held over [t_k, t_k+1]: the controller's command answering sample k."""
+
+    def __init__(self, ros, name):
+        from ehs_msgs.msg import PlantTruth
+        from ehs_ros import topics
+        self.ros = ros
+        self.node = ros.node(name)
+        self.truth = {}
+        self.node.create_subscription(PlantTruth, topics.TRUTH,
+                                      lambda m: self.truth.__setitem__(m.sample, m), topics.TELEMETRY)
+
+    def close(self):
+        self.ros.drop(self.node)
+
+
+def lockstep_run(ros, scenario, tag, tmp_path, n=1000):
+    col = Collector(ros, f"collector_{tag}")
+    try:
+        plant = start_node("ehs_plant_sim", "plant_node", scenario, "-p", "lockstep.wait_for_telemetry:=1",
+                           log=tmp_path / f"plant_{tag}.log")
+        ctrl = start_node("ehs_controllers", "controller_node", scenario, log=tmp_path / f"ctrl_{tag}.log")
+        assert plant.wait(timeout=120) == 0, (tmp_path / f"plant_{tag}.log").read_text()
+        assert ctrl.wait(timeout=30) == 0, (tmp_path / f"ctrl_{tag}.log").read_text()
+        assert wait_for(lambda: len(col.truth) >= n + 1, timeout=10), f"{len(col.truth)} truth samples"
+        cmds = [col.truth[k + 1].u for k in range(n)]
+        x1 = [col.truth[k].x1 for k in range(n + 1)]
+        return cmds, x1
+    finally:
+        col.close()
+
+
+def test_lockstep_over_topics_is_deterministic_and_equals_offline(ros, tmp_path):
+    from ehs_core.config import load_scenario
+    from ehs_core.simulation import run_offline
+    scn = short_scenario(tmp_path, duration=1.0)
+    c1, x1 = lockstep_run(ros, scn, "a", tmp_path)
+    c2, x2 = lockstep_run(ros, scn, "b", tmp_path)
+    assert len(c1) == 1000 and len(x1) == 1001
+    assert c1 == c2 and x1 == x2                          # two runs over topics: identical
+    off = run_offline(load_scenario(scn))
+    assert c1 == off.u[:1000]                              # and identical to the offline loop
+    truth_x1 = [v + r for v, r in zip(off.e, off.r)]
+    assert max(abs(a - b) for a, b in zip(x1, truth_x1)) < 1e-15
+    assert max(abs(v) for v in c1) > 0.5                   # the loop really did something
+
+
+def test_lockstep_comparison_would_see_a_changed_gain(ros, tmp_path):
+    """Sanity of the determinism test: a different gain gives different commands."""
+    from ehs_core.config import load_scenario
+    from ehs_core.simulation import run_offline
+    scn = short_scenario(tmp_path, duration=1.0)
+
+    def edit(doc):
+        doc["ehs_controller"]["ros__parameters"]["controller"]["params"]["kp"] = 751.0
+    other = short_scenario(tmp_path, duration=1.0, edit=edit, tag="_kp751")
+    assert run_offline(load_scenario(scn)).u != run_offline(load_scenario(other)).u
+
+
+# ---------------------------------------------------------------- bad sensor data
+class FakeSensor:
+    """Publishes hand-made SensorState samples to a real controller node."""
+
+    def __init__(self, ros, name="fake_sensor"):
+        from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState
+        from ehs_ros import topics
+        self.node = ros.node(name)
+        self.pub = self.node.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP)
+        self.cmd, self.state = {}, {}
+        self.node.create_subscription(ActuatorCommand, topics.COMMAND,
+                                      lambda m: self.cmd.__setitem__(m.sample, m), topics.LOOP)
+        self.node.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                      lambda m: self.state.__setitem__(m.sample, m), topics.TELEMETRY)
+        self.SensorState = SensorState
+
+    def connected(self):
+        return self.pub.get_subscription_count() >= 1 and self.node.count_publishers("ehs/command") >= 1
+
+    def send(self, k, angle=0.0, p1=5e6, p2=5e6, t=None, valid=True):
+        from ehs_ros.convert import stamp
+        m = self.SensorState()
+        m.header.stamp = stamp(k * 0.001 if t is None else t)
+        m.sample = k
+        m.angle, m.p1, m.p2 = angle, p1, p2
+        m.angle_valid = m.p1_valid = m.p2_valid = valid
+        self.pub.publish(m)
+        assert wait_for(lambda: k in self.cmd, timeout=5), f"no command for sample {k}"
+        return self.cmd[k]
+
+
+@pytest.fixture
+def controller(ros, tmp_path):
+    def edit(doc):
+        doc["ehs_controller"]["ros__parameters"]["guard"] = {"use_pressures": True, "angle_max": 1.0}
+    f = short_scenario(tmp_path, duration=100.0, edit=edit)
+    procs = []
+
+    def start(*extra):
+        p = start_node("ehs_controllers", "controller_node", f, *extra, log=tmp_path / f"ctrl{len(procs)}.log")
+        procs.append(p)
+        return p
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            p.wait(timeout=10)
+
+
+@pytest.mark.parametrize("bad, why", [
+    (dict(angle=math.nan), "angle is nan"),
+    (dict(angle=2.0), "outside"),
+    (dict(p1=math.inf), "p1 is inf"),
+    (dict(valid=False), "flagged invalid"),
+])
+def test_bad_sample_gives_the_safe_value_and_says_why(ros, controller, bad, why):
+    controller()
+    s = FakeSensor(ros)
+    try:
+        assert wait_for(s.connected)
+        good = s.send(0, angle=0.0)
+        assert not good.safe_state
+        c = s.send(1, **bad)
+        assert c.safe_state and c.value == 0.0 and why in c.reason
+        assert wait_for(lambda: 1 in s.state)
+        assert s.state[1].safe_state and why in s.state[1].reason
+        c = s.send(2)                       # the fault latches: still safe
+        assert c.safe_state and c.value == 0.0 and "latched" in c.reason
+        assert all(math.isfinite(m.value) for m in s.cmd.values())
+    finally:
+        ros.drop(s.node)
+
+
+def test_stale_sample_counter(ros, controller):
+    controller()
+    s = FakeSensor(ros, "fake_sensor_stale")
+    try:
+        assert wait_for(s.connected)
+        assert not s.send(5).safe_state
+        s.cmd.clear()
+        c = s.send(3)
+        assert c.safe_state and c.value == 0.0 and "stale" in c.reason
+    finally:
+        ros.drop(s.node)
+
+
+def test_old_stamp_in_real_time(ros, controller):
+    controller("-p", "run.mode:=realtime", "-p", "guard.max_age:=0.5", "-p", "guard.latch:=false")
+    s = FakeSensor(ros, "fake_sensor_rt")
+    try:
+        assert wait_for(s.connected)
+        now = time.time()
+        assert not s.send(0, t=now).safe_state
+        time.sleep(1.5)
+        c = s.send(1, t=now + 0.001)          # newer than sample 0, but 1.5 s old on arrival
+        assert c.safe_state and c.value == 0.0 and "ms old" in c.reason
+        assert not s.send(2, t=time.time()).safe_state      # unlatched: fresh data is used again
+    finally:
+        ros.drop(s.node)
+
+
+def test_reset_service_clears_a_latched_fault(ros, controller):
+    from std_srvs.srv import Trigger
+    controller()
+    s = FakeSensor(ros, "fake_sensor_reset")
+    try:
+        assert wait_for(s.connected)
+        s.send(0)
+        assert s.send(1, angle=math.nan).safe_state
+        cli = s.node.create_client(Trigger, "/ehs_controller/reset")
+        assert cli.wait_for_service(timeout_sec=5)
+        fut = cli.call_async(Trigger.Request())
+        assert wait_for(fut.done)
+        assert fut.result().success and "angle is nan" in fut.result().message
+        assert not s.send(2).safe_state
+    finally:
+        ros.drop(s.node)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_controller_sends_safe_value_when_stopped(ros, controller, sig):
+    p = controller()
+    s = FakeSensor(ros, f"fake_sensor_sig{int(sig)}")
+    try:
+        assert wait_for(s.connected)
+        c = s.send(0, angle=-0.3)                # far from the reference: a large command
+        assert abs(c.value) > 1.0
+        p.send_signal(sig)
+        assert wait_for(lambda: 1 in s.cmd, timeout=10)
+        last = s.cmd[1]
+        assert last.value == 0.0 and last.safe_state and "stopped" in last.reason
+        assert p.wait(timeout=10) == 128 + int(sig)
+    finally:
+        ros.drop(s.node)
+
+
+def test_gain_change_is_validated_and_applied_between_ticks(ros, controller):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    controller()
+    s = FakeSensor(ros, "fake_sensor_params")
+    try:
+        assert wait_for(s.connected)
+        cli = s.node.create_client(SetParameters, "/ehs_controller/set_parameters")
+        assert cli.wait_for_service(timeout_sec=5)
+
+        def set_kp(v):
+            req = SetParameters.Request()
+            req.parameters = [Parameter(name="controller.params.kp",
+                                        value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v))]
+            fut = cli.call_async(req)
+            assert wait_for(fut.done)
+            return fut.result().results[0]
+
+        u0 = s.send(0, angle=-0.001).value
+        r = set_kp(-5.0)
+        assert not r.successful and "controller.params.kp" in r.reason
+        assert s.send(1, angle=-0.001).value == pytest.approx(u0, rel=1e-2)   # old gain kept
+        assert set_kp(1500.0).successful
+        u2 = s.send(2, angle=-0.001).value
+        assert u2 > 1.5 * u0                                                   # new gain in use
+    finally:
+        ros.drop(s.node)
