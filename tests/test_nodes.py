@@ -290,3 +290,43 @@ def test_gain_change_is_validated_and_applied_between_ticks(ros, controller):
         assert u2 > 1.5 * u0                                                   # new gain in use
     finally:
         ros.drop(s.node)
+
+
+def test_parameters_are_declared_with_descriptors_and_ranges(ros, controller):
+    from rcl_interfaces.srv import DescribeParameters, GetParameters
+    controller()
+    n = ros.node("param_reader")
+    try:
+        cli = n.create_client(DescribeParameters, "/ehs_controller/describe_parameters")
+        assert cli.wait_for_service(timeout_sec=10)
+        fut = cli.call_async(DescribeParameters.Request(names=["controller.params.kp", "model.type",
+                                                               "model.params.J"]))
+        assert wait_for(fut.done)
+        kp, mtype, J = fut.result().descriptors
+        assert "proportional gain" in kp.description and not kp.read_only
+        assert kp.floating_point_range[0].from_value == 0.0
+        assert mtype.read_only and "valve" in mtype.description
+        assert "kg m^2" in J.description
+        get = n.create_client(GetParameters, "/ehs_controller/get_parameters")
+        assert get.wait_for_service(timeout_sec=10)
+        fut = get.call_async(GetParameters.Request(names=["controller.params.kp", "model.params.B"]))
+        assert wait_for(fut.done)
+        assert [v.double_value for v in fut.result().values] == [750.0, 80.0]   # YAML and Table 5-2
+    finally:
+        ros.drop(n)
+
+
+def test_realtime_mode_runs_at_the_wall_clock(tmp_path):
+    def edit(doc):
+        doc["/**"]["ros__parameters"]["run"]["mode"] = "realtime"
+        doc["ehs_controller"]["ros__parameters"]["guard"]["max_age"] = 0.5
+    f = short_scenario(tmp_path, duration=1.0, edit=edit)
+    t0 = time.monotonic()
+    plant = start_node("ehs_plant_sim", "plant_node", f, log=tmp_path / "p.log")
+    ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+    assert plant.wait(timeout=30) == 0
+    assert ctrl.wait(timeout=10) == 0
+    assert time.monotonic() - t0 > 1.0                       # it took (at least) the run's wall time
+    plog, clog = (tmp_path / "p.log").read_text(), (tmp_path / "c.log").read_text()
+    assert "run ended at sample 1000 (code 0)" in plog, plog
+    assert "safe state" not in clog, clog                     # stamps and ages are consistent

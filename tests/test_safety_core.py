@@ -47,8 +47,8 @@ def test_old_sample_in_real_time(stack):
     from dataclasses import replace
     from ehs_core.safety import SensorGuard
     stack.guard = SensorGuard(replace(stack.cfg.guard, max_age=0.01))
-    assert not stack.step(m(1), now=0.005).command.safe
-    c = stack.step(m(2), now=0.5).command
+    assert not stack.step(m(1), age=0.004).command.safe
+    c = stack.step(m(2), age=0.5).command
     assert c.safe and "ms old" in c.reason
 
 

@@ -42,6 +42,7 @@ class ControllerNode(Node):
         self.faults = 0
         self.samples = 0
         self.last_reason = ""
+        self.t0_stamp = None
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
         self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
         self.pub_est = None
@@ -69,11 +70,15 @@ class ControllerNode(Node):
             self.get_logger().info("parameters updated")
         if self.lockstep:
             m = convert.measurement(msg, t=msg.sample * self.dt)   # canonical sample time t_k = k dt
-            now = None
+            age = None
         else:
-            m = convert.measurement(msg)
-            now = self.get_clock().now().nanoseconds * 1e-9
-        out = self.stack.step(m, now)
+            # real time: samples carry the sensor's clock; the run starts at the first sample
+            stamp = convert.stamp_to_s(msg.header.stamp)
+            if self.t0_stamp is None:
+                self.t0_stamp = stamp
+            m = convert.measurement(msg, t=stamp - self.t0_stamp)
+            age = self.get_clock().now().nanoseconds * 1e-9 - stamp
+        out = self.stack.step(m, age)
         c = out.command
         cmd = convert.command_msg(c, m.k, m.t, self.mode)
         self.pub_cmd.publish(cmd)
@@ -96,6 +101,7 @@ class ControllerNode(Node):
     def on_reset(self, _req, resp):
         was = self.stack.guard.latched
         self.stack.reset()
+        self.t0_stamp = None
         self.last_reason = ""
         resp.success = True
         resp.message = f"cleared: {was}" if was else "no latched fault"

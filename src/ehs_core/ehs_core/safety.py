@@ -2,7 +2,7 @@
 
 Bad sensor data never reaches the actuator: a sample with NaN/inf, an invalid
 flag, an out-of-range value, a sample counter or stamp that does not advance, or a
-stamp older than ``max_age`` (when the caller passes ``now``) makes the control
+stamp older than ``max_age`` (when the caller passes the sample's ``age``) makes the control
 stack output its safe value (0 V / 0 rad/s) with the reason.  Faults latch until
 :meth:`SensorGuard.reset` unless ``latch`` is false.
 """
@@ -44,9 +44,13 @@ class SensorGuard:
         self.last_t: float | None = None
         self.latched: str = ""
 
-    def check(self, m: Measurement, now: float | None = None) -> str:
-        """Return '' when ``m`` may be used, else the reason it may not."""
-        reason = self._check(m, now)
+    def check(self, m: Measurement, age: float | None = None) -> str:
+        """Return '' when ``m`` may be used, else the reason it may not.
+
+        ``age`` is how old the sample is on arrival [s], measured by the caller on the
+        clock that stamped it (the core reads no clock); None skips the age check.
+        """
+        reason = self._check(m, age)
         if reason:
             if self.p.latch and not self.latched:
                 self.latched = reason
@@ -60,7 +64,7 @@ class SensorGuard:
                 self.last_k, self.last_t = m.k, m.t
         return reason
 
-    def _check(self, m: Measurement, now: float | None) -> str:
+    def _check(self, m: Measurement, age: float | None) -> str:
         p = self.p
         if not math.isfinite(m.t):
             return f"sample {m.k}: stamp is not finite ({m.t})"
@@ -68,8 +72,8 @@ class SensorGuard:
             return f"sample {m.k}: stale (counter did not advance past {self.last_k})"
         if self.last_t is not None and m.t <= self.last_t:
             return f"sample {m.k}: stale stamp {m.t:.6f} s (previous {self.last_t:.6f} s)"
-        if now is not None and p.max_age > 0.0 and now - m.t > p.max_age:
-            return f"sample {m.k}: stale, {1e3 * (now - m.t):.1f} ms old (limit {1e3 * p.max_age:.1f} ms)"
+        if age is not None and p.max_age > 0.0 and age > p.max_age:
+            return f"sample {m.k}: stale, {1e3 * age:.1f} ms old (limit {1e3 * p.max_age:.1f} ms)"
         if not m.angle_valid:
             return f"sample {m.k}: angle flagged invalid"
         if not math.isfinite(m.angle):

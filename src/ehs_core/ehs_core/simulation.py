@@ -131,9 +131,11 @@ class ControlStack:
         """Apply new (validated) gains; called between two ticks."""
         self.controller.set_params(params)
 
-    def step(self, m: Measurement, now: float | None = None) -> StackOutput:
+    def step(self, m: Measurement, age: float | None = None) -> StackOutput:
+        """One sample.  ``m.t`` is the run time (0 at the first sample); ``age`` the sample's
+        age on arrival, for the real-time staleness check."""
         ref = self.trajectory(m.t) if math.isfinite(m.t) else Reference(m.t, math.nan)
-        reason = self.guard.check(m, now)
+        reason = self.guard.check(m, age)
         e1 = (m.angle - ref.r) if math.isfinite(m.angle) else math.nan
         if reason:
             cmd = safe_command(self.safe_value, e1, reason)

@@ -108,7 +108,10 @@ class PlantNode(Node):
         sim = self.sim
         m = sim.measure()
         k = sim.k
-        self.pub_sensor.publish(convert.sensor_msg(m))
+        msg = convert.sensor_msg(m)
+        if self.mode != "lockstep":
+            msg.header.stamp = self.get_clock().now().to_msg()   # real time: the wall clock's stamp
+        self.pub_sensor.publish(msg)
         self.last_pub = time.monotonic()
         if self.mode == "lockstep" and self.ls.clock:
             c = Clock()
