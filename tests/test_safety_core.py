@@ -72,3 +72,18 @@ def test_nan_from_the_controller_is_caught(stack):
     stack.controller = Broken()
     c = stack.step(m(0)).command
     assert c.safe and c.u == 0.0 and "not finite" in c.reason
+
+
+def test_timing_faults_do_not_latch(stack):
+    stack.step(m(5))
+    assert "stale" in stack.step(m(4)).command.reason
+    assert not stack.step(m(6)).command.safe          # the next fresh sample is used again
+
+
+def test_guard_can_be_unlatched(stack):
+    from dataclasses import replace
+    from ehs_core.safety import SensorGuard
+    stack.guard = SensorGuard(replace(stack.cfg.guard, latch=False))
+    stack.step(m(0))
+    assert stack.step(m(1, angle=math.nan)).command.safe
+    assert not stack.step(m(2)).command.safe

@@ -43,6 +43,7 @@ class ControllerNode(Node):
         self.samples = 0
         self.last_reason = ""
         self.t0_stamp = None
+        self.faults_logged = 0
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
         self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
         self.pub_est = None
@@ -87,9 +88,14 @@ class ControllerNode(Node):
         self.samples += 1
         if c.safe:
             self.faults += 1
-            if c.reason != self.last_reason:
+            if not self.last_reason:        # first fault of a series: say why at once
                 self.get_logger().error(f"safe state: {c.reason}")
-                self.last_reason = c.reason
+            self.last_reason = c.reason     # the rest: counted, summarised at 1 Hz (logging every
+        elif self.last_reason:              # sample would slow the loop and bury the cause)
+            self.get_logger().warn(f"fresh data again after {self.faults - self.faults_logged} safe-state "
+                                   f"samples; last: {self.last_reason}")
+            self.faults_logged = self.faults
+            self.last_reason = ""
         self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c))
         if self.pub_est is not None:
             self.pub_est.publish(convert.estimate_msg(out.estimates[0], m.k, m.t))
@@ -109,10 +115,15 @@ class ControllerNode(Node):
         return resp
 
     def publish_diagnostics(self):
+        if self.last_reason and self.faults > self.faults_logged:
+            self.get_logger().error(f"{self.faults - self.faults_logged} safe-state samples in the last "
+                                    f"second; last: {self.last_reason}")
+            self.faults_logged = self.faults
         latched = self.stack.guard.latched
-        level = diag.ERROR if latched else diag.OK
+        level = diag.ERROR if latched else (diag.WARN if self.last_reason else diag.OK)
         st = diag.status(f"{self.get_name()}: controller", self.cfg.controller_type, level,
-                         latched or "ok", {"samples": self.samples, "safe_state_samples": self.faults})
+                         latched or (self.last_reason or "ok"),
+                         {"samples": self.samples, "safe_state_samples": self.faults})
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
 
     def on_exit(self):

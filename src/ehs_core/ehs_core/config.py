@@ -191,6 +191,9 @@ class LockstepParams:
     truth_every: int = pfield(1, doc="publish ground truth every N samples (0 = never)", lo=0)
     joint_state_every: int = pfield(1, doc="publish sensor_msgs/JointState every N samples (0 = never)", lo=0)
     clock: bool = pfield(True, doc="publish /clock (sim time) in lockstep")
+    settle_time: float = pfield(0.5, doc="real time: wait this long after the graph connects before sample 0 "
+                                         "(the first DDS samples after matching can take ~100 ms)",
+                                unit="s", lo=0.0)
 
     def __post_init__(self):
         check_ranges(self)

@@ -54,6 +54,7 @@ class PlantNode(Node):
         self.resends = 0
         self.stale_commands = 0
         self.missed = 0
+        self.overruns = 0
         self.safe_commands = 0
         self.t_start = None
         self.t_first = None
@@ -87,6 +88,7 @@ class PlantNode(Node):
                 if self.mode == "lockstep":
                     self.publish_sample()
                 else:
+                    time.sleep(self.ls.settle_time)
                     self._thread = threading.Thread(target=self.realtime_loop, daemon=True)
                     self._thread.start()
             elif now - self.t_start > self.ls.start_timeout:
@@ -142,19 +144,28 @@ class PlantNode(Node):
         self.publish_sample()
 
     def realtime_loop(self):
-        """1 kHz on the wall clock: sleep to absolute deadlines, hold the last command."""
+        """1 kHz on the wall clock: sleep to absolute deadlines, hold the last command.
+
+        A tick that starts more than one period late is an overrun: it is counted and
+        the schedule is re-anchored, so that late ticks are not published back to back
+        (the controller could not answer them).  The simulated time still advances by
+        dt per sample.
+        """
         dt = self.cfg.run.dt
-        t0 = time.monotonic()
+        anchor, n0 = time.monotonic(), 0
         self.publish_sample()
         while not self.done and self.sim.k < self.n:
-            deadline = t0 + (self.sim.k + 1) * dt
-            delay = deadline - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            deadline = anchor + (self.sim.k + 1 - n0) * dt
+            now = time.monotonic()
+            if now - deadline > dt:
+                self.overruns += 1
+                anchor, n0 = now, self.sim.k + 1
+            elif deadline > now:
+                time.sleep(deadline - now)
             with self.lock:
                 u, answered = self.u_hold, self.answered
             if answered != self.sim.k:
-                self.missed += 1
+                self.missed += 1          # no answer to this sample: the last command is held
             self.sim.advance(u)
             self.publish_sample()
         self.finish(0)
@@ -170,7 +181,8 @@ class PlantNode(Node):
         self.pub_done.publish(msg)
         self.get_logger().info(
             f"run ended at sample {self.sim.k} (code {code}); resends {self.resends}, "
-            f"stale commands {self.stale_commands}, missed {self.missed}, safe-state commands {self.safe_commands}, "
+            f"stale commands {self.stale_commands}, missed {self.missed}, overruns {self.overruns}, "
+            f"safe-state commands {self.safe_commands}, "
             f"{self.steps_per_s:.0f} steps/s")
         self.publish_diagnostics()
         self.done = True
@@ -179,7 +191,8 @@ class PlantNode(Node):
         level = diag.OK if self.exit_code == 0 else diag.ERROR
         msg = "running" if self.started and not self.done else ("done" if self.done else "waiting for controller")
         st = diag.status(f"{self.get_name()}: plant", "sim", level, msg, {
-            "sample": self.sim.k, "missed_commands": self.missed, "stale_commands": self.stale_commands,
+            "sample": self.sim.k, "missed_commands": self.missed, "overruns": self.overruns,
+            "stale_commands": self.stale_commands,
             "resends": self.resends, "safe_state_commands": self.safe_commands,
             "steps_per_s": f"{self.steps_per_s:.1f}"})
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
