@@ -21,6 +21,15 @@ def wait_for(cond, timeout=20.0, step=0.02):
     return False
 
 
+def call_service(node, srv_type, name, request, timeout=10.0):
+    """Call a service of a node under test and return its response."""
+    cli = node.create_client(srv_type, name)
+    assert cli.wait_for_service(timeout_sec=timeout), f"no service {name}"
+    fut = cli.call_async(request)
+    assert wait_for(fut.done, timeout=timeout), f"{name} did not answer"
+    return fut.result()
+
+
 def run_to_exit(p, timeout=60):
     try:
         out, _ = p.communicate(timeout=timeout)
@@ -236,11 +245,8 @@ def test_reset_service_clears_a_latched_fault(ros, controller):
         assert wait_for(s.connected)
         s.send(0)
         assert s.send(1, angle=math.nan).safe_state
-        cli = s.node.create_client(Trigger, "/ehs_controller/reset")
-        assert cli.wait_for_service(timeout_sec=5)
-        fut = cli.call_async(Trigger.Request())
-        assert wait_for(fut.done)
-        assert fut.result().success and "angle is nan" in fut.result().message
+        r = call_service(s.node, Trigger, "/ehs_controller/reset", Trigger.Request())
+        assert r.success and "angle is nan" in r.message
         assert not s.send(2).safe_state
     finally:
         ros.drop(s.node)
@@ -270,16 +276,11 @@ def test_gain_change_is_validated_and_applied_between_ticks(ros, controller):
     s = FakeSensor(ros, "fake_sensor_params")
     try:
         assert wait_for(s.connected)
-        cli = s.node.create_client(SetParameters, "/ehs_controller/set_parameters")
-        assert cli.wait_for_service(timeout_sec=5)
-
         def set_kp(v):
             req = SetParameters.Request()
             req.parameters = [Parameter(name="controller.params.kp",
                                         value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v))]
-            fut = cli.call_async(req)
-            assert wait_for(fut.done)
-            return fut.result().results[0]
+            return call_service(s.node, SetParameters, "/ehs_controller/set_parameters", req).results[0]
 
         u0 = s.send(0, angle=-0.001).value
         r = set_kp(-5.0)
@@ -297,21 +298,16 @@ def test_parameters_are_declared_with_descriptors_and_ranges(ros, controller):
     controller()
     n = ros.node("param_reader")
     try:
-        cli = n.create_client(DescribeParameters, "/ehs_controller/describe_parameters")
-        assert cli.wait_for_service(timeout_sec=10)
-        fut = cli.call_async(DescribeParameters.Request(names=["controller.params.kp", "model.type",
-                                                               "model.params.J"]))
-        assert wait_for(fut.done)
-        kp, mtype, J = fut.result().descriptors
+        kp, mtype, J = call_service(n, DescribeParameters, "/ehs_controller/describe_parameters",
+                                    DescribeParameters.Request(names=["controller.params.kp", "model.type",
+                                                                      "model.params.J"])).descriptors
         assert "proportional gain" in kp.description and not kp.read_only
         assert kp.floating_point_range[0].from_value == 0.0
         assert mtype.read_only and "valve" in mtype.description
         assert "kg m^2" in J.description
-        get = n.create_client(GetParameters, "/ehs_controller/get_parameters")
-        assert get.wait_for_service(timeout_sec=10)
-        fut = get.call_async(GetParameters.Request(names=["controller.params.kp", "model.params.B"]))
-        assert wait_for(fut.done)
-        assert [v.double_value for v in fut.result().values] == [750.0, 80.0]   # YAML and Table 5-2
+        vals = call_service(n, GetParameters, "/ehs_controller/get_parameters",
+                            GetParameters.Request(names=["controller.params.kp", "model.params.B"])).values
+        assert [v.double_value for v in vals] == [750.0, 80.0]   # the YAML's gain and Table 5-2's B
     finally:
         ros.drop(n)
 

@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ehs_hw_bridge</name>
+  <version>0.1.0</version>
+  <description>Hardware bridge of the pump bench: python-can to the MD03 motor driver, the 5000-ppr encoder and the 4-20 mA pressure transmitters.</description>
+  <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ehs_core</exec_depend>
+  <exec_depend>ehs_ros</exec_depend>
+  <exec_depend>ehs_msgs</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
