@@ -147,6 +147,9 @@ class RunParams:
     duration: float = pfield(10.0, doc="length of the run", unit="s", lo=0.0, lo_open=True, runtime=False)
     mode: str = pfield("lockstep", doc="lockstep (deterministic, /clock) or realtime (wall clock)",
                        choices=("lockstep", "realtime"), runtime=False)
+    semantics: str = pfield("sampled", doc="offline runs: sampled (ZOH controller at dt, as the ROS graph) or "
+                            "continuous (plant, observer and controller as one ODE, as the thesis's Simulink)",
+                            choices=("sampled", "continuous"), runtime=False)
     window_t0: float = pfield(0.0, doc="start of the steady-state metrics window", unit="s", lo=0.0)
     window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run", unit="s", lo=0.0)
 

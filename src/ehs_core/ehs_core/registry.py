@@ -56,10 +56,18 @@ PLANT_PARAMS = {
 CONTROLLERS = Registry("controller", {
     "pid": "ehs_controllers.pid:PID",
     "pidvff": "ehs_controllers.pid:PIDVFF",
+    "backstepping": "ehs_controllers.backstepping:Backstepping",
+    "openloop": "ehs_controllers.openloop:OpenLoop",
 }, "controller.type")
 
 OBSERVERS = Registry("observer", {
     "none": "ehs_observers.base:NullObserver",
+    "levant": "ehs_observers.levant:Levant",
+    "dob": "ehs_observers.dob:DualDOB",
+    "eso": "ehs_observers.eso:SingleESO",
+    "deso": "ehs_observers.eso:DualESO",
+    "ude": "ehs_observers.ude:UDE",
+    "desmo": "ehs_observers.esmo:DualESMO",
 }, "observer.type")
 
 

@@ -48,12 +48,20 @@ class Estimate:
     state_names: tuple = ()
     d1: float = NAN              # estimate of the mismatched disturbance [rad/s^2]
     d2: float = NAN              # estimate of the matched disturbance [rad/s^3]
+    rates: tuple = ()            # time derivatives of ``states``, from the observer's own equations
+    d1_rate: float = NAN         # time derivative of d1 (what backstepping needs for alpha_2')
     extras: tuple = ()           # observer-specific internals (name, value) pairs
 
     def state(self, name: str, default: float = NAN) -> float:
         try:
             return self.states[self.state_names.index(name)]
         except ValueError:
+            return default
+
+    def rate(self, name: str, default: float = NAN) -> float:
+        try:
+            return self.rates[self.state_names.index(name)]
+        except (ValueError, IndexError):
             return default
 
 

@@ -206,3 +206,81 @@ def run_offline(scn: Scenario, shadow_observers: tuple = ()) -> RunLog:
         if m.k < n:
             plant.advance(c.u)
     return log
+
+
+def run_continuous(scn: Scenario) -> RunLog:
+    """The "continuous" semantics: plant, observer and controller integrated as one ODE.
+
+    This is what a Simulink model of continuous blocks with a fixed-step RK4 solver
+    computes, and where the thesis's tables come from: at every RK4 stage the
+    measurement is the plant's output (ideal sensors), the observer's estimate is its
+    output map, and the controller is evaluated anew (no zero-order hold).  Requires a
+    controller without internal discrete state (``continuous_ok``) and an ODE observer.
+    """
+    from .params import ConfigError
+    plant = PlantSimulator(scn.plant)
+    stack = ControlStack(scn.controller)
+    ctrl, obs, traj = stack.controller, stack.observers[0], stack.trajectory
+    if not getattr(ctrl, "continuous_ok", False):
+        raise ConfigError("run.semantics", f"controller '{scn.controller.controller_type}' has discrete internal "
+                                           "state; run it in the sampled semantics")
+    if scn.plant.sensors.encoder.enabled or scn.plant.sensors.pressure.enabled:
+        raise ConfigError("run.semantics", "the continuous semantics uses ideal sensors; disable sensors.*")
+    ode_obs = hasattr(obs, "rhs")
+    nom = stack.model
+    lim = stack.limits
+    dt = scn.plant.run.dt
+    n = scn.plant.run.n_samples
+
+    def sig(x, t, k):
+        angle, p1, p2 = plant.model.outputs(x)
+        m = Measurement(k=k, t=t, angle=angle, p1=p1, p2=p2)
+        return m, angle, nom.x3_from_pressures(p1, p2)
+
+    def control(t, x, z, k, u_hint):
+        m, y1, y3 = sig(x, t, k)
+        est = obs.output(z, y1, y3, u_hint) if ode_obs else obs.step(m, u_hint, dt)
+        c = ctrl.step(traj(t), m, est, dt)
+        u = lim.clip(c.u)[0] if math.isfinite(c.u) else 0.0
+        return m, y1, y3, est, c, u
+
+    m0, y1, y3 = sig(plant.x, 0.0, 0)
+    z = tuple(obs.initial(y1, y3)) if ode_obs else ()
+    nx = len(plant.x)
+    u_last = 0.0
+    log = RunLog.empty()
+    for k in range(n + 1):
+        t = k * dt
+        m, y1, y3, est, c, u = control(t, plant.x, z, k, u_last)
+        plant.u = u
+        tr = plant.truth()
+        r = traj(t)
+        log.t.append(t); log.k.append(k); log.r.append(r.r); log.y.append(m.angle)
+        log.e.append(tr.x1 - r.r); log.u.append(u); log.u_raw.append(c.u_raw)
+        log.saturated.append(c.saturated); log.safe.append(False)
+        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
+        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        if k == n:
+            break
+        hint = [u]
+
+        def F(tau, X):
+            x, zz = X[:nx], X[nx:]
+            _, yy1, yy3, _, _, uu = control(tau, x, zz, k, hint[0])
+            hint[0] = uu
+            dx = plant._rhs(uu)(tau, x)
+            dz = obs.rhs(zz, yy1, yy3, uu) if ode_obs else ()
+            return tuple(dx) + tuple(dz)
+
+        X = rk4(F, t, tuple(plant.x) + tuple(z), dt, scn.plant.plant.substeps)
+        plant.x, z = X[:nx], X[nx:]
+        plant.k = k + 1
+        plant.t = (k + 1) * dt
+        u_last = hint[0]
+    return log
+
+
+def run(scn: Scenario, semantics: str | None = None) -> RunLog:
+    """Run ``scn`` offline in its (or the given) semantics."""
+    sem = semantics or scn.plant.run.semantics
+    return run_continuous(scn) if sem == "continuous" else run_offline(scn)

@@ -114,9 +114,18 @@ class EHAModel:
         """g3 = (beta/(V01 + D_A x1) + beta/(V02 - D_A x1)) D_A D_P / J_A  (2.16)."""
         return self._stiffness(x1) * self._dadp_over_j
 
+    def df2(self, x2: float) -> float:
+        """d f2 / d x2."""
+        p = self.params
+        t1, t2 = math.tanh(p.tau1 * x2), math.tanh(p.tau2 * x2)
+        return -(p.B + p.A_f * (p.tau1 * (1 - t1 * t1) - p.tau2 * (1 - t2 * t2))) / p.J_A
+
     # --- common interface used by observers / controllers ------------------------
     def f_mech(self, x1: float, x2: float) -> float:
         return self.f2(x2)
+
+    def df_mech(self, x1: float, x2: float) -> float:
+        return self.df2(x2)
 
     def f_press(self, x1: float, x2: float, x3: float) -> float:
         return self.f3(x1, x2, x3)

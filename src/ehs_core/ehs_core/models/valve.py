@@ -92,6 +92,16 @@ class ValveModel:
             """f1(x2) = -tau_f / J  (2.6)."""
             return -friction_torque(x2) / J
 
+        def df1(x2: float) -> float:
+            """d f1 / d x2 (for the analytic derivative of backstepping's virtual control)."""
+            if not friction:
+                return -B / J
+            ex = exp(-abs(x2) * inv_ws)
+            th = tanh(c_f * x2)
+            sgn = 1.0 if x2 > 0.0 else (-1.0 if x2 < 0.0 else 0.0)
+            dtf = B + tau_s * ex * (-sgn * inv_ws) * th + (tau_c + tau_s * ex) * c_f * (1.0 - th * th)
+            return -dtf / J
+
         # --- (2.2): leakage and pressure dynamics ------------------------------
         def leakage_flow(PL: float) -> float:
             """Q_i(P_L) = C_t P_L (2.2), plus C_0 P_L|P_L| + C_2 sign(P_L) of Table 5-1 (V-4)."""
@@ -123,6 +133,7 @@ class ValveModel:
 
         self.friction_torque = friction_torque
         self.f1 = f1
+        self.df1 = df1
         self.leakage_flow = leakage_flow
         self.f2 = f2
         self.g2 = g2
@@ -131,6 +142,9 @@ class ValveModel:
     # --- common interface used by observers / controllers ------------------------
     def f_mech(self, x1: float, x2: float) -> float:
         return self.f1(x2)
+
+    def df_mech(self, x1: float, x2: float) -> float:
+        return self.df1(x2)
 
     def f_press(self, x1: float, x2: float, x3: float) -> float:
         return self.f2(x2, x3)

@@ -1,0 +1,23 @@
+# DESO-BC, fast trajectory. Thesis text: M_e 0.2223 deg.
+# Ch. 4.3.2: k1 = 450, k2 = 350, k3 = 100; disturbances (4.39); initial angle 5 deg.
+# Run length and steady-state window are not stated (interpretation S-1).
+/**:
+  ros__parameters:
+    run: {name: ch4_fast_deso_bc, dt: 0.001, duration: 20.0, mode: lockstep, window_t0: 10.0, window_t1: 20.0}
+    model: {type: valve, param_set: table_3_1}
+ehs_plant:
+  ros__parameters:
+    plant: {param_set: table_3_1, substeps: 1, initial_angle: 0.08726646259971647}
+    disturbance:
+      d1: {amplitude: 1500.0, omega: 6.283185307179586, phase: 0.0}
+      d2: {amplitude: 1.0e6, omega: 6.283185307179586, phase: 0.0}
+ehs_controller:
+  ros__parameters:
+    trajectory: {type: ch4_fast}
+    controller:
+      type: backstepping
+      params: {k1: 450.0, k2: 350.0, k3: 100.0, x3_source: measured}
+    observer:
+      type: deso
+      params: {omega1: 450.0, omega2: 450.0}
+    guard: {use_pressures: true}

@@ -1,0 +1,23 @@
+# DESO-BC (4.36)-(4.37), slow trajectory. Thesis Table 4-2: M_e 0.1818, mu_e 0.1185, sigma_e 0.0548 deg.
+# Ch. 4.3.2: k1 = 450, k2 = 350, k3 = 100; disturbances (4.39); initial angle 5 deg.
+# Run length and steady-state window are not stated (interpretation S-1).
+/**:
+  ros__parameters:
+    run: {name: ch4_slow_deso_bc, dt: 0.001, duration: 20.0, mode: lockstep, window_t0: 10.0, window_t1: 20.0}
+    model: {type: valve, param_set: table_3_1}
+ehs_plant:
+  ros__parameters:
+    plant: {param_set: table_3_1, substeps: 1, initial_angle: 0.08726646259971647}
+    disturbance:
+      d1: {amplitude: 1500.0, omega: 6.283185307179586, phase: 0.2617993877991494}
+      d2: {amplitude: 1.0e6, omega: 6.283185307179586, phase: 0.19634954084936207}
+ehs_controller:
+  ros__parameters:
+    trajectory: {type: ch4_slow}
+    controller:
+      type: backstepping
+      params: {k1: 450.0, k2: 350.0, k3: 100.0, x3_source: measured}
+    observer:
+      type: deso
+      params: {omega1: 450.0, omega2: 450.0}
+    guard: {use_pressures: true}

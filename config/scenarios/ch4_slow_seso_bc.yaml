@@ -1,0 +1,23 @@
+# SESO-BC (4.38), position only, slow trajectory. Thesis Table 4-2: M_e 0.4877, mu_e 0.3188, sigma_e 0.1196 deg.
+# Ch. 4.3.2: k1 = 450, k2 = 350, k3 = 100; disturbances (4.39); initial angle 5 deg.
+# Run length and steady-state window are not stated (interpretation S-1).
+/**:
+  ros__parameters:
+    run: {name: ch4_slow_seso_bc, dt: 0.001, duration: 20.0, mode: lockstep, window_t0: 10.0, window_t1: 20.0}
+    model: {type: valve, param_set: table_3_1}
+ehs_plant:
+  ros__parameters:
+    plant: {param_set: table_3_1, substeps: 1, initial_angle: 0.08726646259971647}
+    disturbance:
+      d1: {amplitude: 1500.0, omega: 6.283185307179586, phase: 0.2617993877991494}
+      d2: {amplitude: 1.0e6, omega: 6.283185307179586, phase: 0.19634954084936207}
+ehs_controller:
+  ros__parameters:
+    trajectory: {type: ch4_slow}
+    controller:
+      type: backstepping
+      params: {k1: 450.0, k2: 350.0, k3: 100.0, x3_source: estimate}
+    observer:
+      type: eso
+      params: {omega: 450.0}
+    guard: {use_pressures: false}

@@ -1,0 +1,64 @@
+"""The dual disturbance observers of Ch. 3 on Levant's differentiator.
+
+    x2_hat = y_2 of the differentiator (3.1), (3.2)
+    d1_hat = z1 + l1 x2_hat,  z1' = -l1 d1_hat - l1 (x3 + f1(x2_hat))            (3.6)
+    d2_hat = z2 + l2 x3,      z2' = -l2 d2_hat - l2 (g2(x3, u) u + f2(x2_hat, x3))  (3.16)
+
+(3.6) prints the first line as d1_hat' = z1 + l1 x2_hat; the error dynamics (3.7)
+follow from d1_hat = z1 + l1 x2_hat, as (3.16) has it (interpretation B-4).
+d1_hat' = z1' + l1 x2_hat' is what backstepping's analytic alpha_2' uses.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ehs_core.params import check_ranges, pfield
+from ehs_core.signals import Estimate
+
+from .base import OdeObserver
+from .levant import LevantCore
+
+
+@dataclass(frozen=True)
+class DOBParams:
+    l1: float = pfield(450.0, doc="gain of the mismatched-disturbance observer (3.6)", unit="1/s", lo=0.0, lo_open=True)
+    l2: float = pfield(450.0, doc="gain of the matched-disturbance observer (3.16)", unit="1/s", lo=0.0, lo_open=True)
+    levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="lambda_1..3 of the differentiator (3.1)")
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class DualDOB(OdeObserver):
+    Params = DOBParams
+    name = "dob"
+    names = ("x1", "x2", "x3")
+
+    def __init__(self, params, model):
+        self.lev = LevantCore(params.levant_gains)
+        super().__init__(params, model)
+
+    def initial(self, y1, y3):
+        n = self.lev.n
+        return (y1,) + (0.0,) * n + (0.0, -self.p.l2 * y3)      # d1_hat = d2_hat = 0 at start
+
+    def _parts(self, z, y1, y3, u):
+        m, p, n = self.model, self.p, self.lev.n
+        v = self.lev.v(z[:n + 1], y1)
+        x2h, dx2h = z[1], v[1]
+        z1, z2 = z[n + 1], z[n + 2]
+        d1 = z1 + p.l1 * x2h
+        d2 = z2 + p.l2 * y3
+        dz1 = -p.l1 * d1 - p.l1 * (y3 + m.f_mech(y1, x2h))
+        dz2 = -p.l2 * d2 - p.l2 * (m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3))
+        return v, x2h, dx2h, d1, d2, dz1, dz2
+
+    def rhs(self, z, y1, y3, u):
+        v, _, _, _, _, dz1, dz2 = self._parts(z, y1, y3, u)
+        return tuple(v) + (dz1, dz2)
+
+    def output(self, z, y1, y3, u):
+        v, x2h, dx2h, d1, d2, dz1, _ = self._parts(z, y1, y3, u)
+        return Estimate(observer=self.name, states=(z[0], x2h, y3), state_names=self.names,
+                        rates=(v[0], dx2h, float("nan")), d1=d1, d2=d2, d1_rate=dz1 + self.p.l1 * dx2h)

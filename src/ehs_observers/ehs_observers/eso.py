@@ -1,0 +1,97 @@
+"""Extended state observers: the single ESO (3.37)/(4.38) and the dual ESOs (3.38)/(4.36)-(4.37).
+
+Single ESO (position only; SESO-BC, ESOBC of Ch. 3), x4 = d2:
+
+    x1h' = x2h + 4 w e                      e = x1 - x1h
+    x2h' = x3h + f1(x2h) + 6 w^2 e
+    x3h' = f2(x2h, x3h) + g2(x3h, u) u + x4h + 4 w^3 e
+    x4h' = w^4 e                                                          (4.38)
+
+Dual ESOs (position and pressures; DESO-BC, 2-ESOBC):
+
+    x1h' = x2h + 3 w1 e1                    e1 = x1 - x1h
+    x2h' = x3 + f1(x2h) + xe1h + 3 w1^2 e1
+    xe1h' = w1^3 e1                                                       (4.36)
+    x3h' = f2(x2h, x3) + g2(x3, u) u + xe2h + 2 w2 e3    e3 = x3 - x3h
+    xe2h' = w2^2 e3                                                       (4.37)
+
+(3.38) prints x1h' = x2 + ...; x2 is not measured, (4.36) has x2h (interpretation B-2).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ehs_core.params import check_ranges, pfield
+from ehs_core.signals import Estimate
+
+from .base import OdeObserver
+
+
+@dataclass(frozen=True)
+class ESOParams:
+    omega: float = pfield(450.0, doc="observer bandwidth omega_0 (H = [4w, 6w^2, 4w^3, w^4])", unit="rad/s",
+                          lo=0.0, lo_open=True)
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class SingleESO(OdeObserver):
+    Params = ESOParams
+    name = "eso"
+    uses_pressures = False
+    names = ("x1", "x2", "x3", "xe2")
+
+    def initial(self, y1, y3):
+        return (y1, 0.0, 0.0, 0.0)
+
+    def rhs(self, z, y1, y3, u):
+        m, w = self.model, self.p.omega
+        x1, x2, x3, x4 = z
+        e = y1 - x1
+        return (x2 + 4 * w * e,
+                x3 + m.f_mech(x1, x2) + 6 * w * w * e,
+                m.f_press(x1, x2, x3) + m.g_in(x1, x3, u) * u + x4 + 4 * w ** 3 * e,
+                w ** 4 * e)
+
+    def output(self, z, y1, y3, u):
+        r = self.rhs(z, y1, y3, u)
+        return Estimate(observer=self.name, states=tuple(z), state_names=self.names, rates=r,
+                        d1=math.nan, d2=z[3])
+
+
+@dataclass(frozen=True)
+class DESOParams:
+    omega1: float = pfield(450.0, doc="bandwidth of the mechanical ESO (4.36)", unit="rad/s", lo=0.0, lo_open=True)
+    omega2: float = pfield(450.0, doc="bandwidth of the pressure ESO (4.37)", unit="rad/s", lo=0.0, lo_open=True)
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class DualESO(OdeObserver):
+    Params = DESOParams
+    name = "deso"
+    names = ("x1", "x2", "xe1", "x3", "xe2")
+
+    def initial(self, y1, y3):
+        return (y1, 0.0, 0.0, y3, 0.0)
+
+    def rhs(self, z, y1, y3, u):
+        m, w1, w2 = self.model, self.p.omega1, self.p.omega2
+        x1, x2, xe1, x3, xe2 = z
+        e1, e3 = y1 - x1, y3 - x3
+        return (x2 + 3 * w1 * e1,
+                y3 + m.f_mech(y1, x2) + xe1 + 3 * w1 * w1 * e1,
+                w1 ** 3 * e1,
+                m.f_press(y1, x2, y3) + m.g_in(y1, y3, u) * u + xe2 + 2 * w2 * e3,
+                w2 * w2 * e3)
+
+    def output(self, z, y1, y3, u):
+        r = self.rhs(z, y1, y3, u)
+        # report x3 as the measurement (what the controller uses); x3h is kept in extras
+        return Estimate(observer=self.name, states=(z[0], z[1], z[2], y3, z[4]), state_names=self.names,
+                        rates=r, d1=z[2], d2=z[4], d1_rate=r[2], extras=(("x3_hat", z[3]),))

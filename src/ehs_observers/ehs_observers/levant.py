@@ -1,0 +1,83 @@
+"""Levant's arbitrary-order robust exact differentiator (3.1), (5.15), (5.16).
+
+For order n (n + 1 states z_0 ... z_n) differentiating f:
+
+    v_0 = -l_0 |z_0 - f|^(n/(n+1)) sign(z_0 - f) + z_1
+    v_i = -l_i |z_i - v_(i-1)|^((n-i)/(n+1-i)) sign(z_i - v_(i-1)) + z_(i+1)
+    v_n = -l_n sign(z_n - v_(n-1))
+    z_i' = v_i
+
+n = 2 with (l_0, l_1, l_2) = (lambda_1, lambda_2, lambda_3) is (3.1); n = 3 with
+(varsigma_1..4) is (5.15); n = 2 with (xi_1..3) on the pressure term is (5.16).
+The gains include the Lipschitz constant L (the thesis's form).  (3.1)'s last line
+prints |y3 - v2| sign(y3 - v2); the differentiator's last line is a pure sign, as
+in (5.15)/(5.16) (interpretation B-5).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.signals import Estimate
+
+from .base import OdeObserver, sign
+
+
+@dataclass(frozen=True)
+class LevantParams:
+    gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="lambda_0..lambda_n (n + 1 gains: order n); "
+                                      "(3.1): 5, 5, 10")
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+        if len(self.gains) < 2:
+            raise ConfigError("gains", "needs at least 2 gains (a first-order differentiator)")
+        if any(g <= 0 for g in self.gains):
+            raise ConfigError("gains", f"must all be > 0; got {self.gains}")
+
+
+class LevantCore:
+    """The differentiator's equations, usable inside other observers."""
+
+    def __init__(self, gains):
+        self.g = tuple(gains)
+        self.n = len(self.g) - 1
+        n = self.n
+        self.pw = tuple((n - i) / (n + 1 - i) for i in range(n + 1))
+
+    def v(self, z, f):
+        """(v_0, ..., v_n) for the input f."""
+        out = []
+        prev = f
+        g, pw, n = self.g, self.pw, self.n
+        for i in range(n + 1):
+            e = z[i] - prev
+            vi = -g[i] * (abs(e) ** pw[i] if pw[i] else 1.0) * sign(e)
+            if i < n:
+                vi += z[i + 1]
+            out.append(vi)
+            prev = vi
+        return out
+
+
+class Levant(OdeObserver):
+    """Levant differentiator of the measured angle: x2_hat = z_1, and higher derivatives."""
+    Params = LevantParams
+    name = "levant"
+    uses_pressures = False
+
+    def __init__(self, params, model):
+        self.core = LevantCore(params.gains)
+        super().__init__(params, model)
+
+    def initial(self, y1, y3):
+        return (y1,) + (0.0,) * self.core.n
+
+    def rhs(self, z, y1, y3, u):
+        return tuple(self.core.v(z, y1))
+
+    def output(self, z, y1, y3, u):
+        v = self.core.v(z, y1)
+        names = tuple(f"x{i + 1}" for i in range(len(z)))
+        return Estimate(observer=self.name, states=tuple(z), state_names=names, rates=tuple(v))

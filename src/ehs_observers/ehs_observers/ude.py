@@ -1,0 +1,63 @@
+"""Uncertainty and disturbance estimator (UDE) of Ch. 3, (3.39)-(3.40).
+
+    d1_hat = q1 (x2h' - x3 - f1(x2h)),   d2_hat = q2 (x3' - g2(x3, u) u - f2(x2h, x3)),
+    q_i = 1 / (T_i s + 1)
+
+The derivatives are not computed: with d_hat = q (s y - v) and r = y/T - d_hat,
+r' = (d_hat + v) / T, one state per channel.  The velocity x2h comes from Levant's
+differentiator (3.1), which the thesis does not name for UDEBC (interpretation B-3).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ehs_core.params import check_ranges, pfield
+from ehs_core.signals import Estimate
+
+from .base import OdeObserver
+from .levant import LevantCore
+
+
+@dataclass(frozen=True)
+class UDEParams:
+    T1: float = pfield(0.01, doc="time constant of the low-pass filter q1 (3.40)", unit="s", lo=0.0, lo_open=True)
+    T2: float = pfield(0.01, doc="time constant of the low-pass filter q2 (3.40)", unit="s", lo=0.0, lo_open=True)
+    levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="differentiator gains for x2_hat (3.1)")
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class UDE(OdeObserver):
+    Params = UDEParams
+    name = "ude"
+    names = ("x1", "x2", "x3")
+
+    def __init__(self, params, model):
+        self.lev = LevantCore(params.levant_gains)
+        super().__init__(params, model)
+
+    def initial(self, y1, y3):
+        n = self.lev.n
+        return (y1,) + (0.0,) * n + (0.0, y3 / self.p.T2)
+
+    def _parts(self, z, y1, y3, u):
+        m, p, n = self.model, self.p, self.lev.n
+        v = self.lev.v(z[:n + 1], y1)
+        x2h = z[1]
+        r1, r2 = z[n + 1], z[n + 2]
+        d1 = x2h / p.T1 - r1
+        d2 = y3 / p.T2 - r2
+        dr1 = (d1 + y3 + m.f_mech(y1, x2h)) / p.T1
+        dr2 = (d2 + m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3)) / p.T2
+        return v, x2h, d1, d2, dr1, dr2
+
+    def rhs(self, z, y1, y3, u):
+        v, _, _, _, dr1, dr2 = self._parts(z, y1, y3, u)
+        return tuple(v) + (dr1, dr2)
+
+    def output(self, z, y1, y3, u):
+        v, x2h, d1, d2, dr1, _ = self._parts(z, y1, y3, u)
+        return Estimate(observer=self.name, states=(z[0], x2h, y3), state_names=self.names,
+                        rates=(v[0], v[1], float("nan")), d1=d1, d2=d2, d1_rate=v[1] / self.p.T1 - dr1)
