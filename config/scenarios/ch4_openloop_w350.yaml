@@ -20,5 +20,5 @@ ehs_controller:
       params: {amplitude: 5.0, omega: 6.283185307179586}
     observer:
       type: desmo
-      params: {omega1: 350.0, omega2: 350.0, eta1: 1.0, eta2: 2.0e4}
+      params: {omega1: 350.0, omega2: 350.0, eta1: 1.0, eta2: 2.0e4, eps1: 1.0e-3, eps2: 10.0}
     guard: {use_pressures: true}

@@ -19,5 +19,5 @@ ehs_controller:
       params: {k1: 450.0, k2: 350.0, k3: 100.0, x3_source: measured}
     observer:
       type: desmo
-      params: {omega1: 450.0, omega2: 450.0, eta1: 1.0, eta2: 2.0e4}
+      params: {omega1: 450.0, omega2: 450.0, eta1: 1.0, eta2: 2.0e4, eps1: 1.0e-3, eps2: 10.0}
     guard: {use_pressures: true}

@@ -8,8 +8,9 @@
 
 with S the boundary-layer sign of Remark 4-3, S(e) = tanh(e / eps); eps -> 0 is
 the discontinuous sign of (4.3)-(4.4).  The layer widths eps1 [rad] and eps2
-[rad/s^2] are parameters (their values are not in the thesis; see
-docs/reproduction.md for how they were chosen).
+[rad/s^2] are parameters; their values are not in the thesis.  eps1 = 1e-3 rad and
+eps2 = 10 rad/s^2 keep the in-layer gains eta/eps (1e3 and 2e3 1/s) inside RK4's
+stability region at 1 ms and reproduce Fig. 4-2 (docs/reproduction.md).
 """
 from __future__ import annotations
 
@@ -29,8 +30,9 @@ class DESMOParams:
     eta1: float = pfield(1.0, doc="switching gain of (4.3)", unit="rad/s", lo=0.0, lo_open=True)
     eta2: float = pfield(2.0e4, doc="switching gain of (4.4)", unit="rad/s^3", lo=0.0, lo_open=True)
     eps1: float = pfield(1.0e-3, doc="boundary layer of tanh(e1/eps1) (Remark 4-3)", unit="rad", lo=0.0, lo_open=True)
-    eps2: float = pfield(1.0, doc="boundary layer of tanh(e3/eps2) (Remark 4-3)", unit="rad/s^2",
-                         lo=0.0, lo_open=True)
+    eps2: float = pfield(10.0, doc="boundary layer of tanh(e3/eps2) (Remark 4-3); inside it the gain is "
+                         "eta2/eps2, which RK4 at step h keeps stable only if h eta2/eps2 < 2.78",
+                         unit="rad/s^2", lo=0.0, lo_open=True)
     substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
 
     def __post_init__(self):

@@ -1,0 +1,140 @@
+"""Each observer's own behaviour, on signals and plants whose answer is known."""
+import math
+
+import pytest
+
+from ehs_core.integrators import rk4
+from ehs_core.params import ConfigError
+from ehs_core.signals import Measurement
+from ehs_observers.dob import DOBParams, DualDOB
+from ehs_observers.eso import DESOParams, DualESO, ESOParams, SingleESO
+from ehs_observers.esmo import DESMOParams, DualESMO
+from ehs_observers.levant import Levant, LevantParams
+from ehs_observers.ude import UDE, UDEParams
+
+DT = 1e-3
+
+
+class LinearModel:
+    """x2' = x3 - a x2 + d1,  x3' = -b x3 + u + d2; x3 measured as p1 - p2."""
+    a, b = 5.0, 50.0
+
+    def f_mech(self, x1, x2):
+        return -self.a * x2
+
+    def df_mech(self, x1, x2):
+        return -self.a
+
+    def f_press(self, x1, x2, x3):
+        return -self.b * x3
+
+    def g_in(self, x1, x3, u):
+        return 1.0
+
+    def x3_from_pressures(self, p1, p2):
+        return p1 - p2
+
+
+def run_linear(obs, d1, d2, T=3.0, u=lambda t: 20.0 * math.sin(3 * t)):
+    """Simulate the linear plant exactly (fine RK4) and feed the observer sampled measurements."""
+    mod = LinearModel()
+    x = (0.0, 0.0, 0.0)
+    est = None
+    u_prev = 0.0
+    for k in range(int(T / DT) + 1):
+        t = k * DT
+        est = obs.step(Measurement(k=k, t=t, angle=x[0], p1=x[2], p2=0.0), u_prev, DT)
+        uk = u(t)
+        f = lambda tt, s: (s[1], s[2] + mod.f_mech(0, s[1]) + d1, mod.f_press(0, 0, s[2]) + uk + d2)
+        x = rk4(f, t, x, DT, 10)
+        u_prev = uk
+    return est, x
+
+
+def test_levant_is_exact_on_polynomials_up_to_its_order():
+    for gains, poly in (((5.0, 5.0, 10.0), (0.3, 0.5, 0.2)),                 # order 2, quadratic
+                        ((10.0, 10.0, 10.0, 20.0), (0.1, -0.4, 0.3, 0.05))):  # order 3, cubic
+        obs = Levant(LevantParams(gains=gains, substeps=4), None)
+        f = lambda t: sum(c * t ** i for i, c in enumerate(poly))
+        df = lambda t: sum(i * c * t ** (i - 1) for i, c in enumerate(poly) if i)
+        ddf = lambda t: sum(i * (i - 1) * c * t ** (i - 2) for i, c in enumerate(poly) if i > 1)
+        errs = []
+        for k in range(8001):
+            t = k * DT
+            e = obs.step(Measurement(k=k, t=t, angle=f(t)), 0.0, DT)
+            if t > 6.0:
+                errs.append((abs(e.states[1] - df(t)), abs(e.states[2] - ddf(t))))
+        # |f'| reaches ~6 here; 1e-4 is ~2e-5 of it (theory: O(L tau^n) for the first derivative)
+        assert max(a for a, _ in errs) < 1e-4, (gains, max(errs))
+        # the sampled differentiator's accuracy is O(lambda_n tau) on the highest derivative
+        assert max(b for _, b in errs) < 5e-3, (gains, max(errs))
+
+
+def test_levant_cannot_follow_a_signal_beyond_its_lipschitz_gain():
+    """The same differentiator on a fast sine (|f'''| >> lambda_3) does not converge: the test can fail."""
+    obs = Levant(LevantParams(gains=(5.0, 5.0, 10.0)), None)
+    w = 20.0
+    err = 0.0
+    for k in range(5001):
+        t = k * DT
+        e = obs.step(Measurement(k=k, t=t, angle=math.sin(w * t)), 0.0, DT)
+        if t > 4.0:
+            err = max(err, abs(e.states[1] - w * math.cos(w * t)))
+    assert err > 1.0
+
+
+def test_dual_eso_recovers_constant_disturbances():
+    obs = DualESO(DESOParams(omega1=100.0, omega2=100.0, substeps=2), LinearModel())
+    est, x = run_linear(obs, d1=100.0, d2=1000.0)
+    assert est.d1 == pytest.approx(100.0, rel=1e-3)
+    assert est.d2 == pytest.approx(1000.0, rel=1e-3)
+    assert est.state("x2") == pytest.approx(x[1], abs=1e-3)
+
+
+def test_single_eso_recovers_the_matched_disturbance_from_position_only():
+    obs = SingleESO(ESOParams(omega=100.0, substeps=2), LinearModel())
+    est, x = run_linear(obs, d1=0.0, d2=1000.0)
+    assert est.d2 == pytest.approx(1000.0, rel=1e-3)
+    assert est.state("x3") == pytest.approx(x[2], rel=1e-3)
+    assert math.isnan(est.d1)                      # it does not estimate d1
+
+
+def test_dual_dob_recovers_constant_disturbances():
+    obs = DualDOB(DOBParams(l1=100.0, l2=100.0, levant_gains=(50.0, 50.0, 100.0), substeps=4), LinearModel())
+    est, _ = run_linear(obs, d1=100.0, d2=1000.0)
+    assert est.d1 == pytest.approx(100.0, rel=2e-2)
+    assert est.d2 == pytest.approx(1000.0, rel=2e-2)
+
+
+def test_ude_recovers_constant_disturbances():
+    obs = UDE(UDEParams(T1=0.01, T2=0.01, levant_gains=(50.0, 50.0, 100.0), substeps=4), LinearModel())
+    est, _ = run_linear(obs, d1=100.0, d2=1000.0)
+    assert est.d1 == pytest.approx(100.0, rel=2e-2)
+    assert est.d2 == pytest.approx(1000.0, rel=2e-2)
+
+
+def test_esmo_sliding_variable_reaches_its_boundary_layer():
+    p = DESMOParams(omega1=100.0, omega2=100.0, eta1=1.0, eta2=2e4, eps1=1e-3, eps2=10.0, substeps=2)
+    obs = DualESMO(p, LinearModel())
+    est, x = run_linear(obs, d1=100.0, d2=1000.0)
+    ex = dict(est.extras)
+    assert abs(ex["sliding_e1"]) < p.eps1          # inside the layer: tanh is in its linear part
+    assert abs(ex["sliding_e3"]) < p.eps2
+    assert est.d1 == pytest.approx(100.0, rel=1e-2)
+    assert est.d2 == pytest.approx(1000.0, rel=1e-2)
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: ESOParams(omega=-1.0), "omega"),
+    (lambda: DESOParams(omega2=0.0), "omega2"),
+    (lambda: DESMOParams(eps1=0.0), "eps1"),
+    (lambda: DESMOParams(eta2=-5.0), "eta2"),
+    (lambda: DOBParams(l1=0.0), "l1"),
+    (lambda: LevantParams(gains=(1.0,)), "gains"),
+    (lambda: LevantParams(gains=(1.0, -2.0, 3.0)), "gains"),
+    (lambda: UDEParams(T1=0.0), "T1"),
+])
+def test_invalid_gains_raise_clear_errors(make, field):
+    with pytest.raises(ConfigError) as e:
+        make()
+    assert e.value.path == field
