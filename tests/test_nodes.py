@@ -146,14 +146,14 @@ class FakeSensor:
         self.node = ros.node(name)
         self.pub = self.node.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP)
         self.cmd, self.state = {}, {}
-        self.node.create_subscription(ActuatorCommand, topics.COMMAND,
-                                      lambda m: self.cmd.__setitem__(m.sample, m), topics.LOOP)
+        self.sub = self.node.create_subscription(ActuatorCommand, topics.COMMAND,
+                                                 lambda m: self.cmd.__setitem__(m.sample, m), topics.LOOP)
         self.node.create_subscription(ControllerState, topics.CONTROLLER_STATE,
                                       lambda m: self.state.__setitem__(m.sample, m), topics.TELEMETRY)
         self.SensorState = SensorState
 
     def connected(self):
-        return self.pub.get_subscription_count() >= 1 and self.node.count_publishers("ehs/command") >= 1
+        return self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
 
     def send(self, k, angle=0.0, p1=5e6, p2=5e6, t=None, valid=True):
         from ehs_ros.convert import stamp
@@ -162,9 +162,13 @@ class FakeSensor:
         m.sample = k
         m.angle, m.p1, m.p2 = angle, p1, p2
         m.angle_valid = m.p1_valid = m.p2_valid = valid
-        self.pub.publish(m)
-        assert wait_for(lambda: k in self.cmd, timeout=5), f"no command for sample {k}"
-        return self.cmd[k]
+        # a sample published while the controller's reader has not yet matched our writer is lost
+        # (DDS matching is asymmetric); re-send it, as the lockstep plant does
+        for _ in range(10):
+            self.pub.publish(m)
+            if wait_for(lambda: k in self.cmd, timeout=0.5):
+                return self.cmd[k]
+        raise AssertionError(f"no command for sample {k}")
 
 
 @pytest.fixture
@@ -326,3 +330,55 @@ def test_realtime_mode_runs_at_the_wall_clock(tmp_path):
     plog, clog = (tmp_path / "p.log").read_text(), (tmp_path / "c.log").read_text()
     assert "run ended at sample 1000 (code 0)" in plog, plog
     assert "safe state" not in clog, clog                     # stamps and ages are consistent
+
+
+def test_shadow_observers_estimate_on_the_same_data_as_offline(ros, tmp_path):
+    """Plant + controller (DESMO-BC) + two shadow observer nodes; their estimates equal the
+    same observers stepped offline on the same samples and commands."""
+    from ehs_core.config import load_scenario
+    from ehs_core.registry import OBSERVERS
+    from ehs_core.simulation import ControlStack, PlantSimulator
+    from ehs_msgs.msg import StateEstimate
+    from ehs_ros import topics
+    f = short_scenario(tmp_path, duration=0.5, name="ch4_slow_desmo_bc.yaml")
+    got = {"deso": {}, "eso_fast": {}}
+    n = ros.node("estimate_collector")
+    for label in got:
+        n.create_subscription(StateEstimate, f"{topics.ESTIMATE}/{label}",
+                              lambda m, lb=label: got[lb].__setitem__(m.sample, m), topics.TELEMETRY)
+    try:
+        obs = [start_node("ehs_observers", "observer_node", f, "-r", "__node:=obs_deso",
+                          "-p", "observer.type:=deso", log=tmp_path / "o1.log"),
+               start_node("ehs_observers", "observer_node", f, "-r", "__node:=obs_eso", "-p", "observer.type:=eso",
+                          "-p", "observer.params.omega:=600.0", "-p", "name:=eso_fast", log=tmp_path / "o2.log")]
+        assert wait_for(lambda: n.count_publishers(f"{topics.ESTIMATE}/deso") and
+                        n.count_publishers(f"{topics.ESTIMATE}/eso_fast"), timeout=15)
+        plant = start_node("ehs_plant_sim", "plant_node", f, "-p", "lockstep.wait_for_subscribers:=3",
+                           log=tmp_path / "p.log")
+        ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        assert plant.wait(timeout=60) == 0, (tmp_path / "p.log").read_text()
+        assert ctrl.wait(timeout=20) == 0
+        for o in obs:
+            assert o.wait(timeout=20) == 0, (tmp_path / "o1.log").read_text()
+        assert wait_for(lambda: all(len(v) == 501 for v in got.values()), timeout=10), {k: len(v) for k, v in got.items()}
+        # offline: the same samples and commands through the same classes
+        scn = load_scenario(f)
+        plant_o, stack = PlantSimulator(scn.plant), ControlStack(scn.controller)
+        model = scn.controller.nominal.model
+        from ehs_observers.eso import DESOParams, ESOParams
+        shadows = {"deso": OBSERVERS.resolve("deso")(DESOParams(), model),
+                   "eso_fast": OBSERVERS.resolve("eso")(ESOParams(omega=600.0), model)}
+        u_prev, t_prev = 0.0, None
+        for k in range(501):
+            m = plant_o.measure()
+            dt = scn.plant.run.dt if t_prev is None else m.t - t_prev     # as ControlStack does
+            t_prev = m.t
+            for label, ob in shadows.items():
+                e = ob.step(m, u_prev, dt)
+                assert list(got[label][k].states) == list(e.states), (label, k)
+                assert got[label][k].d2 == e.d2
+            c = stack.step(m).command
+            plant_o.advance(c.u)
+            u_prev = c.u
+    finally:
+        ros.drop(n)

@@ -18,5 +18,5 @@ setup(
     maintainer_email="maintainers@ehs-adrc.org",
     description="State and disturbance observers of the thesis (Levant, DOB, ESO, UDE, ESMO, NN-DOB) and the observer node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["observer_node = ehs_observers.observer_node:main"]},
 )

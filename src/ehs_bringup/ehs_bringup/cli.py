@@ -6,6 +6,7 @@ import sys
 COMMANDS = {
     "demo": ("ehs_bringup.lockstep_demo", "the main job: a lockstep closed loop across processes, with metrics"),
     "convergence": ("ehs_bringup.convergence", "integration-step convergence check of a scenario"),
+    "reproduce": ("ehs_bringup.reproduce", "the thesis's simulation tables beside the project's numbers"),
 }
 
 

@@ -184,7 +184,8 @@ class PlantSection:
 
 @dataclass(frozen=True)
 class LockstepParams:
-    wait_for_subscribers: int = pfield(1, doc="command publishers to wait for before sample 0", lo=0)
+    wait_for_subscribers: int = pfield(1, doc="sensor_state subscribers (controller + shadow observers) to wait "
+                                          "for before sample 0; a command publisher is always awaited", lo=0)
     wait_for_telemetry: int = pfield(0, doc="ground-truth subscribers (recorders) to wait for before sample 0",
                                      lo=0)
     start_timeout: float = pfield(60.0, doc="give up if nobody answers before this", unit="s", lo=0.0, lo_open=True)
@@ -362,6 +363,44 @@ def controller_config(d: Mapping) -> ControllerNodeConfig:
         guard=from_mapping(GuardParams, _section(d, "guard"), "guard"),
         output=from_mapping(OutputParams, _section(d, "output"), "output"),
     )
+
+
+OBSERVER_NODE = "ehs_observer"
+
+
+@dataclass(frozen=True)
+class ObserverNodeConfig:
+    """A shadow observer: it estimates from the loop's sensor and command streams and
+    publishes, while the controller uses its own (active) observer."""
+    run: RunParams
+    nominal: ModelChoice
+    observer_type: str
+    observer_params: Any
+    label: str
+
+
+def observer_config(d: Mapping) -> ObserverNodeConfig:
+    d = dict(d)
+    _check_unknown(d, ("run", "model", "observer", "name"))
+    label = d.pop("name", None)
+    if label is not None and (not isinstance(label, str) or not label.isidentifier()):
+        raise ConfigError("name", f"must be a plain identifier (it becomes a topic name); got {label!r}")
+    run = from_mapping(RunParams, _section(d, "run"), "run")
+    nominal, rest = _model_choice(_section(d, "model"), "model", "type")
+    _check_unknown(rest, (), "model.")
+    otype, _ocls, oparams = _algo(_section(d, "observer"), "observer", OBSERVERS)
+    return ObserverNodeConfig(run=run, nominal=nominal, observer_type=otype, observer_params=oparams,
+                              label=label or otype)
+
+
+def observer_specs(c: ObserverNodeConfig) -> list[ParamSpec]:
+    out = specs(RunParams, "run.", c.run)
+    out += _model_specs("model", c.nominal, True)
+    out.append(_selector("observer.type", c.observer_type, "observer algorithm", OBSERVERS.names()))
+    out += specs(type(c.observer_params), "observer.params.", c.observer_params)
+    out.append(ParamSpec("name", str, c.label, "label of the output topic ehs/estimate/<name>", "", None, None,
+                         None, False))
+    return out
 
 
 @dataclass(frozen=True)

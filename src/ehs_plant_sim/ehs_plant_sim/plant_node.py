@@ -78,7 +78,7 @@ class PlantNode(Node):
         if not self.started:
             if self.t_start is None:
                 self.t_start = now
-            ready = (self.sub_cmd.get_publisher_count() >= self.ls.wait_for_subscribers and
+            ready = (self.sub_cmd.get_publisher_count() >= min(1, self.ls.wait_for_subscribers) and
                      self.pub_sensor.get_subscription_count() >= self.ls.wait_for_subscribers and
                      self.pub_truth.get_subscription_count() >= self.ls.wait_for_telemetry)
             if ready:

@@ -1,0 +1,147 @@
+"""Reproduce the thesis's simulation tables.
+
+    ./ehs reproduce ch3|ch4|ch5 [--semantics continuous|sampled] [--json]
+
+Each table is printed with the thesis's number, the project's, and the relative
+difference.  ``--json`` prints every metric keyed by table, controller and column:
+``{"table": {"controller": {"column": {"thesis": x, "project": y, "rel_diff": d}}}}``.
+The scenarios are the files under config/scenarios; nothing is tuned here.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+from ehs_core.config import find_config, load_scenario
+from ehs_core.metrics import RAD2DEG, tracking_metrics
+from ehs_core.params import ConfigError
+from ehs_core.simulation import run
+
+NAN = math.nan
+MET = ("M_e", "mu_e", "sigma_e")
+
+# --- what the thesis reports ------------------------------------------------------------------
+CH3_PHASES = (("no_disturbance", (10.0, 20.0)), ("mismatched", (30.0, 40.0)), ("mismatched_matched", (50.0, 60.0)))
+CH3 = {  # controller: (scenario, {table: {phase: value}})
+    "Proposed (DOB-BC)": ("ch3_dob_bc", (0.0045, 0.0093, 0.0521), (0.0030, 0.0048, 0.0331), (0.0014, 0.0030, 0.0151),
+                          (16.3231, 1.1843e4)),
+    "ESOBC": ("ch3_esobc", (0.0045, 0.0500, 0.2860), (0.0030, 0.0219, 0.1728), (0.0014, 0.0189, 0.1698),
+              (NAN, 8.5159e5)),
+    "2-ESOBC": ("ch3_2esobc", (0.0045, 0.0123, 0.0895), (0.0030, 0.0065, 0.0584), (0.0014, 0.0038, 0.0254),
+                (20.4977, 2.1428e4)),
+    "UDEBC": ("ch3_udebc", (0.0057, 0.0236, 0.1572), (0.0038, 0.0131, 0.0997), (0.0018, 0.0068, 0.0469),
+              (47.2756, 3.2072e4)),
+}
+CH4_OPEN = {450: (0.0573, 62.8146, 3.0224e4), 400: (0.0657, 73.5998, 3.4567e4), 350: (0.0778, 88.4152, 4.0516e4)}
+CH4_SLOW = {"DESMO-BC": ("ch4_slow_desmo_bc", (0.0864, 0.0578, 0.0255)),
+            "DESO-BC": ("ch4_slow_deso_bc", (0.1818, 0.1185, 0.0548)),
+            "SESO-BC": ("ch4_slow_seso_bc", (0.4877, 0.3188, 0.1196))}
+CH4_FAST = {"DESMO-BC": ("ch4_fast_desmo_bc", 0.1133), "DESO-BC": ("ch4_fast_deso_bc", 0.2223),
+            "SESO-BC": ("ch4_fast_seso_bc", 0.6686)}
+
+
+def _cell(thesis: float, project: float) -> dict:
+    rel = (project - thesis) / thesis if thesis and math.isfinite(thesis) and math.isfinite(project) else NAN
+    return {"thesis": thesis, "project": project, "rel_diff": rel}
+
+
+def _scn(name: str):
+    return load_scenario(find_config(f"scenarios/{name}.yaml"))
+
+
+def _metrics(log, window):
+    if not all(math.isfinite(v) for v in log.e):
+        return {k: NAN for k in MET}
+    m = tracking_metrics(log.t, log.e, *window).scaled(RAD2DEG)
+    return {k: getattr(m, k) for k in MET}
+
+
+def _max_err(est, truth, t=None, t0=0.0):
+    vals = [abs(a - b) for i, (a, b) in enumerate(zip(est, truth)) if not math.isnan(a) and (t is None or t[i] >= t0)]
+    return max(vals) if vals else NAN
+
+
+def ch3(sem: str) -> dict:
+    out = {"Table 3-2 (M_e, deg)": {}, "Table 3-3 (mu_e, deg)": {}, "Table 3-4 (sigma_e, deg)": {},
+           "Table 3-5 (max estimation error)": {}}
+    for ctrl, (scn, me, mu, sg, est) in CH3.items():
+        log = run(_scn(scn), sem)
+        for table, ref, key in (("Table 3-2 (M_e, deg)", me, "M_e"), ("Table 3-3 (mu_e, deg)", mu, "mu_e"),
+                                ("Table 3-4 (sigma_e, deg)", sg, "sigma_e")):
+            out[table][ctrl] = {ph: _cell(ref[i], _metrics(log, w)[key]) for i, (ph, w) in enumerate(CH3_PHASES)}
+        out["Table 3-5 (max estimation error)"][ctrl] = {
+            "mismatched [rad/s^2]": _cell(est[0], _max_err(log.est_d1, log.d1)),
+            "matched [rad/s^3]": _cell(est[1], _max_err(log.est_d2, log.d2))}
+    return out
+
+
+def ch4(sem: str) -> dict:
+    out = {"Fig. 4-2 open-loop ESMO (max estimation errors)": {}, "Table 4-2 (slow, deg)": {},
+           "Table 4-3 (fast, M_e from the text, deg)": {}}
+    for w, (x2, d1, d2) in CH4_OPEN.items():
+        log = run(_scn(f"ch4_openloop_w{w}"), sem)
+        out["Fig. 4-2 open-loop ESMO (max estimation errors)"][f"omega = {w}"] = {
+            "x2 [rad/s]": _cell(x2, _max_err(log.est_x2, log.x2)),
+            "d1 [rad/s^2]": _cell(d1, _max_err(log.est_d1, log.d1)),
+            "d2 [rad/s^3]": _cell(d2, _max_err(log.est_d2, log.d2))}
+    for ctrl, (scn, ref) in CH4_SLOW.items():
+        s = _scn(scn)
+        m = _metrics(run(s, sem), s.plant.run.window)
+        out["Table 4-2 (slow, deg)"][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
+    for ctrl, (scn, ref) in CH4_FAST.items():
+        s = _scn(scn)
+        m = _metrics(run(s, sem), s.plant.run.window)
+        out["Table 4-3 (fast, M_e from the text, deg)"][ctrl] = {"M_e": _cell(ref, m["M_e"])}
+    return out
+
+
+CHAPTERS = {"ch3": ch3, "ch4": ch4}
+
+
+def _fmt(v: float) -> str:
+    if not math.isfinite(v):
+        return "-"
+    return f"{v:.4g}" if abs(v) >= 1e3 or abs(v) < 1e-3 else f"{v:.4f}"
+
+
+def print_tables(res: dict, sem: str) -> None:
+    for table, rows in res.items():
+        cols = list(next(iter(rows.values())).keys())
+        print(f"\n{table}   [{sem}; each cell: thesis | project (difference)]")
+        w = max(len(c) for c in rows) + 2
+        print(" " * w + "".join(f"{c:>34s}" for c in cols))
+        for ctrl, cells in rows.items():
+            line = f"{ctrl:<{w}s}"
+            for c in cols:
+                x = cells[c]
+                d = f"{100 * x['rel_diff']:+.0f}%" if math.isfinite(x["rel_diff"]) else ""
+                line += f"{_fmt(x['thesis']) + ' | ' + _fmt(x['project']) + ' (' + d + ')':>34s}"
+            print(line)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ehs reproduce", description=__doc__.split("\n\n")[0])
+    ap.add_argument("chapter", choices=sorted(CHAPTERS))
+    ap.add_argument("--semantics", choices=("continuous", "sampled"), default="continuous")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    t0 = time.monotonic()
+    try:
+        res = CHAPTERS[a.chapter](a.semantics)
+    except ConfigError as e:
+        print(f"ehs reproduce: {e}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(json.dumps({"chapter": a.chapter, "semantics": a.semantics, "tables": res}, indent=2,
+                         default=lambda v: None))
+    else:
+        print_tables(res, a.semantics)
+        print(f"\n({time.monotonic() - t0:.0f} s; scenarios in config/scenarios; readings in docs/reproduction.md)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

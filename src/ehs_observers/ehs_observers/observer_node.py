@@ -1,0 +1,128 @@
+"""Observer node: one observer on the loop's sensor and command streams.
+
+It runs beside the controller as a *shadow*: several observer nodes on the same
+data each publish ``ehs/estimate/<name>`` while the controller uses its own
+active observer, so a run compares estimators on identical data.
+
+For sample k the observer integrates over [t_(k-1), t_k] with the command that
+was held there: the last ``ehs/command`` received before sample k (in lockstep,
+exactly the answer to sample k-1).  ``~/name`` (default: the observer type)
+names the output topic, so two nodes can run the same type with other gains.
+"""
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+
+from ehs_core.config import observer_config, observer_specs
+from ehs_core.registry import OBSERVERS
+from ehs_msgs.msg import ActuatorCommand, SensorState, StateEstimate
+from ehs_ros import convert, topics
+from ehs_ros.params import ParamBinder
+from ehs_ros.runner import run
+
+
+class ObserverNode(Node):
+    SETTLE = 0.5   # s
+    def __init__(self, name: str = "ehs_observer"):
+        super().__init__(name)
+        self.binder = ParamBinder(self, observer_config, observer_specs)
+        cfg = self.cfg = self.binder.config
+        self.obs = OBSERVERS.resolve(cfg.observer_type)(cfg.observer_params, cfg.nominal.model)
+        self.label = cfg.label
+        self.lockstep = cfg.run.mode == "lockstep"
+        self.dt = cfg.run.dt
+        self.done = False
+        self.exit_code = 0
+        self.u_held = 0.0
+        self.last_k = None
+        self.t_prev = None
+        self.t0_stamp = None
+        self.cmds: dict = {}
+        self.pending: dict = {}
+        self.pub = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{self.label}", topics.TELEMETRY)
+        self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        self.sub_sensor = None
+        self._matched_at = None
+        # Lockstep handshake: subscribe to the samples only once the command stream is matched, so
+        # that the plant, which waits for its sensor subscribers, cannot start before we can pair
+        # sample k with the command answering k-1.
+        self._match_timer = self.create_timer(0.01, self._subscribe_when_matched)
+        from std_msgs.msg import UInt64
+        self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
+        self.get_logger().info(f"shadow observer {cfg.observer_type} -> {topics.ESTIMATE}/{self.label}")
+
+    def start(self):
+        pass
+
+    def _subscribe_when_matched(self):
+        """DDS matching is asymmetric: our reader can see the controller's writer before that writer
+        sees us, and a command sent in between is lost to us for good.  So after the match we wait
+        ``SETTLE`` more before joining the sample stream (the plant waits for us there)."""
+        if self.sub_sensor is not None:
+            return
+        now = time.monotonic()
+        if self.lockstep and self.sub_cmd.get_publisher_count() < 1:
+            self._matched_at = None
+            return
+        if self._matched_at is None:
+            self._matched_at = now
+        if not self.lockstep or now - self._matched_at >= self.SETTLE:
+            self.sub_sensor = self.create_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor,
+                                                       topics.LOOP)
+            self._match_timer.cancel()
+
+    def on_command(self, msg: ActuatorCommand):
+        self.u_held = msg.value
+        self.cmds[msg.sample] = msg.value
+        self._drain()
+
+    def on_sensor(self, msg: SensorState):
+        if self.last_k is not None and msg.sample <= self.last_k:
+            return                                    # a lockstep resend: already estimated
+        if not self.lockstep:
+            self._estimate(msg, self.u_held)          # real time: the last command received
+            return
+        # Lockstep: sample k is estimated with the command answering k-1.  Sensor and command
+        # come from different publishers, whose order DDS does not fix here: wait for it.
+        self.pending[msg.sample] = msg
+        self._drain()
+
+    def _drain(self):
+        while self.pending:
+            k = min(self.pending)
+            if self.last_k is None or k - 1 in self.cmds:
+                u = self.cmds.pop(k - 1, 0.0)
+                self._estimate(self.pending.pop(k), u)
+            else:
+                return
+
+    def _estimate(self, msg: SensorState, u: float):
+        if self.lockstep:
+            m = convert.measurement(msg, t=msg.sample * self.dt)
+        else:
+            s = convert.stamp_to_s(msg.header.stamp)
+            self.t0_stamp = s if self.t0_stamp is None else self.t0_stamp
+            m = convert.measurement(msg, t=s - self.t0_stamp)
+        dt = self.dt if self.t_prev is None else m.t - self.t_prev
+        est = self.obs.step(m, u, dt)
+        self.t_prev, self.last_k = m.t, msg.sample
+        e = convert.estimate_msg(est, msg.sample, m.t)
+        e.observer = self.label
+        self.pub.publish(e)
+
+    def on_done(self, _msg):
+        self.done = True
+
+    def on_exit(self):
+        from rclpy.duration import Duration
+        self.pub.wait_for_all_acked(Duration(seconds=5.0))
+
+
+def main(args=None):
+    raise SystemExit(run(ObserverNode, "ehs_observer", args))
+
+
+if __name__ == "__main__":
+    main()
