@@ -98,7 +98,34 @@ def ch4(sem: str) -> dict:
     return out
 
 
-CHAPTERS = {"ch3": ch3, "ch4": ch4}
+CH5 = {"slow": {"Proposed (NN-DOB SMC)": (None, (0.0148, 0.0097, 0.0038)),
+               "RBF-SMC": (None, (0.0358, 0.0233, 0.0092)),
+               "ESO-BC": ("ch5_slow_esobc", (0.0315, 0.0151, 0.0104)),
+               "PID": ("ch5_slow_pid", (0.4684, 0.2169, 0.1326))},
+       "fast": {"Proposed (NN-DOB SMC)": (None, (NAN, NAN, NAN)),
+                "RBF-SMC": (None, (0.0621, NAN, NAN)),
+                "ESO-BC": ("ch5_fast_esobc", (NAN, NAN, NAN)),
+                "PID": ("ch5_fast_pid", (0.5364, NAN, NAN))}}
+
+
+def ch5(sem: str) -> dict:
+    """Table 5-3 (slow) and the fast case (Table 5-4 repeats 5-3; the text gives M_e of PID and RBF-SMC).
+    Rows without a scenario are controllers not implemented yet: reported as NaN, never estimated."""
+    out = {}
+    for case, rows in CH5.items():
+        table = "Table 5-3 (slow, deg)" if case == "slow" else "Fast (5.54) (M_e from the text, deg)"
+        out[table] = {}
+        for ctrl, (scn, ref) in rows.items():
+            if scn is None:
+                m = {k: NAN for k in MET}
+            else:
+                s = _scn(scn)
+                m = _metrics(run(s, sem), s.plant.run.window)
+            out[table][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
+    return out
+
+
+CHAPTERS = {"ch3": ch3, "ch4": ch4, "ch5": ch5}
 
 
 def _fmt(v: float) -> str:
@@ -122,6 +149,15 @@ def print_tables(res: dict, sem: str) -> None:
             print(line)
 
 
+def _clean(v):
+    """NaN (not reported / not implemented) -> null: the output is strict JSON."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs reproduce", description=__doc__.split("\n\n")[0])
     ap.add_argument("chapter", choices=sorted(CHAPTERS))
@@ -135,8 +171,8 @@ def main(argv=None) -> int:
         print(f"ehs reproduce: {e}", file=sys.stderr)
         return 2
     if a.json:
-        print(json.dumps({"chapter": a.chapter, "semantics": a.semantics, "tables": res}, indent=2,
-                         default=lambda v: None))
+        print(json.dumps(_clean({"chapter": a.chapter, "semantics": a.semantics, "tables": res}), indent=2,
+                         allow_nan=False))
     else:
         print_tables(res, a.semantics)
         print(f"\n({time.monotonic() - t0:.0f} s; scenarios in config/scenarios; readings in docs/reproduction.md)")

@@ -80,6 +80,39 @@ class PID(Controller):
                        virtual_names=self._names, virtual=(P, I_new, D, FF))
 
 
+    # --- continuous semantics (the controller's states integrated with the plant) -----------
+    # States: I = int e dt, and y_f, a first-order filter of the measurement that realises the
+    # derivative: D = K_D (x1d' - (y - y_f)/T_c), T_c = derivative_tc, or the sample period when
+    # derivative_tc = 0 (an ideal derivative is not a causal block; interpretation P-1).
+    continuous_ode = True
+
+    def c_initial(self, ref: Reference, m: Measurement, dt: float) -> tuple:
+        return (0.0, m.angle)
+
+    def _tc(self, dt):
+        return self.p.derivative_tc if self.p.derivative_tc > 0.0 else dt
+
+    def c_output(self, ref: Reference, m: Measurement, est: Estimate, cz: tuple, dt: float) -> Command:
+        p = self.p
+        e = ref.r - m.angle
+        P = p.kp * e
+        I = p.ki * cz[0]
+        D = p.kd * (ref.r_d - (m.angle - cz[1]) / self._tc(dt))
+        FF = self.feedforward(ref)
+        u_raw = P + I + D + FF
+        u, sat = self.limits.clip(u_raw)
+        return Command(u=u, u_raw=u_raw, saturated=sat, e1=-e, virtual_names=self._names, virtual=(P, I, D, FF))
+
+    def c_rhs(self, ref: Reference, m: Measurement, est: Estimate, cz: tuple, c: Command, dt: float) -> tuple:
+        e = ref.r - m.angle
+        dI = e
+        if self.p.antiwindup == "clamp" and c.saturated and (c.u_raw - c.u) * e > 0.0:
+            dI = 0.0
+        elif self.p.antiwindup == "back_calculation" and self.p.ki > 0.0:
+            dI = e + self.p.kt * (c.u - c.u_raw) / self.p.ki
+        return (dI, (m.angle - cz[1]) / self._tc(dt))
+
+
 class PIDVFF(PID):
     """PID plus velocity feed-forward K_V x1d' (PIDVFF of Ch. 6, VF-PID (7.47) of Ch. 7)."""
     name = "pidvff"

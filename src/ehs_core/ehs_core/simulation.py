@@ -221,7 +221,8 @@ def run_continuous(scn: Scenario) -> RunLog:
     plant = PlantSimulator(scn.plant)
     stack = ControlStack(scn.controller)
     ctrl, obs, traj = stack.controller, stack.observers[0], stack.trajectory
-    if not getattr(ctrl, "continuous_ok", False):
+    code = getattr(ctrl, "continuous_ode", False)       # controller with its own ODE states
+    if not code and not getattr(ctrl, "continuous_ok", False):
         raise ConfigError("run.semantics", f"controller '{scn.controller.controller_type}' has discrete internal "
                                            "state; run it in the sampled semantics")
     if scn.plant.sensors.encoder.enabled or scn.plant.sensors.pressure.enabled:
@@ -237,21 +238,22 @@ def run_continuous(scn: Scenario) -> RunLog:
         m = Measurement(k=k, t=t, angle=angle, p1=p1, p2=p2)
         return m, angle, nom.x3_from_pressures(p1, p2)
 
-    def control(t, x, z, k, u_hint):
+    def control(t, x, z, k, u_hint, cz=()):
         m, y1, y3 = sig(x, t, k)
         est = obs.output(z, y1, y3, u_hint) if ode_obs else obs.step(m, u_hint, dt)
-        c = ctrl.step(traj(t), m, est, dt)
+        c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, dt)
         u = lim.clip(c.u)[0] if math.isfinite(c.u) else 0.0
         return m, y1, y3, est, c, u
 
     m0, y1, y3 = sig(plant.x, 0.0, 0)
     z = tuple(obs.initial(y1, y3)) if ode_obs else ()
-    nx = len(plant.x)
+    cz = tuple(ctrl.c_initial(traj(0.0), m0, dt)) if code else ()
+    nx, nz = len(plant.x), len(z)
     u_last = 0.0
     log = RunLog.empty()
     for k in range(n + 1):
         t = k * dt
-        m, y1, y3, est, c, u = control(t, plant.x, z, k, u_last)
+        m, y1, y3, est, c, u = control(t, plant.x, z, k, u_last, cz)
         plant.u = u
         tr = plant.truth()
         r = traj(t)
@@ -265,15 +267,16 @@ def run_continuous(scn: Scenario) -> RunLog:
         hint = [u]
 
         def F(tau, X):
-            x, zz = X[:nx], X[nx:]
-            _, yy1, yy3, _, _, uu = control(tau, x, zz, k, hint[0])
+            x, zz, cc = X[:nx], X[nx:nx + nz], X[nx + nz:]
+            mm, yy1, yy3, ee, c_, uu = control(tau, x, zz, k, hint[0], cc)
             hint[0] = uu
             dx = plant._rhs(uu)(tau, x)
             dz = obs.rhs(zz, yy1, yy3, uu) if ode_obs else ()
-            return tuple(dx) + tuple(dz)
+            dc = ctrl.c_rhs(traj(tau), mm, ee, cc, c_, dt) if code else ()
+            return tuple(dx) + tuple(dz) + tuple(dc)
 
-        X = rk4(F, t, tuple(plant.x) + tuple(z), dt, scn.plant.plant.substeps)
-        plant.x, z = X[:nx], X[nx:]
+        X = rk4(F, t, tuple(plant.x) + tuple(z) + tuple(cz), dt, scn.plant.plant.substeps)
+        plant.x, z, cz = X[:nx], X[nx:nx + nz], X[nx + nz:]
         plant.k = k + 1
         plant.t = (k + 1) * dt
         u_last = hint[0]
