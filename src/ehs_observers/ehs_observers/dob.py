@@ -15,8 +15,7 @@ from dataclasses import dataclass
 from ehs_core.params import check_ranges, pfield
 from ehs_core.signals import Estimate
 
-from .base import OdeObserver
-from .levant import LevantCore
+from .levant import WithDifferentiator
 
 
 @dataclass(frozen=True)
@@ -30,24 +29,17 @@ class DOBParams:
         check_ranges(self)
 
 
-class DualDOB(OdeObserver):
+class DualDOB(WithDifferentiator):
     Params = DOBParams
     name = "dob"
     names = ("x1", "x2", "x3")
 
-    def __init__(self, params, model):
-        self.lev = LevantCore(params.levant_gains)
-        super().__init__(params, model)
-
     def initial(self, y1, y3):
-        n = self.lev.n
-        return (y1,) + (0.0,) * n + (0.0, -self.p.l2 * y3)      # d1_hat = d2_hat = 0 at start
+        return self.initial_with(y1, 0.0, -self.p.l2 * y3)      # d1_hat = d2_hat = 0 at start
 
     def _parts(self, z, y1, y3, u):
-        m, p, n = self.model, self.p, self.lev.n
-        v = self.lev.v(z[:n + 1], y1)
-        x2h, dx2h = z[1], v[1]
-        z1, z2 = z[n + 1], z[n + 2]
+        m, p = self.model, self.p
+        v, x2h, dx2h, (z1, z2) = self.split(z, y1)
         d1 = z1 + p.l1 * x2h
         d2 = z2 + p.l2 * y3
         dz1 = -p.l1 * d1 - p.l1 * (y3 + m.f_mech(y1, x2h))

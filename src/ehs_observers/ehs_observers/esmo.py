@@ -18,9 +18,8 @@ import math
 from dataclasses import dataclass
 
 from ehs_core.params import check_ranges, pfield
-from ehs_core.signals import Estimate
 
-from .base import OdeObserver
+from .eso import DualESO
 
 
 @dataclass(frozen=True)
@@ -39,28 +38,16 @@ class DESMOParams:
         check_ranges(self)
 
 
-class DualESMO(OdeObserver):
+class DualESMO(DualESO):
+    """The dual ESO's structure with the sliding-mode injections of (4.3)-(4.4)."""
     Params = DESMOParams
     name = "desmo"
-    names = ("x1", "x2", "xe1", "x3", "xe2")
 
-    def initial(self, y1, y3):
-        return (y1, 0.0, 0.0, y3, 0.0)
+    def corrections(self, e1: float, e3: float) -> tuple:
+        p = self.p
+        s1 = p.eta1 * math.tanh(e1 / p.eps1)
+        s3 = p.eta2 * math.tanh(e3 / p.eps2)
+        return (s1, 2 * p.omega1 * s1, p.omega1 ** 2 * s1), (s3, 2 * p.omega2 * s3)
 
-    def rhs(self, z, y1, y3, u):
-        m, p = self.model, self.p
-        x1, x2, xe1, x3, xe2 = z
-        s1 = p.eta1 * math.tanh((y1 - x1) / p.eps1)
-        s3 = p.eta2 * math.tanh((y3 - x3) / p.eps2)
-        return (x2 + s1,
-                y3 + m.f_mech(y1, x2) + xe1 + 2 * p.omega1 * s1,
-                p.omega1 ** 2 * s1,
-                m.f_press(y1, x2, y3) + m.g_in(y1, y3, u) * u + xe2 + s3,
-                2 * p.omega2 * s3)
-
-    def output(self, z, y1, y3, u):
-        r = self.rhs(z, y1, y3, u)
-        e1 = y1 - z[0]
-        return Estimate(observer=self.name, states=(z[0], z[1], z[2], y3, z[4]), state_names=self.names,
-                        rates=r, d1=z[2], d2=z[4], d1_rate=r[2],
-                        extras=(("x3_hat", z[3]), ("sliding_e1", e1), ("sliding_e3", y3 - z[3])))
+    def extras(self, z, y1, y3) -> tuple:
+        return (("x3_hat", z[3]), ("sliding_e1", y1 - z[0]), ("sliding_e3", y3 - z[3]))

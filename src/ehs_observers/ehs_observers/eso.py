@@ -77,21 +77,29 @@ class DualESO(OdeObserver):
     name = "deso"
     names = ("x1", "x2", "xe1", "x3", "xe2")
 
+    def corrections(self, e1: float, e3: float) -> tuple:
+        """Output-error injection of (4.36)-(4.37): linear in e1 and e3."""
+        w1, w2 = self.p.omega1, self.p.omega2
+        return (3 * w1 * e1, 3 * w1 * w1 * e1, w1 ** 3 * e1), (2 * w2 * e3, w2 * w2 * e3)
+
     def initial(self, y1, y3):
         return (y1, 0.0, 0.0, y3, 0.0)
 
     def rhs(self, z, y1, y3, u):
-        m, w1, w2 = self.model, self.p.omega1, self.p.omega2
+        m = self.model
         x1, x2, xe1, x3, xe2 = z
-        e1, e3 = y1 - x1, y3 - x3
-        return (x2 + 3 * w1 * e1,
-                y3 + m.f_mech(y1, x2) + xe1 + 3 * w1 * w1 * e1,
-                w1 ** 3 * e1,
-                m.f_press(y1, x2, y3) + m.g_in(y1, y3, u) * u + xe2 + 2 * w2 * e3,
-                w2 * w2 * e3)
+        (c1, c2, c3), (c4, c5) = self.corrections(y1 - x1, y3 - x3)
+        return (x2 + c1,
+                y3 + m.f_mech(y1, x2) + xe1 + c2,
+                c3,
+                m.f_press(y1, x2, y3) + m.g_in(y1, y3, u) * u + xe2 + c4,
+                c5)
+
+    def extras(self, z, y1, y3) -> tuple:
+        return (("x3_hat", z[3]),)
 
     def output(self, z, y1, y3, u):
         r = self.rhs(z, y1, y3, u)
-        # report x3 as the measurement (what the controller uses); x3h is kept in extras
+        # report x3 as the measurement (what the controller uses); x3_hat is kept in extras
         return Estimate(observer=self.name, states=(z[0], z[1], z[2], y3, z[4]), state_names=self.names,
-                        rates=r, d1=z[2], d2=z[4], d1_rate=r[2], extras=(("x3_hat", z[3]),))
+                        rates=r, d1=z[2], d2=z[4], d1_rate=r[2], extras=self.extras(z, y1, y3))

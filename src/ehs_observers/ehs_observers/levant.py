@@ -81,3 +81,21 @@ class Levant(OdeObserver):
         v = self.core.v(z, y1)
         names = tuple(f"x{i + 1}" for i in range(len(z)))
         return Estimate(observer=self.name, states=tuple(z), state_names=names, rates=tuple(v))
+
+
+class WithDifferentiator(OdeObserver):
+    """Base of observers whose velocity comes from Levant's differentiator of x1 (DOB, UDE):
+    the state is (differentiator states..., own states...); ``params.levant_gains`` set it."""
+
+    def __init__(self, params, model):
+        self.lev = LevantCore(params.levant_gains)
+        super().__init__(params, model)
+
+    def split(self, z, y1):
+        """(v, x2_hat, x2_hat', own states) for the state z."""
+        n = self.lev.n
+        v = self.lev.v(z[:n + 1], y1)
+        return v, z[1], v[1], z[n + 1:]
+
+    def initial_with(self, y1, *own):
+        return (y1,) + (0.0,) * self.lev.n + tuple(own)

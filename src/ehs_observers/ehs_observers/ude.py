@@ -14,8 +14,7 @@ from dataclasses import dataclass
 from ehs_core.params import check_ranges, pfield
 from ehs_core.signals import Estimate
 
-from .base import OdeObserver
-from .levant import LevantCore
+from .levant import WithDifferentiator
 
 
 @dataclass(frozen=True)
@@ -29,35 +28,28 @@ class UDEParams:
         check_ranges(self)
 
 
-class UDE(OdeObserver):
+class UDE(WithDifferentiator):
     Params = UDEParams
     name = "ude"
     names = ("x1", "x2", "x3")
 
-    def __init__(self, params, model):
-        self.lev = LevantCore(params.levant_gains)
-        super().__init__(params, model)
-
     def initial(self, y1, y3):
-        n = self.lev.n
-        return (y1,) + (0.0,) * n + (0.0, y3 / self.p.T2)
+        return self.initial_with(y1, 0.0, y3 / self.p.T2)       # d1_hat = d2_hat = 0 at start
 
     def _parts(self, z, y1, y3, u):
-        m, p, n = self.model, self.p, self.lev.n
-        v = self.lev.v(z[:n + 1], y1)
-        x2h = z[1]
-        r1, r2 = z[n + 1], z[n + 2]
+        m, p = self.model, self.p
+        v, x2h, dx2h, (r1, r2) = self.split(z, y1)
         d1 = x2h / p.T1 - r1
         d2 = y3 / p.T2 - r2
         dr1 = (d1 + y3 + m.f_mech(y1, x2h)) / p.T1
         dr2 = (d2 + m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3)) / p.T2
-        return v, x2h, d1, d2, dr1, dr2
+        return v, x2h, dx2h, d1, d2, dr1, dr2
 
     def rhs(self, z, y1, y3, u):
-        v, _, _, _, dr1, dr2 = self._parts(z, y1, y3, u)
+        v, _, _, _, _, dr1, dr2 = self._parts(z, y1, y3, u)
         return tuple(v) + (dr1, dr2)
 
     def output(self, z, y1, y3, u):
-        v, x2h, d1, d2, dr1, _ = self._parts(z, y1, y3, u)
+        v, x2h, dx2h, d1, d2, dr1, _ = self._parts(z, y1, y3, u)
         return Estimate(observer=self.name, states=(z[0], x2h, y3), state_names=self.names,
-                        rates=(v[0], v[1], float("nan")), d1=d1, d2=d2, d1_rate=v[1] / self.p.T1 - dr1)
+                        rates=(v[0], dx2h, float("nan")), d1=d1, d2=d2, d1_rate=dx2h / self.p.T1 - dr1)
