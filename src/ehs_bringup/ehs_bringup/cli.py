@@ -7,6 +7,7 @@ COMMANDS = {
     "demo": ("ehs_bringup.lockstep_demo", "the main job: a lockstep closed loop across processes, with metrics"),
     "convergence": ("ehs_bringup.convergence", "integration-step convergence check of a scenario"),
     "reproduce": ("ehs_bringup.reproduce", "the thesis's simulation tables beside the project's numbers"),
+    "feasibility": ("ehs_bringup.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
 }
 
 
