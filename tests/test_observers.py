@@ -138,3 +138,24 @@ def test_invalid_gains_raise_clear_errors(make, field):
     with pytest.raises(ConfigError) as e:
         make()
     assert e.value.path == field
+
+
+def test_eso_dob_cannot_separate_a_constant_d1_from_x3_on_position_only():
+    """From position alone a constant d1 is indistinguishable from x3: (7.2) converges to
+    x3_hat = x3 + d1 and xe1_hat = d2 + b d1, and (7.17), which runs on those estimates, sees
+    d1_hat -> 0.  (Theorem 7-2 assumes an accurate x3_hat; see docs/eha_parameters.md.)"""
+    from ehs_observers.eso_dob import EsoDob, EsoDobParams
+    obs = EsoDob(EsoDobParams(omega1=100.0, omega2=60.0, substeps=2), LinearModel())
+    est, x = run_linear(obs, d1=100.0, d2=1000.0, T=6.0)
+    assert est.state("x3") == pytest.approx(x[2] + 100.0, rel=1e-3)
+    assert est.d2 == pytest.approx(1000.0 + LinearModel.b * 100.0, rel=1e-3)
+    assert abs(est.d1) < 1.0
+    assert est.state("x2") == pytest.approx(x[1], abs=1e-3)      # the velocity is still right
+
+
+def test_eso_without_dob_reports_no_mismatched_estimate():
+    from ehs_observers.eso_dob import EsoDob, EsoDobParams
+    obs = EsoDob(EsoDobParams(use_dob=False), LinearModel())
+    est, _ = run_linear(obs, d1=0.0, d2=1000.0, T=2.0)
+    assert math.isnan(est.d1)
+    assert est.d2 == pytest.approx(1000.0, rel=1e-2)

@@ -86,7 +86,7 @@ class PID(Controller):
     # derivative_tc = 0 (an ideal derivative is not a causal block; interpretation P-1).
     continuous_ode = True
 
-    def c_initial(self, ref: Reference, m: Measurement, dt: float) -> tuple:
+    def c_initial(self, ref: Reference, m: Measurement, est: Estimate, dt: float) -> tuple:
         return (0.0, m.angle)
 
     def _tc(self, dt):

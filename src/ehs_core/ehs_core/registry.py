@@ -68,6 +68,7 @@ OBSERVERS = Registry("observer", {
     "deso": "ehs_observers.eso:DualESO",
     "ude": "ehs_observers.ude:UDE",
     "desmo": "ehs_observers.esmo:DualESMO",
+    "eso_dob": "ehs_observers.eso_dob:EsoDob",
 }, "observer.type")
 
 

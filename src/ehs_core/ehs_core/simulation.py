@@ -247,7 +247,8 @@ def run_continuous(scn: Scenario) -> RunLog:
 
     m0, y1, y3 = sig(plant.x, 0.0, 0)
     z = tuple(obs.initial(y1, y3)) if ode_obs else ()
-    cz = tuple(ctrl.c_initial(traj(0.0), m0, dt)) if code else ()
+    est0 = obs.output(z, y1, y3, 0.0) if ode_obs else obs.step(m0, 0.0, dt)
+    cz = tuple(ctrl.c_initial(traj(0.0), m0, est0, dt)) if code else ()
     nx, nz = len(plant.x), len(z)
     u_last = 0.0
     log = RunLog.empty()

@@ -1,0 +1,64 @@
+"""Ch. 7: the ESO (7.2) on position only, with the mismatched disturbance observer (7.17)
+running on its estimates.
+
+    x1h' = x2h + 4 w1 e                    e = x1 - x1h
+    x2h' = x3h + f2(x2h) + 6 w1^2 e
+    x3h' = g3(x1) u + f3(x2h, x3h) + xe1h + 4 w1^3 e
+    xe1h' = w1^4 e                                                    (7.2)   xe1 = d2
+    z2' = x3h + f2(x2h) + xe2h + 2 w2 (x2h - z2)
+    xe2h' = w2^2 (x2h - z2)                                           (7.17)  xe2 = d1
+
+Without the DOB (``use_dob: false``) it is the single ESO of SESO-OFRC.  The model
+functions are the common interface (f_mech = f2, f_press = f3, g_in = g3 for the EHA),
+so the observer works on the valve model too.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ehs_core.params import check_ranges, pfield
+from ehs_core.signals import Estimate
+
+from .base import OdeObserver
+
+
+@dataclass(frozen=True)
+class EsoDobParams:
+    omega1: float = pfield(50.0, doc="bandwidth of the ESO (7.2) (Ch. 7.3.1: 50)", unit="rad/s", lo=0.0, lo_open=True)
+    omega2: float = pfield(50.0, doc="bandwidth of the mismatched DOB (7.17) (Ch. 7.3.1: 50)", unit="rad/s",
+                           lo=0.0, lo_open=True)
+    use_dob: bool = pfield(True, doc="run the mismatched DOB (7.17) (DESO-OFRC) or not (SESO-OFRC)", runtime=False)
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class EsoDob(OdeObserver):
+    Params = EsoDobParams
+    name = "eso_dob"
+    uses_pressures = False
+    names = ("x1", "x2", "x3", "xe1", "z2", "xe2")
+
+    def initial(self, y1, y3):
+        return (y1, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def rhs(self, z, y1, y3, u):
+        m, w1, w2 = self.model, self.p.omega1, self.p.omega2
+        x1, x2, x3, xe1, z2, xe2 = z
+        e = y1 - x1
+        fm = m.f_mech(y1, x2)
+        out = (x2 + 4 * w1 * e,
+               x3 + fm + 6 * w1 * w1 * e,
+               m.g_in(y1, x3, u) * u + m.f_press(y1, x2, x3) + xe1 + 4 * w1 ** 3 * e,
+               w1 ** 4 * e)
+        if not self.p.use_dob:
+            return out + (0.0, 0.0)
+        return out + (x3 + fm + xe2 + 2 * w2 * (x2 - z2), w2 * w2 * (x2 - z2))
+
+    def output(self, z, y1, y3, u):
+        r = self.rhs(z, y1, y3, u)
+        return Estimate(observer=self.name, states=tuple(z), state_names=self.names, rates=r,
+                        d1=z[5] if self.p.use_dob else math.nan, d2=z[3],
+                        d1_rate=r[5] if self.p.use_dob else math.nan)
