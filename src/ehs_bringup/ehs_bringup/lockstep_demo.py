@@ -87,10 +87,8 @@ class Recorder:
             self.rclpy.shutdown()
 
 
-def run(scenario: str, out: Path, rt: bool = True, timeout: float = 600.0, log=print) -> dict:
-    """Run ``scenario`` across processes; return the result dictionary."""
-    path = str(find_config(scenario)) if not Path(scenario).exists() else scenario
-    scn = load_scenario(path)
+def run(path: str, scn, out: Path, rt: bool = True, timeout: float = 600.0, log=print) -> dict:
+    """Run the scenario ``scn`` (loaded from ``path``) across processes; return the result dictionary."""
     run_cfg = scn.plant.run
     if run_cfg.mode != "lockstep":
         raise ConfigError("run.mode", "the demo runs the lockstep mode")
@@ -164,9 +162,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     root = Path(os.environ.get("EHS_ROOT", "."))
     try:
-        name = load_scenario(str(find_config(a.scenario)) if not Path(a.scenario).exists() else a.scenario).plant.run.name
-        out = a.out or root / "runs" / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
-        res = run(a.scenario, out, rt=not a.no_rt, log=lambda s: print(s, file=sys.stderr))
+        path = str(find_config(a.scenario))
+        scn = load_scenario(path)
+        out = a.out or root / "runs" / f"{scn.plant.run.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+        res = run(path, scn, out, rt=not a.no_rt, log=lambda s: print(s, file=sys.stderr))
     except (ConfigError, RuntimeError) as e:
         print(f"ehs demo: {e}", file=sys.stderr)
         return 2

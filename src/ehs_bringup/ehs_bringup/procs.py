@@ -8,7 +8,6 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,8 +80,3 @@ def start(pkg: str, exe: str, args: list, log_path: Path, opts: RtOptions = RtOp
     cmd = [executable(pkg, exe), *args]
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env or os.environ.copy(),
                             preexec_fn=_preexec(opts) if (opts.cpus or opts.fifo_priority) else None)
-
-
-def python_module(module: str, args: list, log_path: Path) -> subprocess.Popen:
-    log = open(log_path, "w")
-    return subprocess.Popen([sys.executable, "-m", module, *args], stdout=log, stderr=subprocess.STDOUT)

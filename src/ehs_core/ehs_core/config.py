@@ -28,7 +28,6 @@ Named parameter sets (``param_set: table_3_1``) are YAML files under
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -412,7 +411,7 @@ class Scenario:
 
 
 def load_scenario(path) -> Scenario:
-    doc = load_yaml(find_config(str(path)) if not Path(path).exists() else path)
+    doc = load_yaml(find_config(str(path)))
     src = str(path)
     try:
         pc = plant_config(node_parameters(doc, PLANT_NODE, src))
@@ -462,7 +461,3 @@ def controller_specs(c: ControllerNodeConfig) -> list[ParamSpec]:
     out += specs(GuardParams, "guard.", c.guard)
     out += specs(OutputParams, "output.", c.output)
     return out
-
-
-def is_finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)

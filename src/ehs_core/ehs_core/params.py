@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 __all__ = [
     "ConfigError", "pfield", "check_ranges", "from_mapping", "to_mapping",
-    "ParamSpec", "specs", "replace_validated", "flatten", "unflatten",
+    "ParamSpec", "specs", "unflatten",
 ]
 
 
@@ -190,13 +190,6 @@ def to_mapping(obj) -> dict:
     return out
 
 
-def replace_validated(obj, path: str = "", **changes):
-    """``dataclasses.replace`` with the same strict coercion as :func:`from_mapping`."""
-    merged = to_mapping(obj)
-    merged.update(changes)
-    return from_mapping(type(obj), merged, path)
-
-
 @dataclass(frozen=True)
 class ParamSpec:
     """One flat parameter: what a ROS node declares for a dataclass field."""
@@ -236,20 +229,8 @@ def specs(cls, prefix: str = "", instance: Any = None) -> list[ParamSpec]:
     return out
 
 
-def flatten(mapping: Mapping, prefix: str = "") -> dict:
-    """``{'a': {'b': 1}}`` -> ``{'a.b': 1}`` (the shape of ROS parameter names)."""
-    out = {}
-    for k, v in mapping.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(flatten(v, f"{key}."))
-        else:
-            out[key] = v
-    return out
-
-
 def unflatten(flat: Mapping) -> dict:
-    """Inverse of :func:`flatten`."""
+    """``{'a.b': 1}`` -> ``{'a': {'b': 1}}``: ROS parameter names back to nested sections."""
     out: dict = {}
     for key, v in flat.items():
         parts = key.split(".")

@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ehs_core.params import check_ranges, pfield
-from ehs_core.signals import Estimate
 
 from .levant import WithDifferentiator
 
@@ -32,25 +31,15 @@ class DOBParams:
 class DualDOB(WithDifferentiator):
     Params = DOBParams
     name = "dob"
-    names = ("x1", "x2", "x3")
 
     def initial(self, y1, y3):
         return self.initial_with(y1, 0.0, -self.p.l2 * y3)      # d1_hat = d2_hat = 0 at start
 
-    def _parts(self, z, y1, y3, u):
+    def parts(self, z, y1, y3, u):
         m, p = self.model, self.p
         v, x2h, dx2h, (z1, z2) = self.split(z, y1)
         d1 = z1 + p.l1 * x2h
         d2 = z2 + p.l2 * y3
         dz1 = -p.l1 * d1 - p.l1 * (y3 + m.f_mech(y1, x2h))
         dz2 = -p.l2 * d2 - p.l2 * (m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3))
-        return v, x2h, dx2h, d1, d2, dz1, dz2
-
-    def rhs(self, z, y1, y3, u):
-        v, _, _, _, _, dz1, dz2 = self._parts(z, y1, y3, u)
-        return tuple(v) + (dz1, dz2)
-
-    def output(self, z, y1, y3, u):
-        v, x2h, dx2h, d1, d2, dz1, _ = self._parts(z, y1, y3, u)
-        return Estimate(observer=self.name, states=(z[0], x2h, y3), state_names=self.names,
-                        rates=(v[0], dx2h, float("nan")), d1=d1, d2=d2, d1_rate=dz1 + self.p.l1 * dx2h)
+        return v, x2h, dx2h, d1, d2, (dz1, dz2), dz1 + p.l1 * dx2h

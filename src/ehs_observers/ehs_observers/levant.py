@@ -99,3 +99,18 @@ class WithDifferentiator(OdeObserver):
 
     def initial_with(self, y1, *own):
         return (y1,) + (0.0,) * self.lev.n + tuple(own)
+
+    names = ("x1", "x2", "x3")
+
+    def parts(self, z, y1, y3, u):
+        """(v, x2_hat, x2_hat', d1_hat, d2_hat, own state rates, d1_hat') of the subclass."""
+        raise NotImplementedError
+
+    def rhs(self, z, y1, y3, u):
+        v, _, _, _, _, own, _ = self.parts(z, y1, y3, u)
+        return tuple(v) + tuple(own)
+
+    def output(self, z, y1, y3, u):
+        v, x2h, dx2h, d1, d2, _, dd1 = self.parts(z, y1, y3, u)
+        return Estimate(observer=self.name, states=(z[0], x2h, y3), state_names=self.names,
+                        rates=(v[0], dx2h, float("nan")), d1=d1, d2=d2, d1_rate=dd1)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ehs_core.params import check_ranges, pfield
-from ehs_core.signals import Estimate
 
 from .levant import WithDifferentiator
 
@@ -31,25 +30,15 @@ class UDEParams:
 class UDE(WithDifferentiator):
     Params = UDEParams
     name = "ude"
-    names = ("x1", "x2", "x3")
 
     def initial(self, y1, y3):
         return self.initial_with(y1, 0.0, y3 / self.p.T2)       # d1_hat = d2_hat = 0 at start
 
-    def _parts(self, z, y1, y3, u):
+    def parts(self, z, y1, y3, u):
         m, p = self.model, self.p
         v, x2h, dx2h, (r1, r2) = self.split(z, y1)
         d1 = x2h / p.T1 - r1
         d2 = y3 / p.T2 - r2
         dr1 = (d1 + y3 + m.f_mech(y1, x2h)) / p.T1
         dr2 = (d2 + m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3)) / p.T2
-        return v, x2h, dx2h, d1, d2, dr1, dr2
-
-    def rhs(self, z, y1, y3, u):
-        v, _, _, _, _, dr1, dr2 = self._parts(z, y1, y3, u)
-        return tuple(v) + (dr1, dr2)
-
-    def output(self, z, y1, y3, u):
-        v, x2h, dx2h, d1, d2, dr1, _ = self._parts(z, y1, y3, u)
-        return Estimate(observer=self.name, states=(z[0], x2h, y3), state_names=self.names,
-                        rates=(v[0], dx2h, float("nan")), d1=d1, d2=d2, d1_rate=dx2h / self.p.T1 - dr1)
+        return v, x2h, dx2h, d1, d2, (dr1, dr2), dx2h / p.T1 - dr1

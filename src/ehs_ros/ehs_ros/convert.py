@@ -86,11 +86,6 @@ def estimate_msg(e: Estimate, k: int, t: float) -> StateEstimate:
     return msg
 
 
-def estimate(msg: StateEstimate) -> Estimate:
-    return Estimate(observer=msg.observer, states=tuple(msg.states), state_names=tuple(msg.state_names),
-                    d1=msg.d1, d2=msg.d2)
-
-
 def truth_msg(tr: Truth) -> PlantTruth:
     msg = PlantTruth()
     msg.header.stamp = stamp(tr.t)
