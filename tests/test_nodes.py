@@ -382,3 +382,36 @@ def test_shadow_observers_estimate_on_the_same_data_as_offline(ros, tmp_path):
             u_prev = c.u
     finally:
         ros.drop(n)
+
+
+def test_shadow_nndob_adapts_on_the_controllers_sigma_exactly_as_the_controllers_copy(ros, tmp_path):
+    """Ch. 5: the NN-DOB learns on the controller's sliding variable.  A shadow nndob node
+    fed with ehs/controller_state computes bit for bit what the controller's own copy computes."""
+    from ehs_msgs.msg import StateEstimate
+    from ehs_ros import topics
+    f = short_scenario(tmp_path, duration=0.3, name="ch5_slow_nnsmc.yaml")
+    got = {"nndob": {}, "nndob_shadow": {}}
+    n = ros.node("nndob_collector")
+    for label in got:
+        n.create_subscription(StateEstimate, f"{topics.ESTIMATE}/{label}",
+                              lambda m, lb=label: got[lb].__setitem__(m.sample, m), topics.TELEMETRY)
+    try:
+        obs = start_node("ehs_observers", "observer_node", f, "-r", "__node:=obs_nn", "-p", "observer.type:=nndob",
+                         "-p", "name:=nndob_shadow",
+                         log=tmp_path / "o.log")
+        assert wait_for(lambda: n.count_publishers(f"{topics.ESTIMATE}/nndob_shadow"), timeout=15)
+        plant = start_node("ehs_plant_sim", "plant_node", f, "-p", "lockstep.wait_for_subscribers:=2",
+                           log=tmp_path / "p.log")
+        ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        assert plant.wait(timeout=60) == 0, (tmp_path / "p.log").read_text()
+        assert ctrl.wait(timeout=20) == 0, (tmp_path / "c.log").read_text()
+        assert obs.wait(timeout=20) == 0, (tmp_path / "o.log").read_text()
+        assert wait_for(lambda: all(len(v) == 301 for v in got.values()), timeout=10), \
+            {k: len(v) for k, v in got.items()}
+        for k in range(301):
+            a, b = got["nndob"][k], got["nndob_shadow"][k]
+            assert list(a.states) == list(b.states) and a.d1 == b.d1 and a.d2 == b.d2, k
+        # the adaptation really acted: d2_hat moved off zero
+        assert abs(got["nndob"][300].d2) > 1.0
+    finally:
+        ros.drop(n)

@@ -1,8 +1,10 @@
 """Convergence check of the plant integration step.
 
-    ./ehs convergence SCENARIO.yaml [--substeps 1 2 4 8 16 32] [--json]
+    ./ehs convergence SCENARIO.yaml [--substeps 1 2 4 8 16 32] [--semantics continuous|sampled]
+                                    [--duration S] [--json]
 
-Runs the scenario offline with each number of RK4 sub-steps per sample and prints
+Runs the scenario offline with each number of RK4 sub-steps per sample (in the
+continuous semantics: of the one ODE of plant, observer and controller) and prints
 M_e, mu_e, sigma_e over the steady-state window, with the relative change of M_e
 against the next finer step.  A setting is converged when halving the step
 changes M_e by less than the tolerance (default 5 %, the criterion of issue 4).
@@ -18,15 +20,24 @@ import sys
 from ehs_core.config import Scenario, find_config, load_scenario
 from ehs_core.metrics import RAD2DEG, tracking_metrics
 from ehs_core.params import ConfigError
-from ehs_core.simulation import run_offline
+from ehs_core.simulation import run
 
 
-def check(path: str, substeps=(1, 2, 4, 8, 16, 32)) -> list[dict]:
+def shortened(scn: Scenario, duration: float) -> Scenario:
+    """``scn`` cut to ``duration`` seconds, the metrics window its second half."""
+    r = dataclasses.replace(scn.plant.run, duration=duration, window_t0=duration / 2, window_t1=duration)
+    return Scenario(scn.path, dataclasses.replace(scn.plant, run=r), dataclasses.replace(scn.controller, run=r))
+
+
+def check(path: str, substeps=(1, 2, 4, 8, 16, 32), semantics: str | None = None,
+          duration: float | None = None) -> list[dict]:
     scn = load_scenario(path)
+    if duration:
+        scn = shortened(scn, duration)
     rows = []
     for n in substeps:
         pl = dataclasses.replace(scn.plant, plant=dataclasses.replace(scn.plant.plant, substeps=n))
-        log = run_offline(Scenario(scn.path, pl, scn.controller))
+        log = run(Scenario(scn.path, pl, scn.controller), semantics)
         ok = all(math.isfinite(v) for v in log.e)
         m = tracking_metrics(log.t, log.e, *scn.plant.run.window).scaled(RAD2DEG) if ok else None
         rows.append({"substeps": n, "h_us": scn.plant.run.dt / n * 1e6, "finite": ok,
@@ -42,10 +53,13 @@ def main(argv=None) -> int:
     ap.add_argument("scenario")
     ap.add_argument("--substeps", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32])
     ap.add_argument("--tol", type=float, default=0.05)
+    ap.add_argument("--semantics", choices=("continuous", "sampled"), default=None,
+                    help="default: the scenario's run.semantics")
+    ap.add_argument("--duration", type=float, default=None, help="shorten the run to S seconds (window: 2nd half)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     try:
-        rows = check(str(find_config(a.scenario)), a.substeps)
+        rows = check(str(find_config(a.scenario)), a.substeps, a.semantics, a.duration)
     except ConfigError as e:
         print(f"ehs convergence: {e}", file=sys.stderr)
         return 2

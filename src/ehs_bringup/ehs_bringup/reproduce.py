@@ -98,29 +98,25 @@ def ch4(sem: str) -> dict:
     return out
 
 
-CH5 = {"slow": {"Proposed (NN-DOB SMC)": (None, (0.0148, 0.0097, 0.0038)),
-               "RBF-SMC": (None, (0.0358, 0.0233, 0.0092)),
+CH5 = {"slow": {"Proposed (NN-DOB SMC)": ("ch5_slow_nnsmc", (0.0148, 0.0097, 0.0038)),
+               "RBF-SMC": ("ch5_slow_rbfsmc", (0.0358, 0.0233, 0.0092)),
                "ESO-BC": ("ch5_slow_esobc", (0.0315, 0.0151, 0.0104)),
                "PID": ("ch5_slow_pid", (0.4684, 0.2169, 0.1326))},
-       "fast": {"Proposed (NN-DOB SMC)": (None, (NAN, NAN, NAN)),
-                "RBF-SMC": (None, (0.0621, NAN, NAN)),
+       "fast": {"Proposed (NN-DOB SMC)": ("ch5_fast_nnsmc", (NAN, NAN, NAN)),
+                "RBF-SMC": ("ch5_fast_rbfsmc", (0.0621, NAN, NAN)),
                 "ESO-BC": ("ch5_fast_esobc", (NAN, NAN, NAN)),
                 "PID": ("ch5_fast_pid", (0.5364, NAN, NAN))}}
 
 
 def ch5(sem: str) -> dict:
-    """Table 5-3 (slow) and the fast case (Table 5-4 repeats 5-3; the text gives M_e of PID and RBF-SMC).
-    Rows without a scenario are controllers not implemented yet: reported as NaN, never estimated."""
+    """Table 5-3 (slow) and the fast case (Table 5-4 repeats 5-3; the text gives M_e of PID and RBF-SMC)."""
     out = {}
     for case, rows in CH5.items():
         table = "Table 5-3 (slow, deg)" if case == "slow" else "Fast (5.54) (M_e from the text, deg)"
         out[table] = {}
         for ctrl, (scn, ref) in rows.items():
-            if scn is None:
-                m = {k: NAN for k in MET}
-            else:
-                s = _scn(scn)
-                m = _metrics(run(s, sem), s.plant.run.window)
+            s = _scn(scn)
+            m = _metrics(run(s, sem), s.plant.run.window)
             out[table][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
     return out
 

@@ -48,3 +48,20 @@ def rk4(f, t: float, x, dt: float, substeps: int = 1):
     for i in range(substeps):
         x = step(f, t + i * h, x, h)
     return x
+
+
+def rk4_array(f, t: float, x, dt: float, substeps: int = 1):
+    """:func:`rk4` for a numpy state vector (observers with hundreds of states, e.g. the
+    RBF weights of Ch. 5); ``f`` returns an array of the same shape."""
+    if substeps < 1:
+        raise ValueError("substeps must be >= 1")
+    h = dt / substeps
+    hh, h6 = 0.5 * h, h / 6.0
+    for i in range(substeps):
+        ti = t + i * h
+        k1 = f(ti, x)
+        k2 = f(ti + hh, x + hh * k1)
+        k3 = f(ti + hh, x + hh * k2)
+        k4 = f(ti + h, x + h * k3)
+        x = x + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x

@@ -58,6 +58,7 @@ CONTROLLERS = Registry("controller", {
     "pidvff": "ehs_controllers.pid:PIDVFF",
     "backstepping": "ehs_controllers.backstepping:Backstepping",
     "openloop": "ehs_controllers.openloop:OpenLoop",
+    "nn_smc": "ehs_controllers.nnsmc:NNSMC",
 }, "controller.type")
 
 OBSERVERS = Registry("observer", {
@@ -69,6 +70,7 @@ OBSERVERS = Registry("observer", {
     "ude": "ehs_observers.ude:UDE",
     "desmo": "ehs_observers.esmo:DualESMO",
     "eso_dob": "ehs_observers.eso_dob:EsoDob",
+    "nndob": "ehs_observers.nndob:NNDOB",
 }, "observer.type")
 
 

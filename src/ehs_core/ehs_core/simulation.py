@@ -17,11 +17,13 @@ Timing of one sample k (zero-order hold, the "sampled" semantics):
 from __future__ import annotations
 
 import math
+
+import numpy as np
 from dataclasses import dataclass
 
 from .config import ControllerNodeConfig, PlantNodeConfig, Scenario
 from .disturbances import Disturbance
-from .integrators import rk4
+from .integrators import rk4, rk4_array
 from .registry import CONTROLLERS, OBSERVERS
 from .safety import SensorGuard
 from .sensors import SensorModel
@@ -114,8 +116,15 @@ class ControlStack:
         self.dt = cfg.run.dt
         ccls = CONTROLLERS.resolve(cfg.controller_type)
         self.controller = ccls(cfg.controller_params, self.model, self.limits)
+        need = getattr(ccls, "requires_observer", None)
+        if need and cfg.observer_type not in need:
+            from .params import ConfigError
+            raise ConfigError("observer.type", f"controller '{cfg.controller_type}' needs observer "
+                                               f"{' or '.join(need)}; got '{cfg.observer_type}'")
         ocls = OBSERVERS.resolve(cfg.observer_type)
         self.observers = [ocls(cfg.observer_params, self.model)] + list(shadow_observers)
+        # observers adapted by the controller's signals (Ch. 5 NN-DOB) get every command back
+        self.feedback = [o.feedback for o in self.observers if hasattr(o, "feedback")]
         self.reset()
 
     def reset(self):
@@ -140,6 +149,8 @@ class ControlStack:
         if reason:
             cmd = safe_command(self.safe_value, e1, reason)
             out = StackOutput(cmd, ref, tuple(NO_ESTIMATE for _ in self.observers))
+            for fb in self.feedback:
+                fb(cmd)
             self.u_prev = cmd.u
             self.last = out
             return out
@@ -156,6 +167,8 @@ class ControlStack:
             u, sat = self.limits.clip(cmd.u)
             if u != cmd.u:
                 cmd = Command(u, cmd.u_raw, True, cmd.e1, cmd.virtual_names, cmd.virtual)
+        for fb in self.feedback:
+            fb(cmd)
         self.u_prev = cmd.u
         out = StackOutput(cmd, ref, estimates)
         self.last = out
@@ -228,6 +241,7 @@ def run_continuous(scn: Scenario) -> RunLog:
     if scn.plant.sensors.encoder.enabled or scn.plant.sensors.pressure.enabled:
         raise ConfigError("run.semantics", "the continuous semantics uses ideal sensors; disable sensors.*")
     ode_obs = hasattr(obs, "rhs")
+    fb = getattr(obs, "feedback", None)
     nom = stack.model
     lim = stack.limits
     dt = scn.plant.run.dt
@@ -243,10 +257,14 @@ def run_continuous(scn: Scenario) -> RunLog:
         est = obs.output(z, y1, y3, u_hint) if ode_obs else obs.step(m, u_hint, dt)
         c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, dt)
         u = lim.clip(c.u)[0] if math.isfinite(c.u) else 0.0
+        if fb is not None:
+            fb(c)                # sigma of this stage drives the adaptation laws (Ch. 5)
         return m, y1, y3, est, c, u
 
     m0, y1, y3 = sig(plant.x, 0.0, 0)
-    z = tuple(obs.initial(y1, y3)) if ode_obs else ()
+    z = obs.initial(y1, y3) if ode_obs else ()
+    array = isinstance(z, np.ndarray)    # observers with a vector state (Ch. 5 NN weights)
+    z = z if array else tuple(z)
     est0 = obs.output(z, y1, y3, 0.0) if ode_obs else obs.step(m0, 0.0, dt)
     cz = tuple(ctrl.c_initial(traj(0.0), m0, est0, dt)) if code else ()
     nx, nz = len(plant.x), len(z)
@@ -274,8 +292,18 @@ def run_continuous(scn: Scenario) -> RunLog:
             dx = plant._rhs(uu)(tau, x)
             dz = obs.rhs(zz, yy1, yy3, uu) if ode_obs else ()
             dc = ctrl.c_rhs(traj(tau), mm, ee, cc, c_, dt) if code else ()
+            if array:
+                return np.concatenate((dx, dz, dc))
             return tuple(dx) + tuple(dz) + tuple(dc)
 
+        if array:
+            X = rk4_array(F, t, np.concatenate((plant.x, z, cz)), dt, scn.plant.plant.substeps)
+            X = np.asarray(X)
+            plant.x, z, cz = tuple(float(v) for v in X[:nx]), X[nx:nx + nz], tuple(X[nx + nz:])
+            plant.k = k + 1
+            plant.t = (k + 1) * dt
+            u_last = hint[0]
+            continue
         X = rk4(F, t, tuple(plant.x) + tuple(z) + tuple(cz), dt, scn.plant.plant.substeps)
         plant.x, z, cz = X[:nx], X[nx:nx + nz], X[nx + nz:]
         plant.k = k + 1

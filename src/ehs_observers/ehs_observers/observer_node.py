@@ -8,6 +8,11 @@ For sample k the observer integrates over [t_(k-1), t_k] with the command that
 was held there: the last ``ehs/command`` received before sample k (in lockstep,
 exactly the answer to sample k-1).  ``~/name`` (default: the observer type)
 names the output topic, so two nodes can run the same type with other gains.
+
+Observers adapted by the controller's signals (the Ch. 5 NN-DOB, which learns on
+the controller's sliding variable) also need ``ehs/controller_state`` of sample
+k-1; in lockstep sample k then waits for both, so the shadow computes exactly
+what the controller's own copy computes.
 """
 from __future__ import annotations
 
@@ -17,7 +22,8 @@ from rclpy.node import Node
 
 from ehs_core.config import observer_config, observer_specs
 from ehs_core.registry import OBSERVERS
-from ehs_msgs.msg import ActuatorCommand, SensorState, StateEstimate
+from ehs_core.signals import Command
+from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, topics
 from ehs_ros.params import ParamBinder
 from ehs_ros.runner import run
@@ -41,8 +47,14 @@ class ObserverNode(Node):
         self.t0_stamp = None
         self.cmds: dict = {}
         self.pending: dict = {}
+        self.states: dict = {}
+        self.feedback = getattr(self.obs, "feedback", None)
+        self.state_held = None
         self.pub = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{self.label}", topics.TELEMETRY)
         self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        if self.feedback is not None:
+            self.create_subscription(ControllerState, topics.CONTROLLER_STATE, self.on_controller_state,
+                                     topics.TELEMETRY)
         self.sub_sensor = None
         self._matched_at = None
         # Lockstep handshake: subscribe to the samples only once the command stream is matched, so
@@ -78,10 +90,20 @@ class ObserverNode(Node):
         self.cmds[msg.sample] = msg.value
         self._drain()
 
+    def on_controller_state(self, msg: ControllerState):
+        c = Command(u=msg.command, u_raw=msg.command_raw, saturated=msg.saturated, e1=msg.tracking_error,
+                    virtual_names=tuple(msg.virtual_names), virtual=tuple(msg.virtual_controls),
+                    safe=msg.safe_state, reason=msg.reason)
+        self.state_held = c
+        self.states[msg.sample] = c
+        self._drain()
+
     def on_sensor(self, msg: SensorState):
         if self.last_k is not None and msg.sample <= self.last_k:
             return                                    # a lockstep resend: already estimated
         if not self.lockstep:
+            if self.feedback is not None and self.state_held is not None:
+                self.feedback(self.state_held)         # real time: the last controller state
             self._estimate(msg, self.u_held)          # real time: the last command received
             return
         # Lockstep: sample k is estimated with the command answering k-1.  Sensor and command
@@ -92,8 +114,11 @@ class ObserverNode(Node):
     def _drain(self):
         while self.pending:
             k = min(self.pending)
-            if self.last_k is None or k - 1 in self.cmds:
+            fb_ready = self.feedback is None or k - 1 in self.states
+            if self.last_k is None or (k - 1 in self.cmds and fb_ready):
                 u = self.cmds.pop(k - 1, 0.0)
+                if self.feedback is not None and k - 1 in self.states:
+                    self.feedback(self.states.pop(k - 1))
                 self._estimate(self.pending.pop(k), u)
             else:
                 return

@@ -25,19 +25,56 @@ from ehs_core.params import ConfigError, check_ranges, pfield
 
 
 @dataclass(frozen=True)
-class RBFParams:
-    nodes: int = pfield(51, doc="hidden nodes (Ch. 5.4.1: 51)", lo=1, hi=10000)
-    scales: tuple[float, ...] = pfield((1.0,), doc="input scaling s_i = x_i / scale_i, one per input")
-    span: float = pfield(2.0, doc="centres evenly spaced in [-span, span] (scaled units)", lo=0.0, lo_open=True)
-    width: float = pfield(0.5, doc="Gaussian width b_j of every node (scaled units)", lo=0.0, lo_open=True)
-    gamma: float = pfield(0.1, doc="learning rate gamma", lo=0.0)
-    leak: float = pfield(1e-7, doc="leakage Gamma (sigma-modification)", lo=0.0)
-    w0: float = pfield(0.0, doc="initial value of every weight")
+class RBFBasisParams:
+    """The hidden layer (5.18): how many Gaussians, where, how wide, and the input scaling."""
+    nodes: int = pfield(51, doc="hidden nodes (Ch. 5.4.1: 51)", lo=1, hi=10000, runtime=False)
+    scales: tuple[float, ...] = pfield((1.0,), doc="input scaling s_i = x_i / scale_i, one per input",
+                                       runtime=False)
+    span: float = pfield(2.0, doc="centres evenly spaced in [-span, span] (scaled units)", lo=0.0, lo_open=True,
+                         runtime=False)
+    width: float = pfield(0.5, doc="Gaussian width b_j of every node (scaled units)", lo=0.0, lo_open=True,
+                          runtime=False)
 
     def __post_init__(self):
         check_ranges(self)
-        if any(s <= 0 for s in self.scales):
+        if not self.scales or any(not s > 0 for s in self.scales):
             raise ConfigError("scales", f"must all be > 0; got {self.scales}")
+
+
+class RBFBasis:
+    """h(x) of (5.18) for one layout; networks with the same layout share one evaluation."""
+
+    def __init__(self, p: RBFBasisParams):
+        self.p = p
+        self.inv_scale = 1.0 / np.asarray(p.scales, dtype=float)
+        self.centres = np.linspace(-p.span, p.span, p.nodes)          # position on the diagonal
+        self.k = 1.0 / (2.0 * p.width ** 2)
+        self._inv = tuple(float(v) for v in self.inv_scale)
+        # ||s - c_j 1||^2 = sum s_i^2 - 2 c_j sum s_i + n c_j^2: one vector operation per call
+        self._m2kc = -self.k * (-2.0 * self.centres)
+        self._mknc2 = -self.k * self.inv_scale.size * self.centres ** 2
+
+    @property
+    def n_inputs(self) -> int:
+        return self.inv_scale.size
+
+    def h(self, x) -> np.ndarray:
+        """(5.18) for the input vector x (its length must match ``scales``)."""
+        if len(x) != len(self._inv):
+            raise ValueError(f"input has {len(x)} components, the network {len(self._inv)}")
+        s1 = s2 = 0.0
+        for xi, ci in zip(x, self._inv):
+            v = float(xi) * ci
+            s1 += v
+            s2 += v * v
+        return np.exp(self._m2kc * s1 + self._mknc2 - self.k * s2)
+
+
+@dataclass(frozen=True)
+class RBFParams(RBFBasisParams):
+    gamma: float = pfield(0.1, doc="learning rate gamma", lo=0.0)
+    leak: float = pfield(1e-7, doc="leakage Gamma (sigma-modification)", lo=0.0)
+    w0: float = pfield(0.0, doc="initial value of every weight", runtime=False)
 
 
 class RBFNet:
@@ -45,20 +82,11 @@ class RBFNet:
 
     def __init__(self, p: RBFParams):
         self.p = p
-        self.inv_scale = 1.0 / np.asarray(p.scales, dtype=float)
-        self.centres = np.linspace(-p.span, p.span, p.nodes)          # position on the diagonal
-        self.k = 1.0 / (2.0 * p.width ** 2)
+        self.basis = RBFBasis(p)
         self.W = np.full(p.nodes, p.w0)
 
     def h(self, x) -> np.ndarray:
-        """(5.18) for the input vector x (its length must match ``scales``)."""
-        x = np.asarray(x, dtype=float)
-        if x.shape != self.inv_scale.shape:
-            raise ValueError(f"input has {x.size} components, the network {self.inv_scale.size}")
-        s = x * self.inv_scale
-        # ||s - c_j 1||^2 = sum_i (s_i - c_j)^2
-        d2 = ((s[:, None] - self.centres[None, :]) ** 2).sum(axis=0)
-        return np.exp(-self.k * d2)
+        return self.basis.h(x)
 
     def __call__(self, x) -> float:
         return float(self.W @ self.h(x))                                 # (5.19)
