@@ -13,6 +13,11 @@
   <exec_depend>ehs_plant_sim</exec_depend>
   <exec_depend>ehs_controllers</exec_depend>
   <exec_depend>ehs_observers</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbags (PyPI): scripts/requirements-bench.txt -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -19,5 +19,6 @@ setup(
     maintainer_email="maintainers@ehs-adrc.org",
     description="Launch files, composed executables and the command-line tools (demo, experiments) of ehs_adrc.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["lockstep_demo = ehs_bringup.lockstep_demo:main"]},
+    entry_points={"console_scripts": ["demo = ehs_bringup.demo:main",
+                                      "recorder = ehs_bringup.recorder_node:main"]},
 )

@@ -44,7 +44,7 @@ class ControllerNode(Node):
         self.last_reason = ""
         self.t0_stamp = None
         self.faults_logged = 0
-        self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+        self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB)
         self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
         self.pub_est = None
         if cfg.observer_type != "none":

@@ -8,6 +8,7 @@ measured x3, the approximations f1_hat, df1_hat, f2_hat, g2_hat, G1_hat, G2_hat
 
     e1 = x1 - x1d,  e2 = x2_bar - x1d',  s = e2 + lambda e1                 (5.32), (5.2)
     s'  = x3 + f1_hat + d1_hat - x1d'' + lambda e2                          (5.5), N-5
+          (or x2_bar' - x1d'' + lambda e2 from the differentiator, ``sdot: differentiator``)
     sigma = s' + k s                                                         (5.3)
     u_eq = ( -f2_hat - G1_hat/2 - G2_hat/2 - d2_hat - df1_hat - d1_hat' + x1d'''
              - (lambda + k)(x3 + f1_hat + d1_hat - x1d'') - k lambda e2 ) / g2_hat   (5.31), N-3
@@ -38,6 +39,9 @@ class NNSMCParams:
     eta1: float = pfield(1000.0, doc="switching gain eta1 (5.8); Ch. 5.4.1: 1000 (RBF-SMC: 1500)", lo=0.0)
     eta2: float = pfield(4.1e4, doc="proportional reaching gain eta2 (5.8); Ch. 5.4.1: 4.1e4", unit="1/s",
                          lo=0.0)
+    sdot: str = pfield("model", doc="how s' in sigma = s' + k s is obtained (N-5): 'model' = (5.5) with the "
+                       "estimates, x3 + f1_hat + d1_hat - x1d'' + lambda e2; 'differentiator' = x2_bar' - x1d'' "
+                       "+ lambda e2 with x2_bar' from (5.15)", choices=("model", "differentiator"))
 
     def __post_init__(self):
         check_ranges(self)
@@ -66,7 +70,10 @@ class NNSMC(Controller):
         e2 = x2b - ref.r_d
         s = e2 + lam * e1
         acc_err = x3 + f1h + d1 - ref.r_dd                          # x2' - x1d'' by (2.6) with the estimates
-        sigma = acc_err + lam * e2 + k * s                           # (5.3) with s' of (5.5)
+        if p.sdot == "model":
+            sigma = acc_err + lam * e2 + k * s                       # (5.3) with s' of (5.5)
+        else:
+            sigma = (est.rates[1] - ref.r_dd) + lam * e2 + k * s    # s' from the differentiator (5.15)
         u_eq = (-f2h - 0.5 * G1h - 0.5 * G2h - d2 - df1h - dd1 + ref.r_ddd
                 - (lam + k) * acc_err - k * lam * e2) / g2h
         sgn = 1.0 if sigma > 0.0 else (-1.0 if sigma < 0.0 else 0.0)

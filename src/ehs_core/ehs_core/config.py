@@ -194,6 +194,9 @@ class LockstepParams:
     truth_every: int = pfield(1, doc="publish ground truth every N samples (0 = never)", lo=0)
     joint_state_every: int = pfield(1, doc="publish sensor_msgs/JointState every N samples (0 = never)", lo=0)
     clock: bool = pfield(True, doc="publish /clock (sim time) in lockstep")
+    max_recorder_lag: int = pfield(500, doc="lockstep: hold the next sample while a recorder "
+                                   "(ehs/recorder/progress) is more than this many samples behind, so that a "
+                                   "slow recorder loses nothing and no writer queue grows (0 = never hold)", lo=0)
     settle_time: float = pfield(0.5, doc="real time: wait this long after the graph connects before sample 0 "
                                          "(the first DDS samples after matching can take ~100 ms)",
                                 unit="s", lo=0.0)

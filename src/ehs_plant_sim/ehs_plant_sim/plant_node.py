@@ -42,13 +42,17 @@ class PlantNode(Node):
         self.done = False
         self.exit_code = 0
         self.ls = cfg.lockstep
-        self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP)
+        self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB)
         self.pub_truth = self.create_publisher(PlantTruth, topics.TRUTH, topics.TELEMETRY)
         self.pub_js = self.create_publisher(JointState, topics.JOINT_STATES, topics.TELEMETRY)
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.LOOP)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
+        self.held = False           # lockstep: the next sample waits for a recorder
+        self.holds = 0
+        self.sub_progress = self.create_subscription(UInt64, topics.RECORDER_PROGRESS, self.on_progress, 10)
         self.started = False
         self.last_pub = 0.0
         self.resends = 0
@@ -95,7 +99,11 @@ class PlantNode(Node):
                 self.get_logger().error(f"no controller connected within {self.ls.start_timeout} s")
                 self.finish(4)
             return
-        if self.mode == "lockstep" and not self.done and now - self.last_pub > self.ls.resend_timeout:
+        if self.held and not self.done and not self._recorder_behind():
+            self.held = False               # the recorder caught up (or went away)
+            self.publish_sample()
+        if self.mode == "lockstep" and not self.done and not self.held \
+                and now - self.last_pub > self.ls.resend_timeout:
             self.resends += 1
             if self.resends > self.ls.max_resends:
                 self.get_logger().error(f"sample {self.sim.k} unanswered after {self.ls.max_resends} resends")
@@ -141,7 +149,21 @@ class PlantNode(Node):
             self.finish(0)
             return
         self.sim.advance(msg.value)
+        if self._recorder_behind():
+            self.held = True        # published by on_progress once the recorder has caught up
+            self.holds += 1
+            return
         self.publish_sample()
+
+    def _recorder_behind(self) -> bool:
+        lag = self.ls.max_recorder_lag
+        return bool(lag) and self.sub_progress.get_publisher_count() > 0 and self.sim.k - self.recorded > lag
+
+    def on_progress(self, msg: UInt64):
+        self.recorded = int(msg.data)
+        if self.held and not self.done and not self._recorder_behind():
+            self.held = False
+            self.publish_sample()
 
     def realtime_loop(self):
         """1 kHz on the wall clock: sleep to absolute deadlines, hold the last command.
@@ -193,7 +215,7 @@ class PlantNode(Node):
         st = diag.status(f"{self.get_name()}: plant", "sim", level, msg, {
             "sample": self.sim.k, "missed_commands": self.missed, "overruns": self.overruns,
             "stale_commands": self.stale_commands,
-            "resends": self.resends, "safe_state_commands": self.safe_commands,
+            "resends": self.resends, "safe_state_commands": self.safe_commands, "recorder_holds": self.holds,
             "steps_per_s": f"{self.steps_per_s:.1f}"})
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
 

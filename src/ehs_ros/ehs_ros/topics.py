@@ -8,12 +8,18 @@ TRUTH = "ehs/truth"
 CONTROLLER_STATE = "ehs/controller_state"
 ESTIMATE = "ehs/estimate"
 RUN_DONE = "ehs/run_done"
+RECORDER_PROGRESS = "ehs/recorder/progress"   # UInt64: samples a recorder holds completely
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 
 # Lockstep needs every sample and every command: reliable, deep enough for bursts.
 LOOP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# The publishers of the loop keep a deep history: a recorder that falls behind (it shares the
+# CPUs with the loop) catches up instead of losing samples.  Depth does not change lockstep,
+# where one sample is in flight; the loop's own readers keep LOOP's depth.
+LOOP_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Telemetry (truth, controller state, estimates, joint states): reliable, with a history deep
 # enough (10 s at 1 kHz) that a recorder which falls behind catches up instead of losing samples.
 TELEMETRY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,

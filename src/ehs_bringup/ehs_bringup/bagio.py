@@ -1,0 +1,213 @@
+"""rosbag2 bags of ehs runs, through the rosbags library (no rosbag2 needed).
+
+* :func:`typestore` - the Jazzy message types plus ehs_msgs, parsed from the
+  installed ``.msg`` files (the same definitions rosidl built), so that bags carry
+  the full message definitions and open in ``ros2 bag info/play`` on a Jazzy PC.
+* :func:`read_run` - one bag as columns (:class:`BagRun`), for ``./ehs compare``;
+  works on any bag holding our topics, recorded here, by ``ros2 bag record`` or on
+  the bench (then without ground truth).
+
+Bags are written by :mod:`ehs_bringup.recorder_node` as rosbag2 metadata version 8
+(what Jazzy's rosbag2 0.26 writes), MCAP by default, sqlite3 selectable.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+TOPICS = {  # topic -> message type (the estimates are ehs/estimate/<label>)
+    "ehs/sensor_state": "ehs_msgs/msg/SensorState",
+    "ehs/command": "ehs_msgs/msg/ActuatorCommand",
+    "ehs/controller_state": "ehs_msgs/msg/ControllerState",
+    "ehs/truth": "ehs_msgs/msg/PlantTruth",
+    "ehs/joint_states": "sensor_msgs/msg/JointState",
+    "ehs/run_done": "std_msgs/msg/UInt64",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+ESTIMATE_PREFIX = "ehs/estimate/"
+ESTIMATE_TYPE = "ehs_msgs/msg/StateEstimate"
+BAG_VERSION = 8
+
+
+def rel(topic: str) -> str:
+    """Topic name without the leading slash (bags store absolute names)."""
+    return topic.lstrip("/")
+
+
+REL_TOPICS = {rel(t) for t in TOPICS}
+
+
+def scenario_parameters(scn) -> dict:
+    """Every resolved parameter of a scenario as plain JSON values (dataclasses, recursively)."""
+    import dataclasses
+
+    def conv(v):
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {str(k): conv(x) for k, x in v.items()}
+        if isinstance(v, (str, int, bool)) or v is None:
+            return v
+        if isinstance(v, float):
+            return v if math.isfinite(v) else str(v)
+        return str(v)
+    return {"plant": conv(scn.plant), "controller": conv(scn.controller)}
+
+
+class BagError(Exception):
+    """A bag cannot be read or does not hold an ehs run."""
+
+
+def msg_dir() -> Path:
+    """The directory of ehs_msgs' .msg files: the install space first, then the source tree."""
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        d = Path(prefix) / "share" / "ehs_msgs" / "msg"
+        if d.is_dir():
+            return d
+    for root in (os.environ.get("EHS_ROOT"), Path(__file__).resolve().parents[3]):
+        if root:
+            d = Path(root) / "src" / "ehs_msgs" / "msg"
+            if d.is_dir():
+                return d
+    raise BagError("cannot find the ehs_msgs message definitions (is the workspace built and sourced?)")
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for f in sorted(msg_dir().glob("*.msg")):
+        types.update(get_types_from_msg(f.read_text(), f"ehs_msgs/msg/{f.stem}"))
+    ts.register(types)
+    return ts
+
+
+def storage_plugin(name: str):
+    from rosbags.rosbag2 import StoragePlugin
+    plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+    if name not in plugins:
+        raise BagError(f"unknown bag storage '{name}'; valid: {', '.join(plugins)}")
+    return plugins[name]
+
+
+# --------------------------------------------------------------------------- reading
+@dataclass
+class Series:
+    """One topic as columns, indexed by sample."""
+    k: list = field(default_factory=list)
+    t: list = field(default_factory=list)
+
+
+@dataclass
+class BagRun:
+    path: str
+    label: str
+    metadata: dict
+    t: list                      # controller-state time [s] from the first sample
+    k: list
+    r: list                      # reference x1d
+    e_meas: list                 # tracking error from the measured angle
+    u: list
+    u_raw: list
+    saturated: list
+    safe: list
+    controller: str
+    truth: dict | None           # k -> (x1, x2, d1, d2) when the bag has ground truth
+    estimates: dict              # label -> {k: (x2_hat, d1_hat, d2_hat)}
+    sensors: dict                # k -> (angle, p1, p2)
+    topics: dict                 # topic -> message count
+
+    def error(self):
+        """Tracking error per controller sample: true angle when the bag has truth, else measured."""
+        if self.truth:
+            return [self.truth[k][0] - r if k in self.truth else e for k, r, e in zip(self.k, self.r, self.e_meas)]
+        return list(self.e_meas)
+
+
+def _stamp(h) -> float:
+    return h.stamp.sec + 1e-9 * h.stamp.nanosec
+
+
+def custom_data(p: Path) -> dict:
+    """``custom_data`` of the bag's metadata.yaml (where the recorder puts the scenario)."""
+    import yaml
+    try:
+        info = yaml.safe_load((p / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except Exception:  # noqa: BLE001
+        return {}
+    return dict(info.get("custom_data") or {})
+
+
+def read_run(path: str | Path) -> BagRun:
+    """Read one bag (a rosbag2 directory) into columns."""
+    from rosbags.rosbag2 import Reader
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"{p}: no such bag")
+    if not (p / "metadata.yaml").is_file():
+        raise BagError(f"{p}: not a rosbag2 bag (no metadata.yaml)")
+    ts = typestore()
+    try:
+        reader = Reader(p)
+        reader.open()
+    except Exception as e:  # noqa: BLE001 - rosbags raises several types; report them all the same way
+        raise BagError(f"{p}: cannot open: {e}") from e
+    try:
+        conns = [c for c in reader.connections
+                 if rel(c.topic) in REL_TOPICS or rel(c.topic).startswith(ESTIMATE_PREFIX)]
+        if not any(rel(c.topic) == "ehs/controller_state" for c in conns):
+            raise BagError(f"{p}: no ehs/controller_state topic: not an ehs run "
+                           f"(topics: {', '.join(sorted({c.topic for c in reader.connections})) or 'none'})")
+        custom = custom_data(p)
+        cs: dict = {}
+        truth: dict = {}
+        est: dict = {}
+        sens: dict = {}
+        counts: dict = {}
+        for c, _t, raw in reader.messages(connections=conns):
+            topic = rel(c.topic)
+            counts[topic] = counts.get(topic, 0) + 1
+            if topic == "ehs/controller_state":
+                m = ts.deserialize_cdr(raw, c.msgtype)
+                cs[m.sample] = m
+            elif topic == "ehs/truth":
+                m = ts.deserialize_cdr(raw, c.msgtype)
+                truth[m.sample] = (m.x1, m.x2, m.d1, m.d2)
+            elif topic.startswith(ESTIMATE_PREFIX):
+                m = ts.deserialize_cdr(raw, c.msgtype)
+                names = list(m.state_names)
+                x2 = float(m.states[names.index("x2")]) if "x2" in names else math.nan
+                est.setdefault(topic[len(ESTIMATE_PREFIX):], {})[m.sample] = (x2, m.d1, m.d2)
+            elif topic == "ehs/sensor_state":
+                m = ts.deserialize_cdr(raw, c.msgtype)
+                sens[m.sample] = (m.angle, m.p1, m.p2)
+    finally:
+        reader.close()
+    ks = sorted(cs)
+    if not ks:
+        raise BagError(f"{p}: ehs/controller_state holds no message")
+    t0 = _stamp(cs[ks[0]].header)
+    first = cs[ks[0]]
+    label = custom.get("ehs.label") or p.name
+    meta = {k: v for k, v in custom.items()}
+    for key in ("ehs.parameters",):
+        if key in meta:
+            try:
+                meta[key] = json.loads(meta[key])
+            except ValueError:
+                pass
+    return BagRun(
+        path=str(p), label=label, metadata=meta,
+        t=[_stamp(cs[k].header) - t0 for k in ks], k=ks,
+        r=[cs[k].reference for k in ks], e_meas=[cs[k].tracking_error for k in ks],
+        u=[cs[k].command for k in ks], u_raw=[cs[k].command_raw for k in ks],
+        saturated=[bool(cs[k].saturated) for k in ks], safe=[bool(cs[k].safe_state) for k in ks],
+        controller=first.controller, truth=truth or None, estimates=est, sensors=sens, topics=counts)
