@@ -392,17 +392,19 @@ def test_shadow_nndob_adapts_on_the_controllers_sigma_exactly_as_the_controllers
     f = short_scenario(tmp_path, duration=0.3, name="ch5_slow_nnsmc.yaml")
     got = {"nndob": {}, "nndob_shadow": {}}
     n = ros.node("nndob_collector")
-    for label in got:
-        n.create_subscription(StateEstimate, f"{topics.ESTIMATE}/{label}",
-                              lambda m, lb=label: got[lb].__setitem__(m.sample, m), topics.TELEMETRY)
+    subs = [n.create_subscription(StateEstimate, f"{topics.ESTIMATE}/{label}",
+                                  lambda m, lb=label: got[lb].__setitem__(m.sample, m), topics.TELEMETRY)
+            for label in got]
     try:
         obs = start_node("ehs_observers", "observer_node", f, "-r", "__node:=obs_nn", "-p", "observer.type:=nndob",
                          "-p", "name:=nndob_shadow",
                          log=tmp_path / "o.log")
-        assert wait_for(lambda: n.count_publishers(f"{topics.ESTIMATE}/nndob_shadow"), timeout=15)
+        ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        # both estimate streams matched to our readers before the plant starts the run
+        assert wait_for(lambda: all(s.get_publisher_count() >= 1 for s in subs), timeout=15)
+        time.sleep(0.5)
         plant = start_node("ehs_plant_sim", "plant_node", f, "-p", "lockstep.wait_for_subscribers:=2",
                            log=tmp_path / "p.log")
-        ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
         assert plant.wait(timeout=60) == 0, (tmp_path / "p.log").read_text()
         assert ctrl.wait(timeout=20) == 0, (tmp_path / "c.log").read_text()
         assert obs.wait(timeout=20) == 0, (tmp_path / "o.log").read_text()

@@ -7,8 +7,9 @@
   works on any bag holding our topics, recorded here, by ``ros2 bag record`` or on
   the bench (then without ground truth).
 
-Bags are written by :mod:`ehs_bringup.recorder_node` as rosbag2 metadata version 8
-(what Jazzy's rosbag2 0.26 writes), MCAP by default, sqlite3 selectable.
+Bags are written by :mod:`ehs_bringup.recorder_node` as rosbag2 metadata version 8,
+the older of the two versions rosbags writes (a rosbag2 reader reads every version
+up to its own), MCAP by default, sqlite3 selectable.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Reproduce the thesis's simulation tables.
 
-    ./ehs reproduce ch3|ch4|ch5 [--semantics continuous|sampled] [--json]
+    ./ehs reproduce ch3|ch4|ch5|ch6|ch7 [--semantics continuous|sampled] [--json]
 
 Each table is printed with the thesis's number, the project's, and the relative
 difference.  ``--json`` prints every metric keyed by table, controller and column:
@@ -121,7 +121,46 @@ def ch5(sem: str) -> dict:
     return out
 
 
-CHAPTERS = {"ch3": ch3, "ch4": ch4, "ch5": ch5}
+# Ch. 6-7 are rig experiments: the targets are orderings and magnitudes (issue 4).  The scenarios
+# run on the derived bench set (docs/eha_parameters.md).
+CH6 = {"Table 6-2 (slow, 1 kg, deg)": ("a", {"PID": (1.6129, 0.8859, 0.2336), "PIDVFF": (1.3412, 0.5819, 0.1639),
+                                            "STW": (1.6223, 0.2721, 0.2625), "ESMOBC": (0.4426, 0.1075, 0.1340)}),
+       "Table 6-3 (slow, 21 kg, deg)": ("b", {"PID": (1.8048, 0.9508, 0.3183), "PIDVFF": (1.5000, 0.6471, 0.2392),
+                                             "STW": (2.1260, 0.3496, 0.3381), "ESMOBC": (0.6899, 0.1254, 0.0978)}),
+       "Table 6-4 (fast, 1 kg, deg)": ("c", {"PID": (3.4388, 1.7721, 0.7923), "PIDVFF": (2.4396, 1.1953, 0.6883),
+                                            "STW": (4.6298, 2.6314, 0.4136), "ESMOBC": (1.5766, 0.4831, 0.2977)})}
+CH6_SCN = {"PID": "pid", "PIDVFF": "pidvff", "STW": "stw", "ESMOBC": "esmobc"}
+# Table 7-3 repeats Table 7-2's numbers; the text gives case 2's M_e (interpretation T-2).
+CH7 = {"Table 7-2 (case 1, 10 kg, deg)": ("case1", {"VF-PID": (1.0033, NAN, 0.1329), "SESO-OFRC": (0.9717, NAN, 0.1615),
+                                                   "DESO-OFRC": (0.8354, NAN, 0.0960)}),
+       "Case 2 (15 kg, M_e from the text, deg)": ("case2", {"VF-PID": (1.2260, NAN, NAN), "SESO-OFRC": (1.1438, NAN, NAN),
+                                                           "DESO-OFRC": (1.0134, NAN, NAN)})}
+CH7_SCN = {"VF-PID": "vfpid", "SESO-OFRC": "seso_ofrc", "DESO-OFRC": "deso_ofrc"}
+
+
+def ch6(sem: str) -> dict:
+    out = {}
+    for table, (case, rows) in CH6.items():
+        out[table] = {}
+        for ctrl, ref in rows.items():
+            s = _scn(f"ch6{case}_{CH6_SCN[ctrl]}")
+            m = _metrics(run(s, sem), s.plant.run.window)
+            out[table][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
+    return out
+
+
+def ch7(sem: str) -> dict:
+    out = {}
+    for table, (case, rows) in CH7.items():
+        out[table] = {}
+        for ctrl, ref in rows.items():
+            s = _scn(f"ch7_{case}_{CH7_SCN[ctrl]}")
+            m = _metrics(run(s, sem), s.plant.run.window)
+            out[table][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
+    return out
+
+
+CHAPTERS = {"ch3": ch3, "ch4": ch4, "ch5": ch5, "ch6": ch6, "ch7": ch7}
 
 
 def _fmt(v: float) -> str:

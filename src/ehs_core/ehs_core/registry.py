@@ -59,6 +59,8 @@ CONTROLLERS = Registry("controller", {
     "backstepping": "ehs_controllers.backstepping:Backstepping",
     "openloop": "ehs_controllers.openloop:OpenLoop",
     "nn_smc": "ehs_controllers.nnsmc:NNSMC",
+    "dsc": "ehs_controllers.dsc:DSC",
+    "stw": "ehs_controllers.stw:SuperTwisting",
 }, "controller.type")
 
 OBSERVERS = Registry("observer", {
@@ -71,6 +73,7 @@ OBSERVERS = Registry("observer", {
     "desmo": "ehs_observers.esmo:DualESMO",
     "eso_dob": "ehs_observers.eso_dob:EsoDob",
     "nndob": "ehs_observers.nndob:NNDOB",
+    "esmo": "ehs_observers.esmo6:ESMO6",
 }, "observer.type")
 
 

@@ -84,6 +84,8 @@ class NNDOBParams:
                             "g2_hat(0) = g2_init (the thesis gives no initial weights; N-4). Default: "
                             "the nominal 4 D_m beta_e k_t sqrt(P_s) / (J V_t) of Table 5-1", unit="rad/s^3/V",
                             lo=0.0, lo_open=True, runtime=False)
+    w0: float = pfield(0.0, doc="initial value of every weight of f1, df1, f2, G1, G2 (the thesis gives none; N-4)",
+                       runtime=False)
     g2_min: float = pfield(1.0e4, doc="lower bound of g2_hat (g2 > 0, Assumption 2-1): the projection of "
                            "W_g2' and the floor of the reported g2_hat (N-4)", unit="rad/s^3/V", lo=0.0,
                            lo_open=True)
@@ -148,6 +150,7 @@ class NNDOB(OdeObserver):
         z = np.zeros(self.size)
         z[0] = y1
         z[4] = y3
+        z[9:] = self.p.w0
         h0 = self.bc.h(np.zeros(self.bc.n_inputs))
         z[self.s_g2] = self.p.g2_init / h0.sum()       # g2_hat(origin) = g2_init (N-4)
         return z

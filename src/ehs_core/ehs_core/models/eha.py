@@ -59,6 +59,12 @@ class EHAParams:
     P_relief: float = pfield(1.0e7, doc="relief valve V3/V4 setting, gauge", unit="Pa", lo=0.0, lo_open=True)
     K_relief: float = pfield(1.0e-11, doc="relief valve flow gain above the setting", unit="m^3/(s Pa)", lo=0.0)
     K_check: float = pfield(1.0e-11, doc="anti-cavitation check valve V5/V6 flow gain", unit="m^3/(s Pa)", lo=0.0)
+    # Pilot-operated check valves V1/V2 (Remark 2-2; E-9).
+    po_lock_speed: float = pfield(0.0, doc="pilot-operated check valves V1/V2 (Remark 2-2): below this pump speed "
+                                  "both are closed and the chambers are sealed from the pump; 0 = always open, the "
+                                  "model (2.13) of the thesis", unit="rad/s", lo=0.0)
+    C_At_frac: float = pfield(0.5, doc="share of C_t that is the actuator's own cross-port leakage, which closed "
+                              "V1/V2 do not stop (the rest is the pump's)", lo=0.0, hi=1.0)
     # DC motor + MD03 (E-5).
     omega_max: float = pfield(314.0, doc="pump speed limit", unit="rad/s", lo=0.0, lo_open=True)
     motor_tc: float = pfield(0.0, doc="first-order lag of pump speed to command; 0 = none", unit="s", lo=0.0)
@@ -153,8 +159,13 @@ class EHAModel:
         q3, q4, q5, q6 = self.valve_flows(P1, P2)
         v1 = max(p.V01 + p.D_A * phi, p.V_min_frac * p.V01)
         v2 = max(p.V02 - p.D_A * phi, p.V_min_frac * p.V02)
-        leak = p.C_t * (P1 - P2)
-        qp = p.D_P * w
+        if p.po_lock_speed > 0.0 and abs(w) < p.po_lock_speed:
+            # V1/V2 closed (Remark 2-2): no pump flow, and only the actuator's own leakage remains
+            leak = p.C_t * p.C_At_frac * (P1 - P2)
+            qp = 0.0
+        else:
+            leak = p.C_t * (P1 - P2)
+            qp = p.D_P * w
         dP1 = p.beta_e / v1 * (qp - leak + q5 - q3 - p.D_A * phi_dot)
         dP2 = p.beta_e / v2 * (-qp + leak + q6 - q4 + p.D_A * phi_dot)
         return dP1, dP2

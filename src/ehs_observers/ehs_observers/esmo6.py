@@ -1,0 +1,65 @@
+"""Ch. 6: the extended sliding mode observer (6.2) of the pump-controlled EHA, on
+position only.
+
+    v_eq  = eta S(x1 - x1h)
+    x1h'  = x2h + v_eq
+    x2h'  = x3h + f1(x2h) + 3 w v_eq
+    x3h'  = f2(x1, x2h, x3h) + g2(x1) u + xeh + 3 w^2 v_eq                  (6.2)
+    xeh'  = w^3 v_eq
+
+f1, f2, g2 of (6.2) are the EHA's f2, f3, g3 of (2.15) (the common model interface
+f_mech, f_press, g_in).  S is the boundary-layer sign S(e) = tanh(e / eps) of
+Remark 4-3 (the same choice as the dual ESMO of Ch. 4); the thesis gives neither
+eta nor a layer width for (6.2): interpretation E-8.  v_eq and omega are published
+in ``extras`` because ESMOBC (6.19) uses them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ehs_core.params import check_ranges, pfield
+from ehs_core.signals import Estimate
+
+from .base import OdeObserver
+
+
+@dataclass(frozen=True)
+class ESMO6Params:
+    omega: float = pfield(120.0, doc="observer bandwidth omega (Ch. 6.3.1: 120)", unit="rad/s", lo=0.0, lo_open=True)
+    eta: float = pfield(0.5, doc="switching gain eta (6.2): must exceed the velocity estimation error "
+                        "(Theorem 6-1); not given in the thesis (E-8)", unit="rad/s", lo=0.0)
+    eps: float = pfield(5.0e-4, doc="boundary layer of S(e) = tanh(e/eps) (Remark 4-3; E-8): ~1.6 encoder "
+                        "counts, and eta/eps = 1000 1/s stays inside RK4's stability region at 1 ms",
+                        unit="rad", lo=0.0, lo_open=True)
+    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+
+    def __post_init__(self):
+        check_ranges(self)
+
+
+class ESMO6(OdeObserver):
+    Params = ESMO6Params
+    name = "esmo"
+    uses_pressures = False
+    names = ("x1", "x2", "x3", "xe")
+
+    def initial(self, y1, y3):
+        return (y1, 0.0, 0.0, 0.0)
+
+    def veq(self, z, y1) -> float:
+        return self.p.eta * math.tanh((y1 - z[0]) / self.p.eps)
+
+    def rhs(self, z, y1, y3, u):
+        m, w = self.model, self.p.omega
+        x1, x2, x3, xe = z
+        v = self.veq(z, y1)
+        return (x2 + v,
+                x3 + m.f_mech(y1, x2) + 3.0 * w * v,
+                m.f_press(y1, x2, x3) + m.g_in(y1, x3, u) * u + xe + 3.0 * w * w * v,
+                w ** 3 * v)
+
+    def output(self, z, y1, y3, u):
+        r = self.rhs(z, y1, y3, u)
+        return Estimate(observer=self.name, states=tuple(z), state_names=self.names, rates=r,
+                        d2=z[3], extras=(("v_eq", self.veq(z, y1)), ("omega", self.p.omega)))
