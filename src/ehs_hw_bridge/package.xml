@@ -11,6 +11,10 @@
   <exec_depend>ehs_ros</exec_depend>
   <exec_depend>ehs_msgs</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <!-- cantools (PyPI): scripts/requirements-bench.txt -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

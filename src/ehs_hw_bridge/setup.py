@@ -16,5 +16,6 @@ setup(
     maintainer_email="maintainers@ehs-adrc.org",
     description="Hardware bridge of the pump bench (MD03, encoder, pressure transmitters over CAN).",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["bridge_node = ehs_hw_bridge.bridge_node:main",
+                                      "bench_emulator = ehs_hw_bridge.emulator:main"]},
 )

@@ -293,8 +293,23 @@ def offline_check(scn_path: str, bag: str) -> dict:
             "max_difference": max(diffs) if diffs else None}
 
 
+def isolate_graph(log=print) -> str:
+    """A simulated experiment must never meet another graph (a bench on the lab network, another
+    run): unless the user chose a ROS_DOMAIN_ID, take a random one and keep discovery on this host."""
+    if "ROS_DOMAIN_ID" in os.environ:
+        return os.environ["ROS_DOMAIN_ID"]
+    import random
+    dom = str(random.Random().randrange(101, 200))
+    os.environ["ROS_DOMAIN_ID"] = dom
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    log(f"ROS_DOMAIN_ID={dom} (private to this run; set ROS_DOMAIN_ID to watch it from elsewhere)")
+    return dom
+
+
 def run_experiment(path: str, out: Path | None = None, rt: bool = False, check_offline: bool = True) -> dict:
     meta, specs = load_experiment(path)
+    if meta["semantics"] == "lockstep":
+        isolate_graph(lambda s: print(s, file=sys.stderr))
     root = Path(os.environ.get("EHS_ROOT", "."))
     out = out or root / "runs" / f"{meta['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
     if (out / "bags").exists() and any((out / "bags").iterdir()):

@@ -1,0 +1,175 @@
+"""Bench emulator: answers on the bench's CAN protocol with the EHA plant model behind it.
+
+    ros2 run ehs_hw_bridge bench_emulator SCENARIO.yaml [--interface socketcan --channel vcan0] [--realtime]
+
+ROS-free.  It plays the I/O board: every sample it sends EncoderCounts and Pressures
+(4-20 mA currents of the transmitters, with the scenario's pressure noise), every
+100 ms BoardStatus and HeartbeatBoard; it applies each MotorCommand through the MD03
+mapping (speed register -> pump speed).  The plant is ehs_core's PlantSimulator with
+the scenario's ``ehs_plant`` section (true parameters, load, valves, sensors: the
+encoder counts are the floor of the true angle, i.e. 5000 ppr x4 quantization).
+
+* lockstep (default): sample k+1 is sent once the MotorCommand with Sequence = k mod 256
+  has arrived (resent after 0.5 s), so a run is deterministic;
+* ``--realtime``: 1 kHz on the wall clock, the last command held, and the board's own
+  safety: no HeartbeatPC for 200 ms stops the motor.
+
+On this machine the whole hardware path runs in one process on python-can's
+``virtual`` interface (the bridge node starts the emulator as a thread with
+``emulator.enabled: true``); on a Linux PC, on vcan between processes.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+
+from ehs_core.config import PlantNodeConfig, find_config, load_scenario
+from ehs_core.params import ConfigError
+from ehs_core.simulation import PlantSimulator
+
+from .calibration import MD03Params, TransmitterParams, md03_speed
+from .protocol import CanParams, Codec, FrameError
+
+
+def current_from_pressure(p: float, t: TransmitterParams) -> float:
+    """Pa -> mA of a 4-20 mA transmitter (clipped to 3.8..20.5 mA like a real one's saturation)."""
+    mA = 4.0 + 16.0 * (p - t.range_min) / (t.range_max - t.range_min)
+    return min(max(mA, 3.8), 20.5)
+
+
+class EmulatorCore:
+    """The board and the plant, without a bus or a clock."""
+
+    def __init__(self, plant: PlantNodeConfig, codec: Codec, md03: MD03Params = MD03Params(),
+                 transmitter: TransmitterParams = TransmitterParams()):
+        self.sim = PlantSimulator(plant)
+        self.codec = codec
+        self.md03 = md03
+        self.tx = transmitter
+        self.u = 0.0
+        self.seq = None
+        self.commands = 0
+        self.bad = 0
+        self.t_hb = None
+        self.status_counter = 0
+
+    def sample_frames(self) -> list:
+        m = self.sim.measure()
+        k = self.sim.k
+        return [self.codec.encode("EncoderCounts", {"Counts": int(m.encoder_counts), "Sample": k & 0xFFFF}),
+                self.codec.encode("Pressures", {"P1Current": current_from_pressure(m.p1, self.tx),
+                                                "P2Current": current_from_pressure(m.p2, self.tx),
+                                                "P1": min(max(m.p1, 0.0), 6.5e7), "P2": min(max(m.p2, 0.0), 6.5e7)})]
+
+    def status_frames(self) -> list:
+        self.status_counter = (self.status_counter + 1) & 0xFF
+        return [self.codec.encode("BoardStatus", {"CurrentLimit": 0, "OverTemperature": 0, "Busy": 0,
+                                                  "Temperature": 35, "MotorCurrent": min(25.5, abs(self.u) * 0.02),
+                                                  "Counter": self.status_counter,
+                                                  "CommandSequence": self.seq or 0}),
+                self.codec.encode("HeartbeatBoard", {"Counter": self.status_counter, "State": 1})]
+
+    def on_frame(self, arb_id: int, data: bytes, t: float | None = None) -> None:
+        try:
+            name, v = self.codec.decode(arb_id, data)
+        except FrameError:
+            self.bad += 1
+            return
+        if name == "MotorCommand":
+            try:
+                self.u = md03_speed(int(v["Direction"]), int(v["Speed"]), self.md03)
+            except ValueError:
+                self.u = 0.0                  # an invalid MD03 command register stops the motor
+                self.bad += 1
+            self.seq = int(v["Sequence"])
+            self.commands += 1
+        elif name == "HeartbeatPC":
+            self.t_hb = t
+
+    def advance(self) -> None:
+        self.sim.advance(self.u)
+
+
+def run_bus(core: EmulatorCore, bus, n_samples: int, dt: float, lockstep: bool, stop: threading.Event,
+            resend: float = 0.5) -> int:
+    """Drive ``core`` on ``bus`` until n_samples are done or ``stop`` is set; returns samples done."""
+    import can
+
+    def send(frames):
+        for arb_id, data in frames:
+            bus.send(can.Message(arbitration_id=arb_id, data=data, is_extended_id=False))
+
+    send(core.sample_frames() + core.status_frames())
+    t_sent = time.monotonic()
+    next_status = t_sent + 0.1
+    anchor = t_sent
+    while not stop.is_set() and core.sim.k < n_samples:
+        now = time.monotonic()
+        if lockstep:
+            msg = bus.recv(timeout=0.05)
+            if msg is not None:
+                core.on_frame(msg.arbitration_id, bytes(msg.data), now)
+            if core.seq is not None and core.seq == (core.sim.k & 0xFF) and core.commands:
+                core.advance()
+                core.seq = None
+                send(core.sample_frames())
+                t_sent = time.monotonic()
+            elif now - t_sent > resend:
+                send(core.sample_frames())       # unanswered: resend the sample
+                t_sent = now
+        else:
+            deadline = anchor + (core.sim.k + 1) * dt
+            while True:
+                rem = deadline - time.monotonic()
+                if rem <= 0:
+                    break
+                msg = bus.recv(timeout=rem)
+                if msg is not None:
+                    core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+            if core.t_hb is not None and time.monotonic() - core.t_hb > 0.2:
+                core.u = 0.0                     # the board's own heartbeat watchdog
+            core.advance()
+            send(core.sample_frames())
+        if now >= next_status:
+            send(core.status_frames())
+            next_status = now + 0.1
+    return core.sim.k
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_emulator", description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario", help="scenario YAML: its ehs_plant section is the emulated rig")
+    ap.add_argument("--interface", default="socketcan")
+    ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--realtime", action="store_true", help="1 kHz on the wall clock instead of lockstep")
+    a = ap.parse_args(argv)
+    try:
+        scn = load_scenario(str(find_config(a.scenario)))
+        codec = Codec(CanParams(interface=a.interface, channel=a.channel))
+    except ConfigError as e:
+        print(f"bench_emulator: {e}", file=sys.stderr)
+        return 2
+    import can
+    try:
+        bus = can.Bus(interface=a.interface, channel=a.channel)
+    except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
+        print(f"bench_emulator: cannot open CAN {a.interface}:{a.channel}: {e}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    import signal
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        k = run_bus(EmulatorCore(scn.plant, codec), bus, scn.plant.run.n_samples, scn.plant.run.dt,
+                    not a.realtime, stop)
+    finally:
+        bus.shutdown()
+    print(f"bench_emulator: {k} samples", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
