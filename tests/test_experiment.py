@@ -165,3 +165,20 @@ def test_every_shipped_experiment_validates(name):
     meta, specs = load_experiment(f"experiments/{name}")
     assert specs and meta["semantics"] == "lockstep"
     assert len({s.label for s in specs}) == len(specs)
+
+
+def test_an_experiment_can_run_a_configuration_through_the_hardware_path(tmp_path):
+    """plant: hw-emulated runs bridge_node + bench emulator on a virtual CAN bus in place of plant_node."""
+    f = write_experiment(tmp_path / "hw.yaml", [
+        {"label": "sim", "scenario": "scenarios/ch6a_esmobc.yaml"},
+        {"label": "can", "scenario": "scenarios/ch6a_esmobc.yaml", "plant": "hw-emulated"}],
+        duration=2.0, windows=((1.0, 2.0),))
+    code, out, err = cli("experiment", f, "--out", tmp_path / "r", "--json")
+    assert code == 0, err[-3000:]
+    res = json.loads(out)
+    runs = {r["label"]: r for r in res["runs"]}
+    assert runs["sim"]["ground_truth"] and not runs["can"]["ground_truth"]
+    assert runs["can"]["samples"] == 2001
+    me_sim, me_can = runs["sim"]["windows"][0]["M_e"], runs["can"]["windows"][0]["M_e"]
+    assert abs(me_can - me_sim) <= 0.3 * me_sim, (me_sim, me_can)
+    assert list(res["lockstep_vs_offline"]) == ["sim"]

@@ -17,6 +17,8 @@ An experiment file::
           observer: {type: desmo, params: {}}
         - label: DESO-BC
           scenario: scenarios/ch4_slow_deso_bc.yaml                 # or another scenario per run
+        - label: DESMO-BC over CAN
+          plant: hw-emulated        # bridge_node + bench emulator on a virtual CAN bus (default: sim)
 
 Every run is validated before the first starts (a bad name stops here, naming the
 run and the parameter).  Each then runs as the node graph - plant node,
@@ -50,7 +52,8 @@ from . import bagio, compare, procs
 
 SEMANTICS = ("lockstep", "realtime")
 KEYS = {"title", "scenario", "semantics", "duration", "windows", "storage", "runs", "name"}
-RUN_KEYS = {"label", "scenario", "controller", "observer"}
+RUN_KEYS = {"label", "scenario", "controller", "observer", "plant"}
+PLANTS = ("sim", "hw-emulated")
 
 
 @dataclass
@@ -58,6 +61,7 @@ class RunSpec:
     label: str
     doc: dict            # the effective scenario document
     scenario_src: str
+    plant: str = "sim"   # sim: plant_node; hw-emulated: bridge_node with the bench emulator on a virtual bus
 
 
 def _slug(label: str) -> str:
@@ -105,6 +109,9 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
         if _slug(label) in labels:
             raise ConfigError(f"{where}.label", f"'{label}' used twice")
         labels.add(_slug(label))
+        plant = r.get("plant", "sim")
+        if plant not in PLANTS:
+            raise ConfigError(f"{where}.plant", f"unknown plant '{plant}'; valid: {', '.join(PLANTS)}")
         src = r.get("scenario", ex.get("scenario"))
         if not src:
             raise ConfigError(f"{where}.scenario", "no scenario for this run (and no experiment.scenario)")
@@ -143,7 +150,14 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
             raise ConfigError(e.path, f"run '{label}': {e.message}") from None
         finally:
             tmp.unlink(missing_ok=True)
-        specs.append(RunSpec(label, sdoc, str(sp)))
+        if plant == "hw-emulated":
+            if sem != "lockstep":
+                raise ConfigError(f"{where}.plant", "hw-emulated runs in lockstep here (the emulator steps on commands)")
+            br = sdoc.setdefault("ehs_bridge", {}).setdefault("ros__parameters", {})
+            br.setdefault("can", {"interface": "virtual", "channel": f"ehs_{_slug(label)}"})
+            br.setdefault("safety", {"command_timeout": 1.0, "sensor_timeout": 2.0})
+            br["emulator"] = {"enabled": True, "scenario": "<this file>", "wait_for_subscribers": 2}
+        specs.append(RunSpec(label, sdoc, str(sp), plant))
     meta = {"title": ex.get("title", Path(p).stem), "semantics": sem, "storage": storage,
             "windows": [tuple(map(float, w)) for w in windows] if windows else None, "file": str(p),
             "name": ex.get("name", Path(p).stem)}
@@ -186,7 +200,7 @@ class Progress:
 
     def _diag(self, m):
         for st in m.status:
-            if st.name.endswith(": plant"):
+            if st.name.endswith(": plant") or st.name.endswith(": bridge"):
                 kv = {v.key: v.value for v in st.values}
                 try:
                     self.sample = int(kv.get("sample", self.sample))
@@ -218,6 +232,8 @@ def run_one(spec: RunSpec, i: int, n_runs: int, out: Path, storage: str, rt: boo
     sdir = out / "scenarios"
     sdir.mkdir(parents=True, exist_ok=True)
     spath = sdir / f"{slug}.yaml"
+    if spec.plant == "hw-emulated":
+        spec.doc["ehs_bridge"]["ros__parameters"]["emulator"]["scenario"] = str(spath.resolve())
     spath.write_text(f"# experiment run '{spec.label}', from {spec.scenario_src}\n"
                      + yaml.safe_dump(spec.doc, sort_keys=False))
     scn = load_scenario(str(spath))
@@ -242,9 +258,12 @@ def run_one(spec: RunSpec, i: int, n_runs: int, out: Path, storage: str, rt: boo
     rec = procs.start("ehs_bringup", "recorder", rec_args, logs / f"{slug}_recorder.log")
     plant = ctrl = None
     try:
-        plant = procs.start("ehs_plant_sim", "plant_node",
-                            args + ["-p", "lockstep.wait_for_telemetry:=1", "-p", "lockstep.wait_for_subscribers:=2"],
-                            logs / f"{slug}_plant.log", opts_p)
+        if spec.plant == "hw-emulated":
+            plant = procs.start("ehs_hw_bridge", "bridge_node", args, logs / f"{slug}_plant.log", opts_p)
+        else:
+            plant = procs.start("ehs_plant_sim", "plant_node",
+                                args + ["-p", "lockstep.wait_for_telemetry:=1", "-p", "lockstep.wait_for_subscribers:=2"],
+                                logs / f"{slug}_plant.log", opts_p)
         ctrl = procs.start("ehs_controllers", "controller_node", args, logs / f"{slug}_controller.log", opts_c)
         if progress:
             progress.sample = 0
@@ -277,7 +296,8 @@ def run_one(spec: RunSpec, i: int, n_runs: int, out: Path, storage: str, rt: boo
                     p.wait(timeout=10)
                 except Exception:  # noqa: BLE001
                     p.kill()
-    return {"label": spec.label, "bag": str(bag), "scenario": str(spath), "wall_s": time.monotonic() - t0,
+    return {"label": spec.label, "bag": str(bag), "scenario": str(spath), "plant": spec.plant,
+            "wall_s": time.monotonic() - t0,
             "samples": n + 1, "steps_per_s": progress.steps_per_s if progress else None}
 
 
@@ -326,7 +346,8 @@ def run_experiment(path: str, out: Path | None = None, rt: bool = False, check_o
     checks = {}
     if check_offline and meta["semantics"] == "lockstep":
         for r in runs:
-            checks[r["label"]] = offline_check(r["scenario"], r["bag"])
+            if r["plant"] == "sim":      # through the hardware path the MD03 and encoder quantize: not comparable
+                checks[r["label"]] = offline_check(r["scenario"], r["bag"])
     extra = {"experiment": meta, "runs_meta": runs, "lockstep_vs_offline": checks}
     result = compare.write_report([r["bag"] for r in runs], out, meta["windows"], meta["title"], extra)
     if checks:

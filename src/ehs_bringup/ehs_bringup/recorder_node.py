@@ -185,8 +185,9 @@ class RecorderNode(Node):
         if self.run_done_at is not None and self.stop_on_done:
             # every sample of the run is in when the per-sample streams hold final_sample + 1 messages
             per_sample = [topics.CONTROLLER_STATE] + [f"{topics.ESTIMATE}/{e}" for e in self.estimates]
-            if topics.TRUTH in self.subs:
-                per_sample.append(topics.TRUTH)
+            if topics.TRUTH in self.subs and (self.counts.get(topics.TRUTH, 0) > 0 or
+                                              self.subs[topics.TRUTH].get_publisher_count() > 0):
+                per_sample.append(topics.TRUTH)       # a bench (or the bridge) has no ground truth
             complete = all(self.counts.get(t, 0) >= self.final_sample + 1 for t in per_sample)
             if complete or (now - self.last_rx >= self.QUIET and now - self.run_done_at >= self.QUIET):
                 missing = {t: self.final_sample + 1 - self.counts.get(t, 0) for t in per_sample

@@ -190,6 +190,9 @@ class BridgeNode(LifecycleNode):
         ebus = can.Bus(interface="virtual", channel=self.cfg.can.channel, receive_own_messages=False)
 
         def body():
+            need = self.cfg.emulator.wait_for_subscribers
+            while not self._stop.is_set() and self.pub_sensor.get_subscription_count() < need:
+                time.sleep(0.01)
             time.sleep(0.5)                 # let the graph connect, like the sim plant's settle time
             try:
                 k = run_bus(core, ebus, scn.plant.run.n_samples, scn.plant.run.dt, self.lockstep, self._stop)
@@ -230,7 +233,8 @@ class BridgeNode(LifecycleNode):
     def publish_diagnostics(self):
         c = self.core
         level = diag.ERROR if c.state == FAULT else (diag.OK if c.state == ACTIVE else diag.WARN)
-        vals = {"state": c.state, "fault": c.fault, "frames_in": c.frames_in, "stop_frames_sent": self.sent_stop,
+        vals = {"state": c.state, "fault": c.fault, "sample": max(c.k, 0), "frames_in": c.frames_in,
+                "stop_frames_sent": self.sent_stop,
                 **{f"bad_{k}": v for k, v in c.bad.items()}}
         vals.update({f"md03_{k}": v for k, v in c.status.items()})
         st = diag.status(f"{self.get_name()}: bridge", f"{self.cfg.can.interface}:{self.cfg.can.channel}", level,

@@ -29,6 +29,8 @@ class EmulatorParams:
     enabled: bool = pfield(False, doc="run the bench emulator in this process on the same CAN channel "
                            "(plant 'hw-emulated'; needs can.interface virtual)", runtime=False)
     scenario: str = pfield("", doc="scenario file whose ehs_plant section is the emulated rig", runtime=False)
+    wait_for_subscribers: int = pfield(1, doc="sensor_state readers (controller, recorders) to wait for before "
+                                       "sample 0", lo=0, runtime=False)
 
 
 @dataclass(frozen=True)
