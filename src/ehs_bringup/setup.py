@@ -20,5 +20,6 @@ setup(
     description="Launch files, composed executables and the command-line tools (demo, experiments) of ehs_adrc.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["demo = ehs_bringup.demo:main",
+                                      "rt_loop = ehs_bringup.rt_loop:main",
                                       "recorder = ehs_bringup.recorder_node:main"]},
 )

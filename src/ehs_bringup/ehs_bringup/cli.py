@@ -7,6 +7,7 @@ COMMANDS = {
     "demo": ("ehs_bringup.demo", "the main job: the Ch. 4 slow comparison over the node graph, bags and report"),
     "experiment": ("ehs_bringup.experiment", "compare controllers: one rosbag per run, then a report with plots"),
     "compare": ("ehs_bringup.compare", "the comparison table and plots from recorded bags (any Jazzy bag with our topics)"),
+    "bench": ("ehs_bringup.bench", "timing benchmark: composed 1 kHz loop beside a bare loop, step costs, lockstep, offline"),
     "convergence": ("ehs_bringup.convergence", "integration-step convergence check of a scenario"),
     "reproduce": ("ehs_bringup.reproduce", "the thesis's simulation tables beside the project's numbers"),
     "feasibility": ("ehs_bringup.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),

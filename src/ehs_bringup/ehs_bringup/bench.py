@@ -1,0 +1,197 @@
+"""Timing benchmark of this machine (figures, not a pass/fail test suite).
+
+    ./ehs bench [--seconds N] [--scenario S.yaml] [--json]
+
+1. the composed real-time loop (ehs_bringup.rt_loop: sim plant + observer + controller in
+   one process, telemetry published) for N seconds at 1 kHz, and in the same run a bare
+   sleeping loop with no work and no ROS: the machine's own noise;
+2. the per-step cost [us] of every observer + controller pair of the shipped scenarios
+   (ControlStack.step only, plant excluded);
+3. lockstep over topics across two processes (plant_node + controller_node), steps/s;
+4. the offline batch loop, steps/s, for the ESO-based controllers.
+
+Each figure is printed beside its target (issue 7).  On the bench PC run the same
+command; pass ``--rt-priority 80 --cpu 1`` to measure the loop at SCHED_FIFO.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ehs_core.config import find_config, load_scenario
+from ehs_core.timing import percentile
+
+DEFAULT = "scenarios/ch4_slow_desmo_bc.yaml"
+TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_missed_pct": 1.0, "loop_cpu_pct": 30.0,
+           "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
+
+
+def composed(scenario: str, seconds: float, prio: int, cpu: int) -> dict:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from ehs_ros import convert
+
+    from .rt_loop import RtLoop, apply_rt, make_nodes
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n")
+        rt_file = f.name
+    rclpy.init(args=["--ros-args", "--params-file", scenario, "--params-file", rt_file],
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        plant, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
+        warn = apply_rt(rt)
+        ex = EventsExecutor()
+        for n in (plant, ctrl, rtn):
+            ex.add_node(n)
+        kind, ctype = cb.config.input_kind, cb.config.controller_type
+
+        def publish(m, out, sim, u):
+            pubs["sensor"].publish(convert.sensor_msg(m))
+            pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind))
+            pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
+            pubs["truth"].publish(convert.truth_msg(sim.truth()))
+        loop = RtLoop(pb.config, cb.config, rt, publish, lambda: ex.spin_once(timeout_sec=0.0))
+        res = loop.run()
+        res["rt_warning"] = warn
+        for n in (plant, ctrl, rtn):
+            n.destroy_node()
+    finally:
+        rclpy.shutdown()
+        os.unlink(rt_file)
+    return res
+
+
+def step_costs(n: int = 400) -> list:
+    """ControlStack.step per sample, for every shipped scenario's observer + controller."""
+    from ehs_core.simulation import ControlStack, PlantSimulator
+    rows, seen = [], set()
+    for f in sorted(Path(find_config("scenarios")).glob("*.yaml")):
+        if f.name.startswith(("hw_", "bench_")):
+            continue
+        scn = load_scenario(str(f))
+        c = scn.controller
+        key = (c.controller_type, c.observer_type, c.nominal.type)
+        if key in seen:
+            continue
+        seen.add(key)
+        plant, stack = PlantSimulator(scn.plant), ControlStack(c)
+        times = []
+        for _ in range(n):
+            m = plant.measure()
+            t0 = time.perf_counter()
+            out = stack.step(m)
+            times.append(time.perf_counter() - t0)
+            plant.advance(out.command.u)
+        tail = times[n // 10:]
+        rows.append({"controller": c.controller_type, "observer": c.observer_type, "model": c.nominal.type,
+                     "scenario": f.stem, "mean_us": 1e6 * sum(tail) / len(tail),
+                     "p99_us": 1e6 * percentile(tail, 99)})
+    return rows
+
+
+def lockstep_rate(seconds: float = 5.0) -> float:
+    """Plant and controller nodes as two processes, lockstep, ch5_slow_pid: the plant's steps/s."""
+    import yaml
+
+    from . import procs
+    from .experiment import isolate_graph
+    isolate_graph(lambda s: None)
+    doc = yaml.safe_load(open(find_config("scenarios/ch5_slow_pid.yaml")))
+    doc["/**"]["ros__parameters"]["run"].update(duration=seconds, window_t0=seconds / 2, window_t1=seconds)
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "s.yaml"
+        f.write_text(yaml.safe_dump(doc))
+        args = ["--ros-args", "--params-file", str(f)]
+        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log")
+        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log")
+        p.wait(timeout=120)
+        c.wait(timeout=30)
+        m = re.findall(r"(\d+) steps/s", (Path(d) / "p.log").read_text())
+    return float(m[-1]) if m else math.nan
+
+
+def offline_rates() -> list:
+    from ehs_core.simulation import run_offline
+    out = []
+    for name in ("ch4_slow_deso_bc", "ch4_slow_seso_bc", "ch5_slow_esobc"):
+        scn = load_scenario(str(find_config(f"scenarios/{name}.yaml")))
+        t0 = time.perf_counter()
+        log = run_offline(scn)
+        out.append({"scenario": name, "steps_per_s": len(log.t) / (time.perf_counter() - t0),
+                    "plant_substeps": scn.plant.plant.substeps})
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ehs bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--scenario", default=DEFAULT, help="scenario of the composed loop (default: %(default)s)")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0 = normal)")
+    ap.add_argument("--cpu", type=int, default=-1, help="pin the loop to this CPU")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    scenario = str(find_config(a.scenario))
+    from .rt_loop import bare_loop
+    print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}), then a bare loop, step costs, "
+          f"lockstep, offline ...", file=sys.stderr)
+    loop = composed(scenario, a.seconds, a.rt_priority, a.cpu)
+    bare = bare_loop(min(a.seconds, 30.0))
+    steps = step_costs()
+    lock = lockstep_rate()
+    off = offline_rates()
+    nn = [r for r in steps if r["controller"] == "nn_smc"]
+    other = [r for r in steps if r["controller"] != "nn_smc"]
+    checks = {
+        "loop_latency_p50_us": (loop["latency_p50_us"], loop["latency_p50_us"] <= TARGETS["loop_latency_p50_us"]),
+        "loop_latency_p99_us": (loop["latency_p99_us"], loop["latency_p99_us"] <= TARGETS["loop_latency_p99_us"]),
+        "loop_missed_pct": (loop["missed_pct"], loop["missed_pct"] <= TARGETS["loop_missed_pct"]
+                            and loop["missed_pct"] <= 2.0 * max(bare["missed_pct"], 0.05)),
+        "loop_cpu_pct": (loop["cpu_pct"], loop["cpu_pct"] <= TARGETS["loop_cpu_pct"]),
+        "step_us (worst non-NN pair, mean)": (max(r["mean_us"] for r in other), max(r["mean_us"] for r in other)
+                                              <= TARGETS["step_us"]),
+        "nn_step_us (mean)": (max((r["mean_us"] for r in nn), default=math.nan),
+                              all(r["mean_us"] <= TARGETS["nn_step_us"] for r in nn)),
+        "lockstep_steps_per_s": (lock, lock >= TARGETS["lockstep_steps_per_s"]),
+        "offline_steps_per_s (ESO-based, best)": (max(r["steps_per_s"] for r in off),
+                                                  min(r["steps_per_s"] for r in off) >= TARGETS["offline_steps_per_s"]),
+    }
+    res = {"composed_loop": loop, "bare_loop": bare, "step_costs": steps, "lockstep_steps_per_s": lock,
+           "offline": off, "targets": TARGETS,
+           "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
+    if a.json:
+        print(json.dumps(res, indent=2, default=lambda v: None if isinstance(v, float) and not math.isfinite(v)
+                         else str(v)))
+        return 0
+    print(f"\ncomposed loop ({loop['seconds']:.0f} s, {loop['rate_hz']:.1f} Hz): sensor->command p50 "
+          f"{loop['latency_p50_us']:.0f} / p99 {loop['latency_p99_us']:.0f} / max {loop['latency_max_us']:.0f} us; "
+          f"wake-up jitter p50 {loop['jitter_p50_us']:.0f} / p99 {loop['jitter_p99_us']:.0f} / max "
+          f"{loop['jitter_max_us']:.0f} us; missed {loop['missed']} ({loop['missed_pct']:.2f} %), max in a row "
+          f"{loop['max_consecutive_missed']}; CPU {loop['cpu_pct']:.1f} %; telemetry skipped {loop['telemetry_skipped']}"
+          + (f"\n  warning: {loop['rt_warning']}" if loop.get("rt_warning") else ""))
+    print(f"bare loop ({bare['seconds']:.0f} s, same run): jitter p50 {bare['jitter_p50_us']:.0f} / p99 "
+          f"{bare['jitter_p99_us']:.0f} / max {bare['jitter_max_us']:.0f} us; missed {bare['missed_pct']:.2f} %; "
+          f"CPU {bare['cpu_pct']:.1f} %")
+    print("\nper-step cost of observer + controller (ControlStack.step):")
+    for r in steps:
+        print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['mean_us']:8.1f} us mean "
+              f"{r['p99_us']:8.1f} us p99   ({r['scenario']})")
+    print(f"\nlockstep over topics, 2 processes: {lock:.0f} steps/s")
+    for r in off:
+        print(f"offline batch {r['scenario']} ({r['plant_substeps']} plant sub-steps): {r['steps_per_s']:.0f} steps/s")
+    print("\ntarget checks:")
+    for k, (v, ok) in checks.items():
+        print(f"  {k:40s} {v:12.1f}   {'meets' if ok else 'MISSES'} the target")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
