@@ -78,5 +78,9 @@ def start(pkg: str, exe: str, args: list, log_path: Path, opts: RtOptions = RtOp
           env: dict | None = None) -> subprocess.Popen:
     log = open(log_path, "w")
     cmd = [executable(pkg, exe), *args]
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env or os.environ.copy(),
+    env = dict(env or os.environ)
+    # Fast DDS publishes in the caller's thread: ~50 % more lockstep steps/s here (notes/timing.md), and no
+    # asynchronous writer thread that could starve a SCHED_FIFO process's executor
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
                             preexec_fn=_preexec(opts) if (opts.cpus or opts.fifo_priority) else None)
