@@ -138,26 +138,24 @@ CH7 = {"Table 7-2 (case 1, 10 kg, deg)": ("case1", {"VF-PID": (1.0033, NAN, 0.13
 CH7_SCN = {"VF-PID": "vfpid", "SESO-OFRC": "seso_ofrc", "DESO-OFRC": "deso_ofrc"}
 
 
-def ch6(sem: str) -> dict:
+def _rig_tables(spec: dict, scenario_of, sem: str) -> dict:
+    """Ch. 6-7: {table: {controller: {metric: cell}}} for {table: (case, {controller: thesis triple})}."""
     out = {}
-    for table, (case, rows) in CH6.items():
+    for table, (case, rows) in spec.items():
         out[table] = {}
         for ctrl, ref in rows.items():
-            s = _scn(f"ch6{case}_{CH6_SCN[ctrl]}")
+            s = _scn(scenario_of(case, ctrl))
             m = _metrics(run(s, sem), s.plant.run.window)
             out[table][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
     return out
+
+
+def ch6(sem: str) -> dict:
+    return _rig_tables(CH6, lambda case, ctrl: f"ch6{case}_{CH6_SCN[ctrl]}", sem)
 
 
 def ch7(sem: str) -> dict:
-    out = {}
-    for table, (case, rows) in CH7.items():
-        out[table] = {}
-        for ctrl, ref in rows.items():
-            s = _scn(f"ch7_{case}_{CH7_SCN[ctrl]}")
-            m = _metrics(run(s, sem), s.plant.run.window)
-            out[table][ctrl] = {k: _cell(ref[i], m[k]) for i, k in enumerate(MET)}
-    return out
+    return _rig_tables(CH7, lambda case, ctrl: f"ch7_{case}_{CH7_SCN[ctrl]}", sem)
 
 
 CHAPTERS = {"ch3": ch3, "ch4": ch4, "ch5": ch5, "ch6": ch6, "ch7": ch7}

@@ -18,7 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.integrators import rk4
+import numpy as np
+
+from ehs_core.integrators import rk4, rk4_array
 from ehs_core.signals import Estimate, Measurement
 
 
@@ -63,13 +65,15 @@ class OdeObserver(Observer):
     def step(self, m: Measurement, u: float, dt: float) -> Estimate:
         y1, y3 = self.signals(m)
         if self.z is None:
-            self.z = tuple(self.initial(y1, y3))
+            z0 = self.initial(y1, y3)
+            self.z = z0 if isinstance(z0, np.ndarray) else tuple(z0)
         else:
             a1, a3 = self.y_prev
             b1, b3 = (y1 - a1) / dt, (y3 - a3) / dt
             rhs = self.rhs
-            self.z = rk4(lambda tau, z: rhs(z, a1 + b1 * tau, a3 + b3 * tau, u), 0.0, self.z, dt,
-                         self.p.substeps)
+            integrate = rk4_array if isinstance(self.z, np.ndarray) else rk4   # vector states (Ch. 5 NN weights)
+            self.z = integrate(lambda tau, z: rhs(z, a1 + b1 * tau, a3 + b3 * tau, u), 0.0, self.z, dt,
+                               self.p.substeps)
         self.y_prev = (y1, y3)
         return self.output(self.z, y1, y3, u)
 

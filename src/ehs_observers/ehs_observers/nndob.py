@@ -39,9 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehs_core.integrators import rk4_array
 from ehs_core.params import ConfigError, check_ranges, pfield
-from ehs_core.signals import Command, Estimate, Measurement
+from ehs_core.signals import Command, Estimate
 
 from .base import OdeObserver
 from .levant import LevantCore
@@ -221,17 +220,3 @@ class NNDOB(OdeObserver):
         return Estimate(observer=self.name, states=(float(z[0]), float(x2b), y3), state_names=self.names,
                         rates=(float(v1[0]), float(acc), float(dx3)), d1=d1, d2=d2, d1_rate=float(dd1),
                         extras=tuple(zip(EXTRAS, approx)))
-
-    def step(self, m: Measurement, u: float, dt: float) -> Estimate:
-        """Sampled semantics, as :class:`OdeObserver` but on a numpy state vector."""
-        y1, y3 = self.signals(m)
-        if self.z is None:
-            self.z = self.initial(y1, y3)
-        else:
-            a1, a3 = self.y_prev
-            b1, b3 = (y1 - a1) / dt, (y3 - a3) / dt
-            rhs = self.rhs
-            self.z = rk4_array(lambda tau, z: rhs(z, a1 + b1 * tau, a3 + b3 * tau, u), 0.0, self.z, dt,
-                               self.p.substeps)
-        self.y_prev = (y1, y3)
-        return self.output(self.z, y1, y3, u)
