@@ -7,7 +7,8 @@
    sleeping loop with no work and no ROS: the machine's own noise;
 2. the per-step cost [us] of every observer + controller pair of the shipped scenarios
    (ControlStack.step only, plant excluded);
-3. lockstep over topics across two processes (plant_node + controller_node), steps/s;
+3. lockstep over topics across two processes (plant_node + controller_node), steps/s, and
+   the same two processes in real time: the share of commands later than the next tick;
 4. the offline batch loop, steps/s, for the ESO-based controllers.
 
 Each figure is printed beside its target (issue 7).  On the bench PC run the same
@@ -119,6 +120,34 @@ def lockstep_rate(seconds: float = 5.0) -> float:
     return float(m[-1]) if m else math.nan
 
 
+def separate_processes_realtime(seconds: float = 5.0) -> dict:
+    """The graph as ``ros2 run`` starts it: plant_node and controller_node, run.mode realtime, 1 kHz:
+    the share of samples whose command came later than the next tick (the plant holds the last one)."""
+    import yaml
+
+    from . import procs
+    from .experiment import isolate_graph
+    isolate_graph(lambda s: None)
+    doc = yaml.safe_load(open(find_config("scenarios/ch5_slow_pid.yaml")))
+    doc["/**"]["ros__parameters"]["run"].update(duration=seconds, window_t0=seconds / 2, window_t1=seconds,
+                                                mode="realtime")
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "s.yaml"
+        f.write_text(yaml.safe_dump(doc))
+        args = ["--ros-args", "--params-file", str(f)]
+        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log")
+        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log")
+        p.wait(timeout=120)
+        c.send_signal(2)
+        c.wait(timeout=30)
+        text = (Path(d) / "p.log").read_text()
+    m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", text)
+    if not m:
+        return {"samples": None, "late_pct": math.nan, "overruns": None}
+    n, missed, over = map(int, m.groups())
+    return {"samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over}
+
+
 def offline_rates() -> list:
     from ehs_core.simulation import run_offline
     out = []
@@ -147,6 +176,7 @@ def main(argv=None) -> int:
     bare = bare_loop(min(a.seconds, 30.0))
     steps = step_costs()
     lock = lockstep_rate()
+    sep = separate_processes_realtime()
     off = offline_rates()
     nn = [r for r in steps if r["controller"] == "nn_smc"]
     other = [r for r in steps if r["controller"] != "nn_smc"]
@@ -165,6 +195,7 @@ def main(argv=None) -> int:
                                                   min(r["steps_per_s"] for r in off) >= TARGETS["offline_steps_per_s"]),
     }
     res = {"composed_loop": loop, "bare_loop": bare, "step_costs": steps, "lockstep_steps_per_s": lock,
+           "separate_processes_realtime": sep,
            "offline": off, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
     if a.json:
@@ -185,6 +216,8 @@ def main(argv=None) -> int:
         print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['mean_us']:8.1f} us mean "
               f"{r['p99_us']:8.1f} us p99   ({r['scenario']})")
     print(f"\nlockstep over topics, 2 processes: {lock:.0f} steps/s")
+    print(f"real time, 2 processes (plant_node + controller_node, 5 s): {sep['late_pct']:.1f} % of commands "
+          f"later than the next tick, {sep['overruns']} overruns")
     for r in off:
         print(f"offline batch {r['scenario']} ({r['plant_substeps']} plant sub-steps): {r['steps_per_s']:.0f} steps/s")
     print("\ntarget checks:")
