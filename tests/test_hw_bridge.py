@@ -286,3 +286,57 @@ def test_missing_can_hardware_is_a_clear_error(tmp_path):
     assert p.wait(timeout=30) == 2
     text = (tmp_path / "b.log").read_text()
     assert "cannot open CAN socketcan:can_nonexistent" in text and "Traceback" not in text
+
+
+@pytest.mark.ros
+def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
+    """Node level: commands move the motor; ~/estop stops it and latches (later commands go out as
+    stop); ~/reset re-arms; the lifecycle deactivate transition stops it again."""
+    import can
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    from std_srvs.srv import Trigger
+
+    from conftest import start_node
+    from ehs_msgs.msg import ActuatorCommand
+    from ehs_ros import topics
+    from test_nodes import call_service, wait_for
+    log = tmp_path / "can.asc"
+    f = hw_scenario(tmp_path, 30.0, log=log, edit=lambda d: d["ehs_bridge"]["ros__parameters"].update(
+        emulator={"enabled": False}, safety={"command_timeout": 5.0, "sensor_timeout": 5.0}))
+    br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+    n = ros.node("hw_cmd")
+    pub = n.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+    try:
+        assert wait_for(lambda: pub.get_subscription_count() >= 1, timeout=20)
+
+        def send(k, v=100.0):
+            m = ActuatorCommand()
+            m.sample, m.mode, m.value = k, ActuatorCommand.MODE_PUMP_SPEED, v
+            pub.publish(m)
+            time.sleep(0.02)
+        for k in range(5):
+            send(k)
+        assert call_service(n, Trigger, "/ehs_bridge/estop", Trigger.Request()).success
+        for k in range(5, 8):
+            send(k)                                          # latched: these go out as stop
+        assert call_service(n, Trigger, "/ehs_bridge/reset", Trigger.Request()).message.startswith("cleared")
+        for k in range(8, 11):
+            send(k)                                          # moving again
+        req = ChangeState.Request()
+        req.transition.id = Transition.TRANSITION_DEACTIVATE
+        assert call_service(n, ChangeState, "/ehs_bridge/change_state", req).success
+        for k in range(11, 14):
+            send(k)                                          # inactive: stop
+        br.send_signal(signal.SIGINT)
+        assert br.wait(timeout=20) == 128 + signal.SIGINT
+    finally:
+        ros.drop(n)
+        if br.poll() is None:
+            br.kill()
+    seq = ["run" if (m.data[0] & 3) and m.data[1] else "stop"
+           for m in can.ASCReader(str(log)) if m.arbitration_id == 0x100]
+    # collapse repeats: run (commands) -> stop (e-stop + latched) -> run (after reset) -> stop (deactivate, exit)
+    phases = [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
+    assert phases == ["run", "stop", "run", "stop"], phases
+    assert "e-stop service" in (tmp_path / "b.log").read_text()
