@@ -36,12 +36,9 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
 
 def composed(scenario: str, seconds: float, prio: int, cpu: int) -> dict:
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from ehs_ros import convert
-
-    from .rt_loop import RtLoop, apply_rt, make_nodes
+    from .rt_loop import RtLoop, apply_rt, make_executor, make_nodes, make_publish
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
         f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n")
         rt_file = f.name
@@ -50,17 +47,8 @@ def composed(scenario: str, seconds: float, prio: int, cpu: int) -> dict:
     try:
         plant, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
         warn = apply_rt(rt)
-        ex = EventsExecutor()
-        for n in (plant, ctrl, rtn):
-            ex.add_node(n)
-        kind, ctype = cb.config.input_kind, cb.config.controller_type
-
-        def publish(m, out, sim, u):
-            pubs["sensor"].publish(convert.sensor_msg(m))
-            pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind))
-            pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
-            pubs["truth"].publish(convert.truth_msg(sim.truth()))
-        loop = RtLoop(pb.config, cb.config, rt, publish, lambda: ex.spin_once(timeout_sec=0.0))
+        ex = make_executor(plant, ctrl, rtn)
+        loop = RtLoop(pb.config, cb.config, rt, make_publish(cb, pubs), lambda: ex.spin_once(timeout_sec=0.0))
         res = loop.run()
         res["rt_warning"] = warn
         for n in (plant, ctrl, rtn):
@@ -99,30 +87,9 @@ def step_costs(n: int = 400) -> list:
     return rows
 
 
-def lockstep_rate(seconds: float = 5.0) -> float:
-    """Plant and controller nodes as two processes, lockstep, ch5_slow_pid: the plant's steps/s."""
-    import yaml
-
-    from . import procs
-    from .experiment import isolate_graph
-    isolate_graph(lambda s: None)
-    doc = yaml.safe_load(open(find_config("scenarios/ch5_slow_pid.yaml")))
-    doc["/**"]["ros__parameters"]["run"].update(duration=seconds, window_t0=seconds / 2, window_t1=seconds)
-    with tempfile.TemporaryDirectory() as d:
-        f = Path(d) / "s.yaml"
-        f.write_text(yaml.safe_dump(doc))
-        args = ["--ros-args", "--params-file", str(f)]
-        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log")
-        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log")
-        p.wait(timeout=120)
-        c.wait(timeout=30)
-        m = re.findall(r"(\d+) steps/s", (Path(d) / "p.log").read_text())
-    return float(m[-1]) if m else math.nan
-
-
-def separate_processes_realtime(seconds: float = 5.0) -> dict:
-    """The graph as ``ros2 run`` starts it: plant_node and controller_node, run.mode realtime, 1 kHz:
-    the share of samples whose command came later than the next tick (the plant holds the last one)."""
+def _two_processes(seconds: float, mode: str) -> str:
+    """plant_node + controller_node as ``ros2 run`` starts them, on ch5_slow_pid cut to ``seconds``
+    in ``mode`` (lockstep | realtime), on a private ROS domain; returns the plant's log."""
     import yaml
 
     from . import procs
@@ -130,7 +97,7 @@ def separate_processes_realtime(seconds: float = 5.0) -> dict:
     isolate_graph(lambda s: None)
     doc = yaml.safe_load(open(find_config("scenarios/ch5_slow_pid.yaml")))
     doc["/**"]["ros__parameters"]["run"].update(duration=seconds, window_t0=seconds / 2, window_t1=seconds,
-                                                mode="realtime")
+                                                mode=mode)
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "s.yaml"
         f.write_text(yaml.safe_dump(doc))
@@ -138,10 +105,22 @@ def separate_processes_realtime(seconds: float = 5.0) -> dict:
         p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log")
         c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log")
         p.wait(timeout=120)
-        c.send_signal(2)
+        if mode != "lockstep":
+            c.send_signal(2)              # in real time the controller does not end the run itself
         c.wait(timeout=30)
-        text = (Path(d) / "p.log").read_text()
-    m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", text)
+        return (Path(d) / "p.log").read_text()
+
+
+def lockstep_rate(seconds: float = 5.0) -> float:
+    """Lockstep over topics across the two processes: the plant's steps/s."""
+    m = re.findall(r"(\d+) steps/s", _two_processes(seconds, "lockstep"))
+    return float(m[-1]) if m else math.nan
+
+
+def separate_processes_realtime(seconds: float = 5.0) -> dict:
+    """The same two processes in real time at 1 kHz: the share of samples whose command came
+    later than the next tick (the plant holds the last one)."""
+    m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", _two_processes(seconds, "realtime"))
     if not m:
         return {"samples": None, "late_pct": math.nan, "overruns": None}
     n, missed, over = map(int, m.groups())

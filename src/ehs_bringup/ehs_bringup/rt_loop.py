@@ -228,9 +228,29 @@ def make_nodes(args=None):
     return plant, pb, ctrl, cb, rtn, rt, pubs
 
 
+def make_publish(cb, pubs):
+    """The loop's telemetry: each node's own topics, published after the command is written."""
+    from ehs_ros import convert
+    kind, ctype = cb.config.input_kind, cb.config.controller_type
+
+    def publish(m, out, sim, u):
+        pubs["sensor"].publish(convert.sensor_msg(m))
+        pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind))
+        pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
+        pubs["truth"].publish(convert.truth_msg(sim.truth()))
+    return publish
+
+
+def make_executor(*nodes):
+    from rclpy.experimental import EventsExecutor
+    ex = EventsExecutor()
+    for n in nodes:
+        ex.add_node(n)
+    return ex
+
+
 def main(args=None) -> int:
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     from ehs_core.params import ConfigError
@@ -245,17 +265,7 @@ def main(args=None) -> int:
     warn = apply_rt(rt)
     if warn:
         rtn.get_logger().warn(warn)
-    ex = EventsExecutor()
-    for n in (plant, ctrl, rtn):
-        ex.add_node(n)
-    kind = cb.config.input_kind
-    ctype = cb.config.controller_type
-
-    def publish(m, out, sim, u):
-        pubs["sensor"].publish(convert.sensor_msg(m))
-        pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind))
-        pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
-        pubs["truth"].publish(convert.truth_msg(sim.truth()))
+    ex = make_executor(plant, ctrl, rtn)
 
     def publish_diag(w):
         level = {"ok": diag.OK, "warn": diag.WARN, "error": diag.ERROR}[w["level"]]
@@ -263,14 +273,15 @@ def main(args=None) -> int:
                          {k: (f"{v:.1f}" if isinstance(v, float) else v) for k, v in w.items()})
         pubs["diag"].publish(diag.array(rtn.get_clock().now().to_msg(), st))
 
-    loop = RtLoop(pb.config, cb.config, rt, publish, lambda: ex.spin_once(timeout_sec=0.0), publish_diag)
+    loop = RtLoop(pb.config, cb.config, rt, make_publish(cb, pubs), lambda: ex.spin_once(timeout_sec=0.0),
+                  publish_diag)
     signal.signal(signal.SIGINT, lambda *_: setattr(loop, "stop", True))
     signal.signal(signal.SIGTERM, lambda *_: setattr(loop, "stop", True))
     res = loop.run()
     # the safe value once more on the way out, as every controller node does
     from ehs_core.signals import safe_command
     c = safe_command(cb.config.output.safe_value, 0.0, "loop stopped")
-    pubs["cmd"].publish(convert.command_msg(c, loop.plant.k + 1, loop.plant.t, kind))
+    pubs["cmd"].publish(convert.command_msg(c, loop.plant.k + 1, loop.plant.t, cb.config.input_kind))
     rtn.get_logger().info("loop done: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
                                                      for k, v in res.items()))
     for n in (plant, ctrl, rtn):
