@@ -198,13 +198,12 @@ def read_run(path: str | Path) -> BagRun:
     t0 = _stamp(cs[ks[0]].header)
     first = cs[ks[0]]
     label = custom.get("ehs.label") or p.name
-    meta = {k: v for k, v in custom.items()}
-    for key in ("ehs.parameters",):
-        if key in meta:
-            try:
-                meta[key] = json.loads(meta[key])
-            except ValueError:
-                pass
+    meta = dict(custom)
+    if "ehs.parameters" in meta:
+        try:
+            meta["ehs.parameters"] = json.loads(meta["ehs.parameters"])
+        except ValueError:
+            pass
     return BagRun(
         path=str(p), label=label, metadata=meta,
         t=[_stamp(cs[k].header) - t0 for k in ks], k=ks,

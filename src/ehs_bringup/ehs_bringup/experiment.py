@@ -177,6 +177,7 @@ class Progress:
         self.node = rclpy.create_node("ehs_experiment_progress", context=self.ctx)
         self.sample = 0
         self.steps_per_s = math.nan
+        self._shown = None
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diag, 10)
         self.ex = EventsExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -189,13 +190,13 @@ class Progress:
         pct = int(100 * min(1.0, k / n)) if n else 100
         tty = sys.stderr.isatty()
         step = 1 if tty else 25
-        if not final and getattr(self, "_shown", None) == (i, pct // step):
+        if not final and self._shown == (i, pct // step):
             return
         self._shown = (i, pct // step)
         text = _bar(i, n_runs, label, k, n, t0)
         if tty:
             print("\r" + text, end="\n" if final else "", file=sys.stderr, flush=True)
-        elif final or pct % step == 0 or True:
+        else:
             print(text, file=sys.stderr, flush=True)
 
     def _diag(self, m):

@@ -155,8 +155,13 @@ class RecorderNode(Node):
         pass
 
     def _per_sample_topics(self) -> list:
+        """The streams with one message per sample; truth only where there is any (a bench, or the
+        bridge, has no ground truth)."""
         t = [topics.CONTROLLER_STATE] + [f"{topics.ESTIMATE}/{e}" for e in self.estimates]
-        return t + ([topics.TRUTH] if topics.TRUTH in self.subs else [])
+        if topics.TRUTH in self.subs and (self.counts.get(topics.TRUTH, 0) > 0 or
+                                          self.subs[topics.TRUTH].get_publisher_count() > 0):
+            t.append(topics.TRUTH)
+        return t
 
     def _publish_progress(self):
         # controller_state has one message per sample (truth may be decimated by truth_every)
@@ -184,10 +189,7 @@ class RecorderNode(Node):
         self._publish_progress()
         if self.run_done_at is not None and self.stop_on_done:
             # every sample of the run is in when the per-sample streams hold final_sample + 1 messages
-            per_sample = [topics.CONTROLLER_STATE] + [f"{topics.ESTIMATE}/{e}" for e in self.estimates]
-            if topics.TRUTH in self.subs and (self.counts.get(topics.TRUTH, 0) > 0 or
-                                              self.subs[topics.TRUTH].get_publisher_count() > 0):
-                per_sample.append(topics.TRUTH)       # a bench (or the bridge) has no ground truth
+            per_sample = self._per_sample_topics()
             complete = all(self.counts.get(t, 0) >= self.final_sample + 1 for t in per_sample)
             if complete or (now - self.last_rx >= self.QUIET and now - self.run_done_at >= self.QUIET):
                 missing = {t: self.final_sample + 1 - self.counts.get(t, 0) for t in per_sample

@@ -298,14 +298,10 @@ def run_continuous(scn: Scenario) -> RunLog:
 
         if array:
             X = rk4_array(F, t, np.concatenate((plant.x, z, cz)), dt, scn.plant.plant.substeps)
-            X = np.asarray(X)
             plant.x, z, cz = tuple(float(v) for v in X[:nx]), X[nx:nx + nz], tuple(X[nx + nz:])
-            plant.k = k + 1
-            plant.t = (k + 1) * dt
-            u_last = hint[0]
-            continue
-        X = rk4(F, t, tuple(plant.x) + tuple(z) + tuple(cz), dt, scn.plant.plant.substeps)
-        plant.x, z, cz = X[:nx], X[nx:nx + nz], X[nx + nz:]
+        else:
+            X = rk4(F, t, tuple(plant.x) + tuple(z) + tuple(cz), dt, scn.plant.plant.substeps)
+            plant.x, z, cz = X[:nx], X[nx:nx + nz], X[nx + nz:]
         plant.k = k + 1
         plant.t = (k + 1) * dt
         u_last = hint[0]

@@ -75,7 +75,6 @@ class BridgeCore:
         self.p2 = math.nan
         self.p_valid = (False, False)
         self.status = {}
-        self.stopped_at = None   # time of the first stop frame after a fault
         self.pending = None      # (k, t, angle, counts) of an encoder frame awaiting its Pressures
 
     # --- lifecycle ------------------------------------------------------------------------------
@@ -102,7 +101,6 @@ class BridgeCore:
         if self.state != FAULT:
             self.state = FAULT
             self.fault = reason
-            self.stopped_at = t
         return self.stop_frame()
 
     # --- PC -> board -----------------------------------------------------------------------------
