@@ -294,7 +294,7 @@ def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
     stop); ~/reset re-arms; the lifecycle deactivate transition stops it again."""
     import can
     from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
+    from lifecycle_msgs.srv import ChangeState, GetState
     from std_srvs.srv import Trigger
 
     from conftest import start_node
@@ -309,6 +309,9 @@ def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
     pub = n.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
     try:
         assert wait_for(lambda: pub.get_subscription_count() >= 1, timeout=20)
+        # commands before activation go out as stop by design: wait until the lifecycle says active
+        assert wait_for(lambda: call_service(n, GetState, "/ehs_bridge/get_state", GetState.Request())
+                        .current_state.label == "active", timeout=20)
 
         def send(k, v=100.0):
             m = ActuatorCommand()
