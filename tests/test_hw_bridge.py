@@ -226,14 +226,18 @@ def test_closed_loop_through_bridge_and_emulator_tracks_like_the_sim_plant(ros, 
     from ehs_core.simulation import run_offline
     from ehs_msgs.msg import ControllerState
     from ehs_ros import topics
+    from test_nodes import wait_for
     f = hw_scenario(tmp_path, 10.0)
     got = {}
     n = ros.node("hw_collector")
-    n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
-                          lambda m: got.__setitem__(m.sample, m.tracking_error), topics.TELEMETRY)
+    sub = n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                lambda m: got.__setitem__(m.sample, m.tracking_error), topics.TELEMETRY)
     try:
-        br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+        # the controller first, and our reader matched to it, before the bridge starts the run
         ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        assert wait_for(lambda: sub.get_publisher_count() >= 1, timeout=20)
+        time.sleep(0.5)
+        br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
         assert ctrl.wait(timeout=120) == 0, (tmp_path / "c.log").read_text()[-2000:]
         assert br.wait(timeout=20) == 0, (tmp_path / "b.log").read_text()[-2000:]
     finally:
