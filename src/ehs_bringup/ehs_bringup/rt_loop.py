@@ -233,9 +233,13 @@ def make_publish(cb, pubs):
     from ehs_ros import convert
     kind, ctype = cb.config.input_kind, cb.config.controller_type
 
+    from ehs_msgs.msg import ActuatorCommand, SensorState
+    sensor_msg, cmd_msg = SensorState(), ActuatorCommand()     # refilled every tick: no allocation
+    sensor_msg.header.frame_id = "actuator"
+
     def publish(m, out, sim, u):
-        pubs["sensor"].publish(convert.sensor_msg(m))
-        pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind))
+        pubs["sensor"].publish(convert.sensor_msg(m, msg=sensor_msg))
+        pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind, cmd_msg))
         pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
         pubs["truth"].publish(convert.truth_msg(sim.truth()))
     return publish

@@ -44,6 +44,7 @@ class ControllerNode(Node):
         self.last_reason = ""
         self.t0_stamp = None
         self.faults_logged = 0
+        self._cmd_msg = ActuatorCommand()
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB)
         self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
         self.pub_est = None
@@ -81,7 +82,7 @@ class ControllerNode(Node):
             age = self.get_clock().now().nanoseconds * 1e-9 - stamp
         out = self.stack.step(m, age)
         c = out.command
-        cmd = convert.command_msg(c, m.k, m.t, self.mode)
+        cmd = convert.command_msg(c, m.k, m.t, self.mode, self._cmd_msg)   # refilled every sample
         self.pub_cmd.publish(cmd)
         self.last_cmd_msg = cmd
         self.last_k = msg.sample
@@ -96,8 +97,10 @@ class ControllerNode(Node):
                                    f"samples; last: {self.last_reason}")
             self.faults_logged = self.faults
             self.last_reason = ""
-        self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c))
-        if self.pub_est is not None:
+        # telemetry without a matched reader is not built (DDS would drop it): off the loop's path
+        if self.pub_state.get_subscription_count():
+            self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c))
+        if self.pub_est is not None and self.pub_est.get_subscription_count():
             self.pub_est.publish(convert.estimate_msg(out.estimates[0], m.k, m.t))
 
     def on_done(self, msg: UInt64):

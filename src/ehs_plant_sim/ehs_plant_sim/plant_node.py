@@ -48,6 +48,8 @@ class PlantNode(Node):
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._sensor_msg = convert.sensor_msg(self.sim.measure())
+        self._clock_msg = Clock()
         self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
         self.held = False           # lockstep: the next sample waits for a recorder
@@ -118,19 +120,19 @@ class PlantNode(Node):
         sim = self.sim
         m = sim.measure()
         k = sim.k
-        msg = convert.sensor_msg(m)
+        msg = convert.sensor_msg(m, msg=self._sensor_msg)      # one message, refilled every sample
         if self.mode != "lockstep":
             msg.header.stamp = self.get_clock().now().to_msg()   # real time: the wall clock's stamp
         self.pub_sensor.publish(msg)
         self.last_pub = time.monotonic()
-        if self.mode == "lockstep" and self.ls.clock:
-            c = Clock()
-            c.clock = convert.stamp(m.t)
-            self.pub_clock.publish(c)
-        if self.ls.truth_every and k % self.ls.truth_every == 0:
-            tr = sim.truth()
-            self.pub_truth.publish(convert.truth_msg(tr))
-        if self.ls.joint_state_every and k % self.ls.joint_state_every == 0:
+        if self.mode == "lockstep" and self.ls.clock and self.pub_clock.get_subscription_count():
+            convert.set_stamp(self._clock_msg.clock, m.t)
+            self.pub_clock.publish(self._clock_msg)
+        # telemetry nobody reads is neither computed nor serialised (a DDS sample without a matched
+        # reader is dropped anyway): ~10 us per stream and sample off the lockstep loop
+        if self.ls.truth_every and k % self.ls.truth_every == 0 and self.pub_truth.get_subscription_count():
+            self.pub_truth.publish(convert.truth_msg(sim.truth()))
+        if self.ls.joint_state_every and k % self.ls.joint_state_every == 0 and self.pub_js.get_subscription_count():
             self.pub_js.publish(convert.joint_state_msg(m))
 
     def on_command(self, msg: ActuatorCommand):

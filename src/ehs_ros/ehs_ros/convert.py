@@ -19,14 +19,23 @@ def stamp(t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def set_stamp(dst: Time, t: float) -> None:
+    """Write sample time [s] into an existing Time (the loops reuse their messages)."""
+    ns = int(round(t * 1e9))
+    dst.sec = ns // 1_000_000_000
+    dst.nanosec = ns % 1_000_000_000
+
+
 def stamp_to_s(s: Time) -> float:
     return s.sec + s.nanosec * 1e-9
 
 
-def sensor_msg(m: Measurement, frame: str = "actuator") -> SensorState:
-    msg = SensorState()
-    msg.header.stamp = stamp(m.t)
-    msg.header.frame_id = frame
+def sensor_msg(m: Measurement, frame: str = "actuator", msg: SensorState | None = None) -> SensorState:
+    """``msg`` given: filled in place (a loop's preallocated message: ~1 us instead of ~7 us)."""
+    if msg is None:
+        msg = SensorState()
+        msg.header.frame_id = frame
+    set_stamp(msg.header.stamp, m.t)
     msg.sample = m.k
     msg.angle = m.angle
     msg.p1 = m.p1
@@ -45,9 +54,11 @@ def measurement(msg: SensorState, t: float | None = None) -> Measurement:
                        angle_valid=msg.angle_valid, p1_valid=msg.p1_valid, p2_valid=msg.p2_valid)
 
 
-def command_msg(c: Command, k: int, t: float, mode: str) -> ActuatorCommand:
-    msg = ActuatorCommand()
-    msg.header.stamp = stamp(t)
+def command_msg(c: Command, k: int, t: float, mode: str, msg: ActuatorCommand | None = None) -> ActuatorCommand:
+    """``msg`` given: filled in place (every field is written)."""
+    if msg is None:
+        msg = ActuatorCommand()
+    set_stamp(msg.header.stamp, t)
     msg.sample = k
     msg.mode = MODES[mode]
     msg.value = c.u if math.isfinite(c.u) else 0.0     # NaN is never published as a command
