@@ -7,9 +7,11 @@
    sleeping loop with no work and no ROS: the machine's own noise;
 2. the per-step cost [us] of every observer + controller pair of the shipped scenarios
    (ControlStack.step only, plant excluded);
-3. lockstep over topics across two processes (plant_node + controller_node), steps/s, and
+3. lockstep over topics across two processes (plant_node + controller_node), steps/s, unpinned
+   and with both processes on one CPU (median of 3 each), and
    the same two processes in real time: the share of commands later than the next tick;
-4. the offline batch loop, steps/s, for the ESO-based controllers.
+4. the offline batch (ehs_core.batch) of the ESO-based scenarios of Ch. 3-5, steps/s, on CPython
+   and on PyPy where ./ehs setup made a PyPy venv (same source; the digests must agree).
 
 Each figure is printed beside its target (issue 7).  On the bench PC run the same
 command; pass ``--rt-priority 80 --cpu 1`` to measure the loop at SCHED_FIFO.
@@ -87,7 +89,7 @@ def step_costs(n: int = 400) -> list:
     return rows
 
 
-def _two_processes(seconds: float, mode: str) -> str:
+def _two_processes(seconds: float, mode: str, cpu: int | None = None) -> str:
     """plant_node + controller_node as ``ros2 run`` starts them, on ch5_slow_pid cut to ``seconds``
     in ``mode`` (lockstep | realtime), on a private ROS domain; returns the plant's log."""
     import yaml
@@ -102,8 +104,9 @@ def _two_processes(seconds: float, mode: str) -> str:
         f = Path(d) / "s.yaml"
         f.write_text(yaml.safe_dump(doc))
         args = ["--ros-args", "--params-file", str(f)]
-        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log")
-        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log")
+        opts = procs.RtOptions(cpus=(cpu,)) if cpu is not None else procs.RtOptions()
+        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log", opts)
+        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log", opts)
         p.wait(timeout=120)
         if mode != "lockstep":
             c.send_signal(2)              # in real time the controller does not end the run itself
@@ -111,9 +114,11 @@ def _two_processes(seconds: float, mode: str) -> str:
         return (Path(d) / "p.log").read_text()
 
 
-def lockstep_rate(seconds: float = 5.0) -> float:
-    """Lockstep over topics across the two processes: the plant's steps/s."""
-    m = re.findall(r"(\d+) steps/s", _two_processes(seconds, "lockstep"))
+def lockstep_rate(seconds: float = 5.0, cpu: int | None = None) -> float:
+    """Lockstep over topics across the two processes: the plant's steps/s.  ``cpu``: both processes
+    pinned to that one CPU (lockstep is a strict ping-pong, so co-locating them removes the
+    cross-CPU wake-up from every hop; notes in docs/realtime.md)."""
+    m = re.findall(r"(\d+) steps/s", _two_processes(seconds, "lockstep", cpu))
     return float(m[-1]) if m else math.nan
 
 
@@ -127,15 +132,28 @@ def separate_processes_realtime(seconds: float = 5.0) -> dict:
     return {"samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over}
 
 
-def offline_rates() -> list:
-    from ehs_core.simulation import run_offline
-    out = []
-    for name in ("ch4_slow_deso_bc", "ch4_slow_seso_bc", "ch5_slow_esobc"):
-        scn = load_scenario(str(find_config(f"scenarios/{name}.yaml")))
-        t0 = time.perf_counter()
-        log = run_offline(scn)
-        out.append({"scenario": name, "steps_per_s": len(log.t) / (time.perf_counter() - t0),
-                    "plant_substeps": scn.plant.plant.substeps})
+# the ESO-based controllers of Ch. 3-5 (ESOBC, 2-ESOBC, DESO-BC, SESO-BC, ESO-BC), full length
+OFFLINE_BATCH = ("ch3_esobc", "ch3_2esobc", "ch4_slow_deso_bc", "ch4_slow_seso_bc", "ch4_fast_deso_bc",
+                 "ch4_fast_seso_bc", "ch5_slow_esobc", "ch5_fast_esobc")
+
+
+def offline_rates() -> dict:
+    """The offline batch of the ESO-based scenarios, back to back in one process: on CPython here
+    and on PyPy (ehs_core.batch; same source), whose digests must equal CPython's."""
+    from ehs_core.batch import run_batch
+
+    from . import pypy
+    paths = [f"scenarios/{n}.yaml" for n in OFFLINE_BATCH]
+    out = {"cpython": run_batch(paths), "pypy": None, "pypy_error": ""}
+    if pypy.interpreter() is None:
+        out["pypy_error"] = "no PyPy environment (sudo apt install pypy3 pypy3-venv, then ./ehs setup)"
+    else:
+        try:
+            out["pypy"] = pypy.run_batch(paths)
+            out["bit_identical"] = ([r["digest"] for r in out["pypy"]["runs"]] ==
+                                    [r["digest"] for r in out["cpython"]["runs"]])
+        except (RuntimeError, OSError, ValueError) as e:
+            out["pypy_error"] = str(e)
     return out
 
 
@@ -145,8 +163,12 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default=DEFAULT, help="scenario of the composed loop (default: %(default)s)")
     ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0 = normal)")
     ap.add_argument("--cpu", type=int, default=-1, help="pin the loop to this CPU")
+    ap.add_argument("--lockstep-cpu", type=int, default=None,
+                    help="CPU of the co-located lockstep run (default: the last CPU this process may use)")
+    ap.add_argument("--lockstep-runs", type=int, default=3, help="lockstep runs per placement (median)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
     from .rt_loop import bare_loop
     print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}), then a bare loop, step costs, "
@@ -154,9 +176,14 @@ def main(argv=None) -> int:
     loop = composed(scenario, a.seconds, a.rt_priority, a.cpu)
     bare = bare_loop(min(a.seconds, 30.0))
     steps = step_costs()
-    lock = lockstep_rate()
+    lock_free = [lockstep_rate() for _ in range(a.lockstep_runs)]
+    lock_pinned = [lockstep_rate(cpu=ls_cpu) for _ in range(a.lockstep_runs)]
+    lock = {"unpinned_runs": lock_free, "colocated_runs": lock_pinned, "colocated_cpu": ls_cpu,
+            "unpinned_median": percentile(lock_free, 50), "colocated_median": percentile(lock_pinned, 50)}
+    best_ls = max(lock["unpinned_median"], lock["colocated_median"])
     sep = separate_processes_realtime()
     off = offline_rates()
+    best_off = off["pypy"] or off["cpython"]
     nn = [r for r in steps if r["controller"] == "nn_smc"]
     other = [r for r in steps if r["controller"] != "nn_smc"]
     checks = {
@@ -169,11 +196,12 @@ def main(argv=None) -> int:
                                               <= TARGETS["step_us"]),
         "nn_step_us (mean)": (max((r["mean_us"] for r in nn), default=math.nan),
                               all(r["mean_us"] <= TARGETS["nn_step_us"] for r in nn)),
-        "lockstep_steps_per_s": (lock, lock >= TARGETS["lockstep_steps_per_s"]),
-        "offline_steps_per_s (ESO-based, best)": (max(r["steps_per_s"] for r in off),
-                                                  min(r["steps_per_s"] for r in off) >= TARGETS["offline_steps_per_s"]),
+        "lockstep_steps_per_s (median, best placement)": (best_ls, best_ls >= TARGETS["lockstep_steps_per_s"]),
+        f"offline_steps_per_s (ESO batch, {best_off['interpreter'].split()[0]})": (
+            best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
+            and off.get("bit_identical", off["pypy"] is None)),
     }
-    res = {"composed_loop": loop, "bare_loop": bare, "step_costs": steps, "lockstep_steps_per_s": lock,
+    res = {"composed_loop": loop, "bare_loop": bare, "step_costs": steps, "lockstep": lock,
            "separate_processes_realtime": sep,
            "offline": off, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
@@ -194,11 +222,22 @@ def main(argv=None) -> int:
     for r in steps:
         print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['mean_us']:8.1f} us mean "
               f"{r['p99_us']:8.1f} us p99   ({r['scenario']})")
-    print(f"\nlockstep over topics, 2 processes: {lock:.0f} steps/s")
+    print(f"\nlockstep over topics, 2 processes (ch5_slow_pid, 5 s), median of {a.lockstep_runs}: "
+          f"{lock['unpinned_median']:.0f} steps/s unpinned {[int(v) for v in lock_free]}, "
+          f"{lock['colocated_median']:.0f} steps/s both on CPU {ls_cpu} {[int(v) for v in lock_pinned]}")
     print(f"real time, 2 processes (plant_node + controller_node, 5 s): {sep['late_pct']:.1f} % of commands "
           f"later than the next tick, {sep['overruns']} overruns")
-    for r in off:
-        print(f"offline batch {r['scenario']} ({r['plant_substeps']} plant sub-steps): {r['steps_per_s']:.0f} steps/s")
+    print(f"\noffline batch: the {len(OFFLINE_BATCH)} ESO-based scenarios of Ch. 3-5 back to back in one process")
+    for key in ("cpython", "pypy"):
+        b = off[key]
+        if b is None:
+            print(f"  PyPy: {off['pypy_error']}")
+            continue
+        print(f"  {b['interpreter']:14s} {b['samples']} samples in {b['seconds']:.2f} s: {b['steps_per_s']:.0f} steps/s "
+              f"(first run {b['first_steps_per_s']:.0f}; runs {min(r['steps_per_s'] for r in b['runs']):.0f}-"
+              f"{max(r['steps_per_s'] for r in b['runs']):.0f})")
+    if off["pypy"] is not None:
+        print(f"  PyPy's command and error columns bit-identical to CPython's: {off['bit_identical']}")
     print("\ntarget checks:")
     for k, (v, ok) in checks.items():
         print(f"  {k:40s} {v:12.1f}   {'meets' if ok else 'MISSES'} the target")

@@ -8,6 +8,7 @@ COMMANDS = {
     "experiment": ("ehs_bringup.experiment", "compare controllers: one rosbag per run, then a report with plots"),
     "compare": ("ehs_bringup.compare", "the comparison table and plots from recorded bags (any Jazzy bag with our topics)"),
     "bench": ("ehs_bringup.bench", "timing benchmark: composed 1 kHz loop beside a bare loop, step costs, lockstep, offline"),
+    "batch": ("ehs_bringup.pypy", "offline batch of scenarios (no ROS); --pypy runs the same source under PyPy"),
     "convergence": ("ehs_bringup.convergence", "integration-step convergence check of a scenario"),
     "reproduce": ("ehs_bringup.reproduce", "the thesis's simulation tables beside the project's numbers"),
     "feasibility": ("ehs_bringup.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),

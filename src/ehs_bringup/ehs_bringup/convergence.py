@@ -17,16 +17,10 @@ import json
 import math
 import sys
 
-from ehs_core.config import Scenario, find_config, load_scenario
+from ehs_core.config import find_config, load_scenario, shortened
 from ehs_core.metrics import RAD2DEG, tracking_metrics
 from ehs_core.params import ConfigError
 from ehs_core.simulation import run
-
-
-def shortened(scn: Scenario, duration: float) -> Scenario:
-    """``scn`` cut to ``duration`` seconds, the metrics window its second half."""
-    r = dataclasses.replace(scn.plant.run, duration=duration, window_t0=duration / 2, window_t1=duration)
-    return Scenario(scn.path, dataclasses.replace(scn.plant, run=r), dataclasses.replace(scn.controller, run=r))
 
 
 def check(path: str, substeps=(1, 2, 4, 8, 16, 32), semantics: str | None = None,

@@ -413,6 +413,13 @@ class Scenario:
     controller: ControllerNodeConfig
 
 
+def shortened(scn: Scenario, duration: float) -> Scenario:
+    """``scn`` cut to ``duration`` seconds, the metrics window its second half."""
+    import dataclasses
+    r = dataclasses.replace(scn.plant.run, duration=duration, window_t0=duration / 2, window_t1=duration)
+    return Scenario(scn.path, dataclasses.replace(scn.plant, run=r), dataclasses.replace(scn.controller, run=r))
+
+
 def load_scenario(path) -> Scenario:
     doc = load_yaml(find_config(str(path)))
     src = str(path)

@@ -11,12 +11,16 @@ disturbances of (2.6)/(2.15).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
+
+# slots where the interpreter has them (3.10+); PyPy 3.9 runs the offline batch without (docs/realtime.md)
+_SLOTS = {"slots": True} if sys.version_info >= (3, 10) else {}
 
 NAN = math.nan
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **_SLOTS)
 class Measurement:
     """One sensor sample as the controller sees it (SI units)."""
     k: int                 # sample counter
@@ -30,7 +34,7 @@ class Measurement:
     p2_valid: bool = True
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **_SLOTS)
 class Reference:
     """Desired trajectory x_1d and its analytic derivatives up to third order [rad, /s^n]."""
     t: float
@@ -40,7 +44,7 @@ class Reference:
     r_ddd: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **_SLOTS)
 class Estimate:
     """What an observer publishes: estimated states and lumped disturbances."""
     observer: str
@@ -68,7 +72,7 @@ class Estimate:
 NO_ESTIMATE = Estimate(observer="none")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **_SLOTS)
 class Command:
     """A controller output for one sample."""
     u: float                      # command after saturation [V or rad/s]
@@ -81,7 +85,7 @@ class Command:
     reason: str = ""              # why the safe value is output
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **_SLOTS)
 class PlantTruth:
     """Ground truth from the simulator: true states and true lumped disturbances."""
     k: int
