@@ -61,8 +61,10 @@ def composed(scenario: str, seconds: float, prio: int, cpu: int) -> dict:
     return res
 
 
-def step_costs(n: int = 400) -> list:
-    """ControlStack.step per sample, for every shipped scenario's observer + controller."""
+def step_costs(n: int = 1000) -> list:
+    """ControlStack.step per sample, for every shipped scenario's observer + controller: median
+    (the step's own cost, checked against the target), mean and p99 (these include the VM's
+    preemptions: one 10-ms steal in 1,000 samples adds 10 us to the mean)."""
     from ehs_core.simulation import ControlStack, PlantSimulator
     rows, seen = [], set()
     for f in sorted(Path(find_config("scenarios")).glob("*.yaml")):
@@ -84,8 +86,8 @@ def step_costs(n: int = 400) -> list:
             plant.advance(out.command.u)
         tail = times[n // 10:]
         rows.append({"controller": c.controller_type, "observer": c.observer_type, "model": c.nominal.type,
-                     "scenario": f.stem, "mean_us": 1e6 * sum(tail) / len(tail),
-                     "p99_us": 1e6 * percentile(tail, 99)})
+                     "scenario": f.stem, "median_us": 1e6 * percentile(tail, 50),
+                     "mean_us": 1e6 * sum(tail) / len(tail), "p99_us": 1e6 * percentile(tail, 99)})
     return rows
 
 
@@ -192,10 +194,10 @@ def main(argv=None) -> int:
         "loop_missed_pct": (loop["missed_pct"], loop["missed_pct"] <= TARGETS["loop_missed_pct"]
                             and loop["missed_pct"] <= 2.0 * max(bare["missed_pct"], 0.05)),
         "loop_cpu_pct": (loop["cpu_pct"], loop["cpu_pct"] <= TARGETS["loop_cpu_pct"]),
-        "step_us (worst non-NN pair, mean)": (max(r["mean_us"] for r in other), max(r["mean_us"] for r in other)
-                                              <= TARGETS["step_us"]),
-        "nn_step_us (mean)": (max((r["mean_us"] for r in nn), default=math.nan),
-                              all(r["mean_us"] <= TARGETS["nn_step_us"] for r in nn)),
+        "step_us (worst non-NN pair, median)": (max(r["median_us"] for r in other),
+                                                max(r["median_us"] for r in other) <= TARGETS["step_us"]),
+        "nn_step_us (median)": (max((r["median_us"] for r in nn), default=math.nan),
+                                all(r["median_us"] <= TARGETS["nn_step_us"] for r in nn)),
         "lockstep_steps_per_s (median, best placement)": (best_ls, best_ls >= TARGETS["lockstep_steps_per_s"]),
         f"offline_steps_per_s (ESO batch, {best_off['interpreter'].split()[0]})": (
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
@@ -220,8 +222,8 @@ def main(argv=None) -> int:
           f"CPU {bare['cpu_pct']:.1f} %")
     print("\nper-step cost of observer + controller (ControlStack.step):")
     for r in steps:
-        print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['mean_us']:8.1f} us mean "
-              f"{r['p99_us']:8.1f} us p99   ({r['scenario']})")
+        print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['median_us']:8.1f} us median "
+              f"{r['mean_us']:8.1f} us mean {r['p99_us']:8.1f} us p99   ({r['scenario']})")
     print(f"\nlockstep over topics, 2 processes (ch5_slow_pid, 5 s), median of {a.lockstep_runs}: "
           f"{lock['unpinned_median']:.0f} steps/s unpinned {[int(v) for v in lock_free]}, "
           f"{lock['colocated_median']:.0f} steps/s both on CPU {ls_cpu} {[int(v) for v in lock_pinned]}")
