@@ -124,6 +124,23 @@ def test_lockstep_over_topics_is_deterministic_and_equals_offline(ros, tmp_path)
     assert max(abs(v) for v in c1) > 0.5                   # the loop really did something
 
 
+def test_lockstep_with_noisy_sensors_equals_offline(ros, tmp_path):
+    """The pressure noise is drawn once per published sample, as offline: nothing else in the
+    plant node may draw from the sensor model's generator (start-up included)."""
+    from ehs_core.config import load_scenario
+    from ehs_core.simulation import run_offline
+
+    def noisy(doc):
+        doc["ehs_plant"]["ros__parameters"]["sensors"] = {
+            "pressure": {"enabled": True, "noise_std": 2.0e4, "bits": 0}, "seed": 7}
+    scn = short_scenario(tmp_path, duration=0.3, name="ch4_slow_deso_bc.yaml", edit=noisy, tag="noisy")
+    c, _ = lockstep_run(ros, scn, "noisy", tmp_path, n=300)
+    off = run_offline(load_scenario(scn))
+    quiet = run_offline(load_scenario(short_scenario(tmp_path, duration=0.3, name="ch4_slow_deso_bc.yaml")))
+    assert off.u != quiet.u                               # the noise reaches the commands (DESO uses pressures)
+    assert c == off.u[:300]
+
+
 def test_lockstep_comparison_would_see_a_changed_gain(ros, tmp_path):
     """Sanity of the determinism test: a different gain gives different commands."""
     from ehs_core.config import load_scenario

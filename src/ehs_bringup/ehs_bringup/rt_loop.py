@@ -235,7 +235,6 @@ def make_publish(cb, pubs):
 
     from ehs_msgs.msg import ActuatorCommand, SensorState
     sensor_msg, cmd_msg = SensorState(), ActuatorCommand()     # refilled every tick: no allocation
-    sensor_msg.header.frame_id = "actuator"
 
     def publish(m, out, sim, u):
         pubs["sensor"].publish(convert.sensor_msg(m, msg=sensor_msg))

@@ -48,7 +48,7 @@ class PlantNode(Node):
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self._sensor_msg = convert.sensor_msg(self.sim.measure())
+        self._sensor_msg = SensorState()      # refilled by convert.sensor_msg every sample
         self._clock_msg = Clock()
         self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)

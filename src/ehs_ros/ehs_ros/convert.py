@@ -31,10 +31,11 @@ def stamp_to_s(s: Time) -> float:
 
 
 def sensor_msg(m: Measurement, frame: str = "actuator", msg: SensorState | None = None) -> SensorState:
-    """``msg`` given: filled in place (a loop's preallocated message: ~1 us instead of ~7 us)."""
+    """``msg`` given: filled in place, every field written (a loop's preallocated message: ~1 us
+    instead of ~7 us for a new one)."""
     if msg is None:
         msg = SensorState()
-        msg.header.frame_id = frame
+    msg.header.frame_id = frame
     set_stamp(msg.header.stamp, m.t)
     msg.sample = m.k
     msg.angle = m.angle
