@@ -48,6 +48,12 @@ def test_bad_scenario_is_a_clear_error():
     assert "no_such.yaml" in r.stderr and "not found" in r.stderr
 
 
+def test_strict_json_has_no_nan():
+    from ehs_core import jsonio
+    text = jsonio.dumps({"m": float("nan"), "runs": [(1.0, float("inf"))], "ok": 2.5})
+    assert text == '{"m": null, "runs": [[1.0, null]], "ok": 2.5}'
+
+
 def _need_pypy():
     if pypy.interpreter() is None:
         if os.environ.get("EHS_PYPY") == "none":

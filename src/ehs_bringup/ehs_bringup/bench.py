@@ -19,7 +19,6 @@ command; pass ``--rt-priority 80 --cpu 1`` to measure the loop at SCHED_FIFO.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import re
@@ -28,6 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ehs_core import jsonio
 from ehs_core.config import find_config, load_scenario
 from ehs_core.timing import percentile
 
@@ -208,8 +208,7 @@ def main(argv=None) -> int:
            "offline": off, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
     if a.json:
-        print(json.dumps(res, indent=2, default=lambda v: None if isinstance(v, float) and not math.isfinite(v)
-                         else str(v)))
+        print(jsonio.dumps(res, indent=2, default=str))
         return 0
     print(f"\ncomposed loop ({loop['seconds']:.0f} s, {loop['rate_hz']:.1f} Hz): sensor->command p50 "
           f"{loop['latency_p50_us']:.0f} / p99 {loop['latency_p99_us']:.0f} / max {loop['latency_max_us']:.0f} us; "

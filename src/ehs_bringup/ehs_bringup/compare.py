@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from pathlib import Path
+
+from ehs_core import jsonio
 
 from . import bagio
 
@@ -244,25 +245,8 @@ def write_report(paths: list, out: Path, windows=None, title="Comparison", extra
     md += "\n" + "\n".join(f"![{Path(p).stem}](plots/{Path(p).name})" for p in result["plots"]) + "\n"
     (out / "report.md").write_text(md)
     write_csv(result, out / "metrics.csv")
-    (out / "metrics.json").write_text(json.dumps(result, indent=2, default=_json_default))
+    (out / "metrics.json").write_text(jsonio.dumps(result, indent=2, default=str))
     return result
-
-
-def _json_default(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return str(v)
-
-
-def clean(v):
-    """Strict JSON: NaN/inf -> null."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [clean(x) for x in v]
-    return v
 
 
 def main(argv=None) -> int:
@@ -284,7 +268,7 @@ def main(argv=None) -> int:
         print(f"ehs compare: {e}", file=sys.stderr)
         return 2
     if a.json:
-        print(json.dumps(clean(result), indent=2, allow_nan=False))
+        print(jsonio.dumps(result, indent=2))
     else:
         print(markdown(result), end="")
         if a.out:

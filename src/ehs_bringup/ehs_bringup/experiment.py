@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import math
 import os
 import re
@@ -45,6 +44,7 @@ from pathlib import Path
 import yaml
 
 from ehs_core.config import find_config, load_scenario
+from ehs_core import jsonio
 from ehs_core.params import ConfigError
 from ehs_core.yamlio import safe_load
 
@@ -373,7 +373,7 @@ def main(argv=None) -> int:
         print(f"\nehs experiment: {e}", file=sys.stderr)
         return 2
     if a.json:
-        print(json.dumps(compare.clean(res), indent=2, allow_nan=False))
+        print(jsonio.dumps(res, indent=2))
     else:
         print(compare.markdown(res, res["experiment"]["title"]), end="")
         for r in res["runs_meta"]:

@@ -10,12 +10,12 @@ The scenarios are the files under config/scenarios; nothing is tuned here.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
 
 from ehs_core.config import find_config, load_scenario
+from ehs_core import jsonio
 from ehs_core.metrics import RAD2DEG, tracking_metrics
 from ehs_core.params import ConfigError
 from ehs_core.simulation import run
@@ -182,15 +182,6 @@ def print_tables(res: dict, sem: str) -> None:
             print(line)
 
 
-def _clean(v):
-    """NaN (not reported / not implemented) -> null: the output is strict JSON."""
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs reproduce", description=__doc__.split("\n\n")[0])
     ap.add_argument("chapter", choices=sorted(CHAPTERS))
@@ -204,8 +195,7 @@ def main(argv=None) -> int:
         print(f"ehs reproduce: {e}", file=sys.stderr)
         return 2
     if a.json:
-        print(json.dumps(_clean({"chapter": a.chapter, "semantics": a.semantics, "tables": res}), indent=2,
-                         allow_nan=False))
+        print(jsonio.dumps({"chapter": a.chapter, "semantics": a.semantics, "tables": res}, indent=2))
     else:
         print_tables(res, a.semantics)
         print(f"\n({time.monotonic() - t0:.0f} s; scenarios in config/scenarios; readings in docs/reproduction.md)")

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import math
 import platform
 import struct
@@ -29,6 +28,7 @@ import sys
 import time
 
 from .config import find_config, load_scenario, shortened
+from .jsonio import dumps
 from .metrics import RAD2DEG, WindowError, tracking_metrics
 
 
@@ -77,16 +77,6 @@ def run_batch(paths, duration: float | None = None, semantics: str | None = None
             "first_steps_per_s": rows[0]["steps_per_s"] if rows else math.nan}
 
 
-def _clean(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_clean(x) for x in v]
-    return v
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs batch", description=__doc__.split("\n\n")[0])
     ap.add_argument("scenarios", nargs="+", help="scenario files (config/scenarios/...)")
@@ -102,7 +92,7 @@ def main(argv=None) -> int:
         print(f"ehs batch: configuration error: {e}", file=sys.stderr)
         return 2
     if a.json:
-        print(json.dumps(_clean(res), indent=2, allow_nan=False))
+        print(dumps(res, indent=2))
         return 0
     print(f"offline batch on {res['interpreter']}:")
     for r in res["runs"]:
