@@ -146,16 +146,13 @@ def offline_rates() -> dict:
 
     from . import pypy
     paths = [f"scenarios/{n}.yaml" for n in OFFLINE_BATCH]
-    out = {"cpython": run_batch(paths), "pypy": None, "pypy_error": ""}
-    if pypy.interpreter() is None:
-        out["pypy_error"] = "no PyPy environment (sudo apt install pypy3 pypy3-venv, then ./ehs setup)"
-    else:
-        try:
-            out["pypy"] = pypy.run_batch(paths)
-            out["bit_identical"] = ([r["digest"] for r in out["pypy"]["runs"]] ==
-                                    [r["digest"] for r in out["cpython"]["runs"]])
-        except (RuntimeError, OSError, ValueError) as e:
-            out["pypy_error"] = str(e)
+    out = {"cpython": run_batch(paths), "pypy": None, "pypy_error": "", "bit_identical": None}
+    try:
+        out["pypy"] = pypy.run_batch(paths)           # RuntimeError(pypy.MISSING) without PyPy
+        out["bit_identical"] = ([r["digest"] for r in out["pypy"]["runs"]] ==
+                                [r["digest"] for r in out["cpython"]["runs"]])
+    except (RuntimeError, OSError, ValueError) as e:
+        out["pypy_error"] = str(e)
     return out
 
 
@@ -201,7 +198,7 @@ def main(argv=None) -> int:
         "lockstep_steps_per_s (median, best placement)": (best_ls, best_ls >= TARGETS["lockstep_steps_per_s"]),
         f"offline_steps_per_s (ESO batch, {best_off['interpreter'].split()[0]})": (
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
-            and off.get("bit_identical", off["pypy"] is None)),
+            and off["bit_identical"] is not False),
     }
     res = {"composed_loop": loop, "bare_loop": bare, "step_costs": steps, "lockstep": lock,
            "separate_processes_realtime": sep,

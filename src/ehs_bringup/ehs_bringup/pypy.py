@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 PACKAGES = ("ehs_core", "ehs_observers", "ehs_controllers")
+MISSING = "no PyPy environment (EHS_PYPY): sudo apt install pypy3 pypy3-venv, then ./ehs setup"
 
 
 def interpreter() -> str | None:
@@ -34,7 +35,7 @@ def run_batch(args: list, timeout: float = 3600.0) -> dict:
     """``python -m ehs_core.batch --json ARGS`` under PyPy; its JSON result."""
     py = interpreter()
     if py is None:
-        raise RuntimeError("no PyPy environment (EHS_PYPY): install pypy3 and pypy3-venv, then ./ehs setup")
+        raise RuntimeError(MISSING)
     r = subprocess.run([py, "-m", "ehs_core.batch", "--json", *args], env=_env(), capture_output=True,
                        text=True, timeout=timeout)
     if r.returncode != 0:
@@ -50,8 +51,7 @@ def main(argv=None) -> int:
     argv.remove("--pypy")
     py = interpreter()
     if py is None:
-        print("ehs batch: --pypy needs a PyPy environment: sudo apt install pypy3 pypy3-venv, then ./ehs setup",
-              file=sys.stderr)
+        print(f"ehs batch --pypy: {MISSING}", file=sys.stderr)
         return 2
     return subprocess.run([py, "-m", "ehs_core.batch", *argv], env=_env()).returncode
 
