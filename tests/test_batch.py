@@ -24,7 +24,7 @@ def test_run_one_is_run_offline_with_its_metrics():
     m = tracking_metrics(log.t, log.e, 0.5, 1.0)
     assert row["samples"] == len(log.t) == 1001
     assert row["digest"] == digest(log)
-    assert row["M_e_deg"] == pytest.approx(m.M_e * RAD2DEG, rel=0, abs=0)
+    assert row["M_e_deg"] == m.M_e * RAD2DEG
     assert row["steps_per_s"] > 0
 
 

@@ -15,8 +15,9 @@ MODES = {"valve_voltage": ActuatorCommand.MODE_VALVE_VOLTAGE, "pump_speed": Actu
 
 def stamp(t: float) -> Time:
     """Sample time [s] -> builtin_interfaces/Time (exact for multiples of 1 ns)."""
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    s = Time()
+    set_stamp(s, t)
+    return s
 
 
 def set_stamp(dst: Time, t: float) -> None:
