@@ -53,3 +53,100 @@ def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_pa
     res = slow.run()
     assert "consecutive missed ticks" in res["latched"] and res["max_consecutive_missed"] >= 5
     assert sent[-1] == 0.0 and all(u == 0.0 for u in sent[6:])
+
+
+# ------------------------------------------------------------------ the composed loop on the bridge
+def _bridge_loop(tmp_path, seconds, start_emulator=True, start_timeout=2.0):
+    """RtLoop on BridgeIO over a private virtual CAN channel; the emulator in a thread (real
+    time) and a sniffer bus that sees every frame the PC sends."""
+    import uuid
+
+    import can
+
+    from ehs_bringup.rt_loop import RtLoop, RtParams
+    from ehs_core.config import load_scenario
+    from ehs_hw_bridge.config import bridge_config
+    from ehs_hw_bridge.protocol import Codec
+    from ehs_hw_bridge.rt_io import BridgeIO, start_emulator as start_emu
+    from conftest import load_doc
+    doc = load_doc("hw_emulated_ch6a_esmobc.yaml")
+    scn_file = tmp_path / "hw.yaml"
+    import yaml
+    scn_file.write_text(yaml.safe_dump(doc))
+    scn = load_scenario(str(scn_file))
+    br = dict(doc["ehs_bridge"]["ros__parameters"])
+    br["safety"] = {**br["safety"], "command_timeout": 0.02, "sensor_timeout": 0.02}
+    br["run"] = doc["/**"]["ros__parameters"]["run"]
+    bcfg = bridge_config(br)
+    channel = f"rt_{uuid.uuid4().hex[:8]}"
+    codec = Codec(bcfg.can)
+    sniffer = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    io = BridgeIO(bcfg.bridge, codec, bus, 1e-3)
+    emu = None
+    if start_emulator:
+        _th, stop, core = start_emu(scn.plant, codec, bcfg.bridge.md03, bcfg.bridge.transmitter, channel,
+                                    int(seconds * 1e3) + 1000, 1e-3)
+        emu = (_th, stop, core)
+    io.activate()
+    loop = RtLoop(None, scn.controller, RtParams(seconds=seconds, start_timeout=start_timeout), io=io)
+    return loop, io, emu, sniffer, codec
+
+
+def _sent(sniffer, codec):
+    out = []
+    while (m := sniffer.recv(timeout=0.0)) is not None:
+        name, v = codec.decode(m.arbitration_id, bytes(m.data))
+        out.append((name, v))
+    return out
+
+
+def _is_stop(v):
+    return v["Speed"] == 0 and v["Direction"] == 0
+
+
+def test_composed_loop_on_the_bridge_follows_the_boards_samples_and_ends_stopped(tmp_path):
+    loop, io, (th, stop, core), sniffer, codec = _bridge_loop(tmp_path, 0.5)
+    try:
+        res = loop.run()
+    finally:
+        io.close()
+        time.sleep(0.02)
+        stop.set()
+        th.join(timeout=2.0)
+    frames = _sent(sniffer, codec)
+    cmds = [v for n, v in frames if n == "MotorCommand"]
+    assert res["ticks"] == 501 and not res["error"]
+    # one command per sample the loop answered (lost ticks send none), all through the MD03 mapping
+    assert len(cmds) >= 0.9 * res["ticks"] - res["missed"]
+    assert any(not _is_stop(v) for v in cmds)                 # the controller drove the pump
+    assert all(_is_stop(v) for v in cmds[-3:])                # close(): stop, three times
+    assert core.u == 0.0                                       # the emulated motor did stop
+    assert any(n == "HeartbeatPC" for n, _ in frames)
+    assert res["loop_thread_cpu_pct"] > 0.0 and math.isfinite(res["latency_p50_us"])
+
+
+def test_composed_loop_on_the_bridge_without_a_board_is_an_error_and_stops(tmp_path):
+    loop, io, _, sniffer, codec = _bridge_loop(tmp_path, 0.5, start_emulator=False, start_timeout=0.2)
+    res = loop.run()
+    io.close()
+    cmds = [v for n, v in _sent(sniffer, codec) if n == "MotorCommand"]
+    assert "no sample from the board within 0.2 s" in res["error"] and res["ticks"] == 0
+    assert cmds and all(_is_stop(v) for v in cmds)
+
+
+def test_composed_loop_on_the_bridge_goes_safe_when_the_board_falls_silent(tmp_path):
+    import threading
+
+    from ehs_hw_bridge.core import FAULT
+    loop, io, (th, stop, core), sniffer, codec = _bridge_loop(tmp_path, 0.6)
+    threading.Timer(0.25, stop.set).start()                  # the board stops sending
+    try:
+        res = loop.run()
+    finally:
+        io.close()
+    cmds = [v for n, v in _sent(sniffer, codec) if n == "MotorCommand"]
+    assert "consecutive missed ticks" in res["latched"]
+    assert io.core.state == FAULT and "sensor timeout" in io.core.fault
+    assert res["missed"] >= 300 and res["ticks"] == 601     # the loop keeps its schedule without samples
+    assert _is_stop(cmds[-1]) and sum(_is_stop(v) for v in cmds) >= 4

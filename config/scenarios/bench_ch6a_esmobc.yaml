@@ -2,6 +2,8 @@
 #   sudo ip link set can0 up type can bitrate 1000000
 #   ros2 run ehs_hw_bridge bridge_node --ros-args --params-file THIS
 #   ros2 run ehs_controllers controller_node --ros-args --params-file THIS
+# Or composed in one process, the loop clocked by the board's samples (docs/realtime.md):
+#   ros2 run ehs_bringup rt_loop --ros-args --params-file THIS -p ehs_rt.fifo_priority:=80 -p ehs_rt.cpu:=3
 # Calibrate md03/encoder/transmitter/safety for the rig before the first run (docs/can_protocol.md).
 /**:
   ros__parameters:
@@ -31,3 +33,6 @@ ehs_bridge:
     transmitter: {range_min: 0.0, range_max: 2.5e7}
     safety: {command_timeout: 0.02, sensor_timeout: 0.02, angle_min: -0.2, angle_max: 1.6, pressure_max: 1.2e7}
     emulator: {enabled: false}
+ehs_rt:
+  ros__parameters:
+    source: bridge      # rt_loop only; bridge_node and controller_node ignore this section

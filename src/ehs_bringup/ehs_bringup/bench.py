@@ -32,33 +32,49 @@ from ehs_core.config import find_config, load_scenario
 from ehs_core.timing import percentile
 
 DEFAULT = "scenarios/ch4_slow_desmo_bc.yaml"
+BRIDGE = "scenarios/hw_emulated_rt_ch6a_esmobc.yaml"
 TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_missed_pct": 1.0, "loop_cpu_pct": 30.0,
            "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
 
 
-def composed(scenario: str, seconds: float, prio: int, cpu: int) -> dict:
+def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim") -> dict:
+    """ehs_bringup.rt_loop as ``ros2 run ehs_bringup rt_loop`` runs it, on ``scenario``."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from .rt_loop import RtLoop, apply_rt, make_executor, make_nodes, make_publish
+    from .rt_loop import compose_and_run
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
-        f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n")
+        f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
+                f"    source: {source}\n")
         rt_file = f.name
     rclpy.init(args=["--ros-args", "--params-file", scenario, "--params-file", rt_file],
                signal_handler_options=SignalHandlerOptions.NO)
     try:
-        plant, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
-        warn = apply_rt(rt)
-        ex = make_executor(plant, ctrl, rtn)
-        loop = RtLoop(pb.config, cb.config, rt, make_publish(cb, pubs), lambda: ex.spin_once(timeout_sec=0.0))
-        res = loop.run()
-        res["rt_warning"] = warn
-        for n in (plant, ctrl, rtn):
-            n.destroy_node()
+        return compose_and_run()
     finally:
         rclpy.shutdown()
         os.unlink(rt_file)
-    return res
+
+
+def bare_beside(seconds: float, loop_cpu: int):
+    """The bare loop in its own process while the composed loop runs (started first, same
+    length): both see the same stalls of the VM, so "2x the bare loop in the same run" compares
+    like with like.  Kept off the loop's CPU when the loop is pinned."""
+    import subprocess
+    code = ("import json, sys; from ehs_bringup.rt_loop import bare_loop; "
+            "print(json.dumps(bare_loop(float(sys.argv[1]))))")
+    cpus = os.sched_getaffinity(0) - {loop_cpu}
+    pre = (lambda: os.sched_setaffinity(0, cpus)) if loop_cpu >= 0 and cpus else None
+    return subprocess.Popen([sys.executable, "-c", code, str(seconds)], stdout=subprocess.PIPE, text=True,
+                            preexec_fn=pre)
+
+
+def bare_result(proc, seconds: float) -> dict:
+    import json
+    out, _ = proc.communicate(timeout=seconds + 60)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the bare loop process failed (exit {proc.returncode})")
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def step_costs(n: int = 1000) -> list:
@@ -106,7 +122,8 @@ def _two_processes(seconds: float, mode: str, cpu: int | None = None) -> str:
         f = Path(d) / "s.yaml"
         f.write_text(yaml.safe_dump(doc))
         args = ["--ros-args", "--params-file", str(f)]
-        opts = procs.RtOptions(cpus=(cpu,)) if cpu is not None else procs.RtOptions()
+        # co-located: one CPU and SCHED_BATCH (procs.RtOptions: no wake-up preemption mid-publish)
+        opts = procs.RtOptions(cpus=(cpu,), batch=True) if cpu is not None else procs.RtOptions()
         p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log", opts)
         c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log", opts)
         p.wait(timeout=120)
@@ -118,8 +135,8 @@ def _two_processes(seconds: float, mode: str, cpu: int | None = None) -> str:
 
 def lockstep_rate(seconds: float = 5.0, cpu: int | None = None) -> float:
     """Lockstep over topics across the two processes: the plant's steps/s.  ``cpu``: both processes
-    pinned to that one CPU (lockstep is a strict ping-pong, so co-locating them removes the
-    cross-CPU wake-up from every hop; notes in docs/realtime.md)."""
+    pinned to that one CPU at SCHED_BATCH (lockstep is a strict ping-pong, so co-locating them
+    removes the cross-CPU wake-up from every hop; notes in docs/realtime.md)."""
     m = re.findall(r"(\d+) steps/s", _two_processes(seconds, "lockstep", cpu))
     return float(m[-1]) if m else math.nan
 
@@ -165,15 +182,21 @@ def main(argv=None) -> int:
     ap.add_argument("--lockstep-cpu", type=int, default=None,
                     help="CPU of the co-located lockstep run (default: the last CPU this process may use)")
     ap.add_argument("--lockstep-runs", type=int, default=3, help="lockstep runs per placement (median)")
+    ap.add_argument("--bridge-seconds", type=float, default=20.0,
+                    help="length of the bridge + emulator loop run (0 = skip it)")
+    ap.add_argument("--bridge-scenario", default=BRIDGE, help="scenario of that run (default: %(default)s)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
-    from .rt_loop import bare_loop
-    print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}), then a bare loop, step costs, "
-          f"lockstep, offline ...", file=sys.stderr)
+    print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}) with a bare loop beside it, "
+          f"bridge + emulator loop {a.bridge_seconds:g} s, step costs, lockstep, offline ...", file=sys.stderr)
+    bare_proc = bare_beside(a.seconds, a.cpu)
     loop = composed(scenario, a.seconds, a.rt_priority, a.cpu)
-    bare = bare_loop(min(a.seconds, 30.0))
+    bare = bare_result(bare_proc, a.seconds)
+    bridge = None
+    if a.bridge_seconds > 0:
+        bridge = composed(str(find_config(a.bridge_scenario)), a.bridge_seconds, a.rt_priority, a.cpu, "bridge")
     steps = step_costs()
     lock_free = [lockstep_rate() for _ in range(a.lockstep_runs)]
     lock_pinned = [lockstep_rate(cpu=ls_cpu) for _ in range(a.lockstep_runs)]
@@ -200,7 +223,7 @@ def main(argv=None) -> int:
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
             and off["bit_identical"] is not False),
     }
-    res = {"composed_loop": loop, "bare_loop": bare, "step_costs": steps, "lockstep": lock,
+    res = {"composed_loop": loop, "bare_loop": bare, "bridge_loop": bridge, "step_costs": steps, "lockstep": lock,
            "separate_processes_realtime": sep,
            "offline": off, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
@@ -212,10 +235,26 @@ def main(argv=None) -> int:
           f"wake-up jitter p50 {loop['jitter_p50_us']:.0f} / p99 {loop['jitter_p99_us']:.0f} / max "
           f"{loop['jitter_max_us']:.0f} us; missed {loop['missed']} ({loop['missed_pct']:.2f} %), max in a row "
           f"{loop['max_consecutive_missed']}; CPU {loop['cpu_pct']:.1f} %; telemetry skipped {loop['telemetry_skipped']}"
+          f"\n  stages p50/p99 [us]: " + ", ".join(f"{st} {loop.get(st + '_p50_us', math.nan):.0f}/"
+                                                 f"{loop.get(st + '_p99_us', math.nan):.0f}"
+                                                 for st in ("read", "estimate_control", "write", "telemetry"))
           + (f"\n  warning: {loop['rt_warning']}" if loop.get("rt_warning") else ""))
-    print(f"bare loop ({bare['seconds']:.0f} s, same run): jitter p50 {bare['jitter_p50_us']:.0f} / p99 "
-          f"{bare['jitter_p99_us']:.0f} / max {bare['jitter_max_us']:.0f} us; missed {bare['missed_pct']:.2f} %; "
+    print(f"bare loop (its own process, {bare['seconds']:.0f} s beside the loop): jitter p50 "
+          f"{bare['jitter_p50_us']:.0f} / p99 {bare['jitter_p99_us']:.0f} / max {bare['jitter_max_us']:.0f} us; "
+          f"missed {bare['missed']} ({bare['missed_pct']:.2f} %), max in a row {bare['max_consecutive_missed']}; "
           f"CPU {bare['cpu_pct']:.1f} %")
+    if bridge is not None:
+        b = bridge.get("bridge", {})
+        print(f"bridge + emulator loop ({bridge['seconds']:.0f} s, {Path(a.bridge_scenario).stem}; the board's "
+              f"samples clock it): sample->command p50 {bridge['latency_p50_us']:.0f} / p99 "
+              f"{bridge['latency_p99_us']:.0f} us (p50 read {bridge.get('read_p50_us', math.nan):.0f}, estimate+control "
+              f"{bridge.get('estimate_control_p50_us', math.nan):.0f}, write {bridge.get('write_p50_us', math.nan):.0f});"
+              f" arrival jitter "
+              f"p50 {bridge['jitter_p50_us']:.0f} / p99 {bridge['jitter_p99_us']:.0f} us; missed {bridge['missed']} "
+              f"({bridge['missed_pct']:.2f} %); CPU: loop thread {bridge['loop_thread_cpu_pct']:.1f} %, process "
+              f"{bridge['cpu_pct']:.1f} % (the emulator thread included); bridge {b.get('state')}, "
+              f"{b.get('frames_in')} frames in, bad {sum(v for k, v in b.items() if k.startswith('bad_'))}"
+              + (f"; {bridge['error']}" if bridge.get("error") else ""))
     print("\nper-step cost of observer + controller (ControlStack.step):")
     for r in steps:
         print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['median_us']:8.1f} us median "

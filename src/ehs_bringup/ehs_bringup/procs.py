@@ -36,9 +36,20 @@ def executable(pkg: str, exe: str) -> str:
 
 @dataclass(frozen=True)
 class RtOptions:
-    """Scheduling of a child process: CPU set and SCHED_FIFO priority (0 = normal)."""
+    """Scheduling of a child process: CPU set, SCHED_FIFO priority (0 = normal), or SCHED_BATCH.
+
+    SCHED_BATCH (any user may set it) is for throughput jobs: a woken batch task does not preempt
+    the running one.  A lockstep run on one CPU is such a job - each side publishes, then blocks;
+    without preemption on wake-up the sender finishes its step before the receiver starts, which
+    saves the context switches in the middle of every publish (+8 % steps/s here, docs/realtime.md).
+    """
     cpus: tuple = ()
     fifo_priority: int = 0
+    batch: bool = False
+
+    def __post_init__(self):
+        if self.batch and self.fifo_priority:
+            raise ValueError("RtOptions: SCHED_BATCH and SCHED_FIFO exclude each other")
 
 
 def rt_check(opts: RtOptions) -> str:
@@ -71,6 +82,11 @@ def _preexec(opts: RtOptions):
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(opts.fifo_priority))
             except OSError:
                 pass
+        if opts.batch:
+            try:
+                os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+            except OSError:
+                pass
     return apply
 
 
@@ -83,4 +99,4 @@ def start(pkg: str, exe: str, args: list, log_path: Path, opts: RtOptions = RtOp
     # asynchronous writer thread that could starve a SCHED_FIFO process's executor
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
-                            preexec_fn=_preexec(opts) if (opts.cpus or opts.fifo_priority) else None)
+                            preexec_fn=_preexec(opts) if (opts.cpus or opts.fifo_priority or opts.batch) else None)

@@ -74,6 +74,11 @@ class RtParams:
     telemetry_budget_us: float = pfield(500.0, doc="publish telemetry only if the tick has used less than this",
                                         unit="us", lo=0.0)
     spin_every: int = pfield(20, doc="service the executor (parameters, services) every N ticks", lo=1)
+    source: str = pfield("sim", doc="sim: the sim plant, clocked by this loop; bridge: the CAN bridge "
+                         "(the scenario's ehs_bridge section), clocked by the board's samples",
+                         choices=("sim", "bridge"), runtime=False)
+    start_timeout: float = pfield(2.0, doc="bridge: wait this long for the board's first sample", unit="s",
+                                  lo=0.0, lo_open=True)
     thresholds: TimingThresholds = pfield(TimingThresholds(), doc="diagnostic levels")
 
     def __post_init__(self):
@@ -98,15 +103,22 @@ def apply_rt(p: RtParams) -> str:
 
 
 class RtLoop:
-    """The composed loop; ``nodes`` supplies publishers, the loop owns the timing."""
+    """The composed loop; ``publish``/``spin``/``diag`` connect it to ROS, the loop owns the timing.
 
-    def __init__(self, plant_cfg, ctrl_cfg, rt: RtParams, publish=None, spin=None, diag=None):
+    ``io`` None: the sim plant (PlantSimulator with the scenario's true parameters), clocked by
+    this loop's own absolute deadlines.  ``io`` a :class:`ehs_hw_bridge.rt_io.BridgeIO`: the
+    board's samples clock the loop (read blocks until a sample is complete; lateness is its
+    arrival against the previous arrival + dt; no sample within two periods is a missed tick).
+    """
+
+    def __init__(self, plant_cfg, ctrl_cfg, rt: RtParams, publish=None, spin=None, diag=None, io=None):
         from ehs_core.simulation import ControlStack, PlantSimulator
-        self.plant = PlantSimulator(plant_cfg)
+        self.io = io
+        self.plant = PlantSimulator(plant_cfg) if io is None else None
         self.stack = ControlStack(ctrl_cfg)
         self.rt = rt
-        self.dt = plant_cfg.run.dt
-        self.n = int(round((rt.seconds or plant_cfg.run.duration) / self.dt))
+        self.dt = ctrl_cfg.run.dt
+        self.n = int(round((rt.seconds or ctrl_cfg.run.duration) / self.dt))
         self.stats = LoopStats(self.dt, rt.thresholds)
         self.publish = publish
         self.spin = spin
@@ -116,70 +128,123 @@ class RtLoop:
         self.telemetry_skipped = 0
         self.stop = False
         self.windows = []
+        self.error = ""
+        self.thread_cpu_s = 0.0
+        self.last_k = None
 
     def run(self) -> dict:
-        sleeper = Sleeper()
-        period = int(round(self.dt * 1e9))
-        budget = self.rt.telemetry_budget_us * 1e-6
         gc.collect()
         gc.freeze()
         gc_was = gc.isenabled()
         gc.disable()
         r0 = resource.getrusage(resource.RUSAGE_SELF)
+        c0 = time.thread_time()
         w0 = time.monotonic()
-        start = time.monotonic_ns() + 2 * period
-        next_diag = 1.0
-        mono = time.monotonic
         try:
-            for k in range(self.n + 1):
-                if self.stop:
-                    break
-                deadline = start + k * period
-                sleeper.until(deadline)
-                t_wake = mono()
-                lateness = t_wake - deadline * 1e-9
-                m = self.plant.measure()                         # read
-                t1 = mono()
-                out = self.stack.step(m)                         # estimate + control
-                u = out.command.u
-                if self.latched:
-                    u = self.safe_value
-                t2 = mono()
-                if k < self.n:
-                    self.plant.advance(u)                        # write
-                t3 = mono()
-                tel = 0.0
-                if self.publish is not None:
-                    if t3 - t_wake < budget:
-                        self.publish(m, out, self.plant, u)
-                        tel = mono() - t3
-                    else:
-                        self.telemetry_skipped += 1
-                missed = self.stats.tick(lateness, {"read": t1 - t_wake, "estimate_control": t2 - t1,
-                                                    "write": t3 - t2, "telemetry": tel}, mono() - t_wake)
-                if missed and self.stats.tripped and not self.latched:
-                    self.latched = (f"{self.stats.consecutive} consecutive missed ticks at sample {k}: "
-                                    f"output at its safe value")
-                if self.spin is not None and k % self.rt.spin_every == 0 and mono() - t_wake < budget:
-                    self.spin()
-                if k * self.dt >= next_diag:
-                    next_diag += 1.0
-                    w = self.stats.window()
-                    w.update(telemetry_skipped=self.telemetry_skipped, latched=self.latched)
-                    self.windows.append(w)
-                    if self.diag is not None:
-                        self.diag(w)
+            if self.io is None:
+                self._run_clocked()
+            else:
+                self._run_sampled()
         finally:
             if gc_was:
                 gc.enable()
             gc.unfreeze()
         wall = time.monotonic() - w0
+        self.thread_cpu_s = time.thread_time() - c0
         r1 = resource.getrusage(resource.RUSAGE_SELF)
         cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         tot = self.stats.totals()
         tot.update(seconds=wall, rate_hz=tot["ticks"] / wall if wall else math.nan, cpu_pct=100.0 * cpu / wall,
-                   telemetry_skipped=self.telemetry_skipped, latched=self.latched)
+                   loop_thread_cpu_pct=100.0 * self.thread_cpu_s / wall,
+                   telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error)
         return tot
+
+    # one tick after the read: estimate + control -> write -> telemetry -> stats -> services
+    def _tick(self, k: int, m, t_wake: float, t1: float, lateness: float, budget: float, mono) -> None:
+        self.last_k = m.k
+        out = self.stack.step(m)                                 # estimate + control
+        u = out.command.u
+        if self.latched:
+            u = self.safe_value
+        t2 = mono()
+        if self.io is None:
+            if k < self.n:
+                self.plant.advance(u)                            # write
+        else:
+            self.io.write(u, m)
+        t3 = mono()
+        tel = 0.0
+        if self.publish is not None:
+            if t3 - t_wake < budget:
+                self.publish(m, out, self.plant, u)
+                tel = mono() - t3
+            else:
+                self.telemetry_skipped += 1
+        self._account(k, lateness, {"read": t1 - t_wake, "estimate_control": t2 - t1, "write": t3 - t2,
+                                    "telemetry": tel}, mono() - t_wake)
+        if self.spin is not None and k % self.rt.spin_every == 0 and mono() - t_wake < budget:
+            self.spin()
+
+    def _account(self, k: int, lateness: float, stages: dict, busy: float) -> None:
+        missed = self.stats.tick(lateness, stages, busy)
+        if missed and self.stats.tripped and not self.latched:
+            self.latched = (f"{self.stats.consecutive} consecutive missed ticks at sample {k}: "
+                            f"output at its safe value")
+            if self.io is not None:
+                self.io.write(self.safe_value, None)
+        if k * self.dt >= self._next_diag:
+            self._next_diag += 1.0
+            w = self.stats.window()
+            w.update(telemetry_skipped=self.telemetry_skipped, latched=self.latched)
+            if self.io is not None:
+                w.update(self.io.status())
+            self.windows.append(w)
+            if self.diag is not None:
+                self.diag(w)
+
+    def _run_clocked(self) -> None:
+        sleeper = Sleeper()
+        period = int(round(self.dt * 1e9))
+        budget = self.rt.telemetry_budget_us * 1e-6
+        start = time.monotonic_ns() + 2 * period
+        self._next_diag = 1.0
+        mono = time.monotonic
+        measure = self.plant.measure
+        for k in range(self.n + 1):
+            if self.stop:
+                break
+            deadline = start + k * period
+            sleeper.until(deadline)
+            t_wake = mono()
+            lateness = t_wake - deadline * 1e-9
+            m = measure()                                        # read
+            self._tick(k, m, t_wake, mono(), lateness, budget, mono)
+
+    def _run_sampled(self) -> None:
+        io, dt = self.io, self.dt
+        budget = self.rt.telemetry_budget_us * 1e-6
+        self._next_diag = 1.0
+        mono = time.monotonic
+        io.flush()
+        m = io.read(mono() + self.rt.start_timeout)
+        if m is None:
+            self.error = f"no sample from the board within {self.rt.start_timeout:g} s"
+            io.write(self.safe_value, None)
+            return
+        expected = None
+        k = 0
+        while k <= self.n and not self.stop:
+            if m is not None:
+                t_wake = io.arrival
+                lateness = 0.0 if expected is None else t_wake - expected
+                expected = t_wake + dt
+                self._tick(k, m, t_wake, mono(), lateness, budget, mono)
+            else:                                                # no sample within two periods
+                lateness = mono() - expected
+                expected += dt
+                self._account(k, lateness, {}, 0.0)
+            k += 1
+            m = io.read(expected + dt)
 
 
 def bare_loop(seconds: float, dt: float = 1e-3) -> dict:
@@ -203,7 +268,9 @@ def bare_loop(seconds: float, dt: float = 1e-3) -> dict:
 
 # --------------------------------------------------------------------------- ROS side
 def make_nodes(args=None):
-    """The three nodes of the composed process, parameters from the params file."""
+    """The three nodes of the composed process, parameters from the params file: the I/O node
+    (``ehs_plant`` for the sim, ``ehs_bridge`` for the bridge: ``ehs_rt.source``), the
+    controller, and ``ehs_rt`` (the loop's own parameters and diagnostics)."""
     from rclpy.node import Node
 
     from ehs_core.config import controller_config, controller_specs, plant_config, plant_specs
@@ -211,21 +278,58 @@ def make_nodes(args=None):
     from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState
     from ehs_ros import diag, topics
     from ehs_ros.params import ParamBinder
-    plant = Node("ehs_plant")
-    pb = ParamBinder(plant, plant_config, plant_specs)
-    ctrl = Node("ehs_controller")
-    cb = ParamBinder(ctrl, controller_config, controller_specs)
     rtn = Node("ehs_rt")
     shared = ("run", "model")          # the /** section reaches every node of the process
     rb = ParamBinder(rtn, lambda d: from_mapping(RtParams, {k: v for k, v in d.items() if k not in shared}, ""),
                      lambda c: specs(RtParams, "", c))
     rt = rb.config
-    pubs = {"sensor": plant.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB),
-            "truth": plant.create_publisher(PlantTruth, topics.TRUTH, topics.TELEMETRY),
+    if rt.source == "bridge":
+        from ehs_hw_bridge.config import bridge_config, bridge_specs
+        io_node = Node("ehs_bridge")
+        pb = ParamBinder(io_node, bridge_config, bridge_specs)
+    else:
+        io_node = Node("ehs_plant")
+        pb = ParamBinder(io_node, plant_config, plant_specs)
+    ctrl = Node("ehs_controller")
+    cb = ParamBinder(ctrl, controller_config, controller_specs)
+    if cb.config.input_kind != "pump_speed" and rt.source == "bridge":
+        from ehs_core.params import ConfigError
+        raise ConfigError("ehs_rt.source", "the bridge drives the pump (EHA); this scenario's model is "
+                                           f"{cb.config.nominal.type} ({cb.config.input_kind})")
+    pubs = {"sensor": io_node.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB),
             "cmd": ctrl.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB),
             "state": ctrl.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY),
             "diag": rtn.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)}
-    return plant, pb, ctrl, cb, rtn, rt, pubs
+    if rt.source == "sim":
+        pubs["truth"] = io_node.create_publisher(PlantTruth, topics.TRUTH, topics.TELEMETRY)
+    return io_node, pb, ctrl, cb, rtn, rt, pubs
+
+
+def make_bridge_io(bcfg, dt: float, n_samples: int, log=print):
+    """Open the CAN bus of the ``ehs_bridge`` section (and start the in-process emulator when
+    ``emulator.enabled``); returns (BridgeIO, emulator stop event or None).  Raises RuntimeError
+    with the reason when the bus cannot be opened."""
+    import can
+
+    from ehs_core.config import find_config, load_scenario
+    from ehs_hw_bridge.protocol import Codec
+    from ehs_hw_bridge.rt_io import BridgeIO, start_emulator
+    c = bcfg.can
+    codec = Codec(c)
+    try:
+        kw = {} if c.interface in ("virtual", "socketcan") else {"bitrate": c.bitrate}
+        bus = can.Bus(interface=c.interface, channel=c.channel, receive_own_messages=False, **kw)
+    except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
+        raise RuntimeError(f"cannot open CAN {c.interface}:{c.channel}: {e}") from None
+    io = BridgeIO(bcfg.bridge, codec, bus, dt)
+    stop = None
+    if bcfg.emulator.enabled:
+        scn = load_scenario(str(find_config(bcfg.emulator.scenario)))
+        _th, stop, _core = start_emulator(scn.plant, codec, bcfg.bridge.md03, bcfg.bridge.transmitter, c.channel,
+                                          n_samples + 1000, dt)
+        log(f"bench emulator on the virtual bus '{c.channel}' (plant of {bcfg.emulator.scenario}), real time")
+    io.activate()
+    return io, stop
 
 
 def make_publish(cb, pubs):
@@ -235,12 +339,14 @@ def make_publish(cb, pubs):
 
     from ehs_msgs.msg import ActuatorCommand, SensorState
     sensor_msg, cmd_msg = SensorState(), ActuatorCommand()     # refilled every tick: no allocation
+    truth = pubs.get("truth")
 
     def publish(m, out, sim, u):
         pubs["sensor"].publish(convert.sensor_msg(m, msg=sensor_msg))
         pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind, cmd_msg))
         pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
-        pubs["truth"].publish(convert.truth_msg(sim.truth()))
+        if sim is not None and truth is not None:
+            truth.publish(convert.truth_msg(sim.truth()))
     return publish
 
 
@@ -252,45 +358,75 @@ def make_executor(*nodes):
     return ex
 
 
+def compose_and_run() -> dict:
+    """Build the composed process (rclpy initialised), run the loop, and always end safe: the
+    bridge sends stop three times and closes the bus, the controller publishes its safe value
+    once more; then the nodes are destroyed.  Returns the loop's totals (+ ``rt_warning``)."""
+    from ehs_core.signals import safe_command
+    from ehs_ros import convert, diag
+    io_node, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
+    warn = apply_rt(rt)
+    if warn:
+        rtn.get_logger().warn(warn)
+    ex = make_executor(io_node, ctrl, rtn)
+
+    def publish_diag(w):
+        level = {"ok": diag.OK, "warn": diag.WARN, "error": diag.ERROR}[w["level"]]
+        st = diag.status("ehs_rt: loop", f"composed ({rt.source})", level, w.get("latched") or w["level"],
+                         {k: (f"{v:.1f}" if isinstance(v, float) else v) for k, v in w.items()})
+        pubs["diag"].publish(diag.array(rtn.get_clock().now().to_msg(), st))
+
+    io = emu_stop = loop = None
+    old = {}
+    try:
+        if rt.source == "bridge":
+            n = int(round((rt.seconds or cb.config.run.duration) / cb.config.run.dt))
+            io, emu_stop = make_bridge_io(pb.config, cb.config.run.dt, n, log=rtn.get_logger().info)
+        loop = RtLoop(pb.config if io is None else None, cb.config, rt, make_publish(cb, pubs),
+                      lambda: ex.spin_once(timeout_sec=0.0), publish_diag, io=io)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, lambda *_: setattr(loop, "stop", True))
+        res = loop.run()
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+        if io is not None:
+            io.close()                                   # motor stopped before anything else
+            if emu_stop is not None:
+                emu_stop.set()
+        c = safe_command(cb.config.output.safe_value, 0.0, "loop stopped")
+        k = (loop.last_k + 1) if loop is not None and loop.last_k is not None else 0
+        pubs["cmd"].publish(convert.command_msg(c, k, k * cb.config.run.dt, cb.config.input_kind))
+    if io is not None:
+        res["bridge"] = io.status()
+    res["rt_warning"] = warn
+    rtn.get_logger().info("loop done: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
+                                                     for k, v in res.items() if not isinstance(v, dict)))
+    if res.get("error"):
+        rtn.get_logger().error(res["error"])
+    for node in (io_node, ctrl, rtn):
+        node.destroy_node()
+    return res
+
+
 def main(args=None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     from ehs_core.params import ConfigError
-    from ehs_ros import convert, diag
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        plant, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
+        res = compose_and_run()
     except ConfigError as e:
         print(f"rt_loop: configuration error: {e}", file=sys.stderr)
-        rclpy.shutdown()
         return 2
-    warn = apply_rt(rt)
-    if warn:
-        rtn.get_logger().warn(warn)
-    ex = make_executor(plant, ctrl, rtn)
-
-    def publish_diag(w):
-        level = {"ok": diag.OK, "warn": diag.WARN, "error": diag.ERROR}[w["level"]]
-        st = diag.status("ehs_rt: loop", "composed", level, w.get("latched") or w["level"],
-                         {k: (f"{v:.1f}" if isinstance(v, float) else v) for k, v in w.items()})
-        pubs["diag"].publish(diag.array(rtn.get_clock().now().to_msg(), st))
-
-    loop = RtLoop(pb.config, cb.config, rt, make_publish(cb, pubs), lambda: ex.spin_once(timeout_sec=0.0),
-                  publish_diag)
-    signal.signal(signal.SIGINT, lambda *_: setattr(loop, "stop", True))
-    signal.signal(signal.SIGTERM, lambda *_: setattr(loop, "stop", True))
-    res = loop.run()
-    # the safe value once more on the way out, as every controller node does
-    from ehs_core.signals import safe_command
-    c = safe_command(cb.config.output.safe_value, 0.0, "loop stopped")
-    pubs["cmd"].publish(convert.command_msg(c, loop.plant.k + 1, loop.plant.t, cb.config.input_kind))
-    rtn.get_logger().info("loop done: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
-                                                     for k, v in res.items()))
-    for n in (plant, ctrl, rtn):
-        n.destroy_node()
-    rclpy.shutdown()
-    return 0
+    except RuntimeError as e:                            # e.g. the CAN bus cannot be opened
+        print(f"rt_loop: {e}", file=sys.stderr)
+        return 2
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 4 if res.get("error") else 0
 
 
 if __name__ == "__main__":

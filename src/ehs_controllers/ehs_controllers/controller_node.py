@@ -22,6 +22,7 @@ from ehs_core.signals import safe_command
 from ehs_core.simulation import ControlStack
 from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, diag, topics
+from ehs_ros.loopsub import loop_subscription
 from ehs_ros.params import ParamBinder
 from ehs_ros.runner import run
 
@@ -52,7 +53,8 @@ class ControllerNode(Node):
             self.pub_est = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{cfg.observer_type}",
                                                  topics.TELEMETRY)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor, topics.LOOP)
+        # taken on the runner's main thread (ehs_ros.loopsub); on_reset shares loop_lock
+        self.sub_sensor = loop_subscription(self, SensorState, topics.SENSOR_STATE, self.on_sensor, topics.LOOP)
         self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
@@ -108,6 +110,10 @@ class ControllerNode(Node):
         self.done = True
 
     def on_reset(self, _req, resp):
+        with self.loop_lock:
+            return self._reset(resp)
+
+    def _reset(self, resp):
         was = self.stack.guard.latched
         self.stack.reset()
         self.t0_stamp = None

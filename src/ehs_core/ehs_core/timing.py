@@ -55,6 +55,7 @@ class LoopStats:
         self._reset_window()
         self.all_late: list = []
         self.all_latency: list = []
+        self.all_stage: dict = {}
 
     def _reset_window(self):
         self.w_late: list = []
@@ -78,11 +79,13 @@ class LoopStats:
             self.consecutive = 0
         self.w_late.append(lateness)
         self.all_late.append(lateness)
-        lat = stages.get("read", 0.0) + stages.get("estimate_control", 0.0) + stages.get("write", 0.0)
-        self.w_latency.append(lat)
-        self.all_latency.append(lat)
+        if stages:          # a tick without a sample (hardware: none arrived) has no latency
+            lat = stages.get("read", 0.0) + stages.get("estimate_control", 0.0) + stages.get("write", 0.0)
+            self.w_latency.append(lat)
+            self.all_latency.append(lat)
         for k, v in stages.items():
             self.w_stage.setdefault(k, []).append(v)
+            self.all_stage.setdefault(k, []).append(v)
         return missed
 
     @property
@@ -122,4 +125,6 @@ class LoopStats:
                 "jitter_max_us": (max(self.all_late) if self.all_late else math.nan) * us,
                 "latency_p50_us": percentile(self.all_latency, 50) * us,
                 "latency_p99_us": percentile(self.all_latency, 99) * us,
-                "latency_max_us": (max(self.all_latency) if self.all_latency else math.nan) * us}
+                "latency_max_us": (max(self.all_latency) if self.all_latency else math.nan) * us,
+                **{f"{k}_{q}_us": percentile(v, n) * us for k, v in self.all_stage.items()
+                   for q, n in (("p50", 50), ("p99", 99))}}

@@ -26,6 +26,7 @@ from ehs_core.config import plant_config, plant_specs
 from ehs_core.simulation import PlantSimulator
 from ehs_msgs.msg import ActuatorCommand, PlantTruth, SensorState
 from ehs_ros import convert, diag, topics
+from ehs_ros.loopsub import loop_subscription
 from ehs_ros.params import ParamBinder
 from ehs_ros.runner import run
 from sensor_msgs.msg import JointState
@@ -50,7 +51,8 @@ class PlantNode(Node):
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._sensor_msg = SensorState()      # refilled by convert.sensor_msg every sample
         self._clock_msg = Clock()
-        self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        # taken on the runner's main thread (ehs_ros.loopsub); poll/on_progress share loop_lock
+        self.sub_cmd = loop_subscription(self, ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
         self.held = False           # lockstep: the next sample waits for a recorder
         self.holds = 0
@@ -80,6 +82,10 @@ class PlantNode(Node):
 
     def poll(self):
         """Start once the graph is connected; afterwards resend unanswered samples (lockstep)."""
+        with self.loop_lock:
+            self._poll()
+
+    def _poll(self):
         now = time.monotonic()
         if not self.started:
             if self.t_start is None:
@@ -162,6 +168,10 @@ class PlantNode(Node):
         return bool(lag) and self.sub_progress.get_publisher_count() > 0 and self.sim.k - self.recorded > lag
 
     def on_progress(self, msg: UInt64):
+        with self.loop_lock:
+            self._on_progress(msg)
+
+    def _on_progress(self, msg: UInt64):
         self.recorded = int(msg.data)
         if self.held and not self.done and not self._recorder_behind():
             self.held = False

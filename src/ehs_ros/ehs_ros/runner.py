@@ -6,6 +6,11 @@ can be published; a controller must still send its safe command.  So rclpy is
 initialised without signal handlers, SIGINT/SIGTERM set a flag, the executor
 spins in short slices, and on exit the node's ``on_exit()`` runs while the
 context is still valid.
+
+A node with loop subscriptions (ehs_ros.loopsub: the plant's command, the controller's
+sensor sample) has them waited on and taken on the main thread, while the executor serves
+the rest of the node on a second thread; an exception there ends the run like one on the
+main thread (exit code 3, after the safe exit path).
 """
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ import gc
 import os
 import signal
 import sys
+import threading
 import traceback
 
 import rclpy
@@ -37,6 +43,40 @@ def make_executor(kind: str = "events"):
         return EventsExecutor()
     from rclpy.executors import SingleThreadedExecutor
     return SingleThreadedExecutor()
+
+
+def _spin_with_loop(node, ex, loop_subs, stop, timeout: float):
+    """Main thread: wait on the loop subscriptions and dispatch them; second thread: the
+    executor for everything else.  Returns when the node is done, on a signal, on shutdown,
+    or re-raises the executor thread's exception."""
+    from rclpy.executors import ExternalShutdownException
+
+    from .loopsub import LoopWaiter
+    quit_ = threading.Event()
+    failure = []
+
+    def serve():
+        try:
+            while not quit_.is_set() and rclpy.ok():
+                ex.spin_once(timeout_sec=timeout)
+        except ExternalShutdownException:
+            pass
+        except BaseException as e:   # noqa: BLE001 - handed to the main thread
+            failure.append(e)
+
+    waiter = LoopWaiter(node, loop_subs)
+    t = threading.Thread(target=serve, name=f"{node.get_name()}-executor", daemon=True)
+    t.start()
+    try:
+        while rclpy.ok() and not stop.requested and not node.done and not failure:
+            waiter.spin_once(timeout)
+    finally:
+        quit_.set()
+        t.join(timeout=5.0)
+        waiter.destroy_wait_set()
+        node.get_logger().info(waiter.summary())
+    if failure:
+        raise failure[0]
 
 
 def run(node_cls, name: str, args=None, executor: str = "events") -> int:
@@ -68,8 +108,12 @@ def run(node_cls, name: str, args=None, executor: str = "events") -> int:
             gc.freeze()        # start-up objects never get scanned again
             gc.disable()       # no collector pauses in the loop (the hot path creates no cycles)
         timeout = float(os.environ.get("EHS_SPIN_TIMEOUT", "0.05"))
-        while rclpy.ok() and not stop.requested and not node.done:
-            ex.spin_once(timeout_sec=timeout)
+        loop_subs = getattr(node, "loop_subscriptions", None)
+        if loop_subs:
+            _spin_with_loop(node, ex, loop_subs, stop, timeout)
+        else:
+            while rclpy.ok() and not stop.requested and not node.done:
+                ex.spin_once(timeout_sec=timeout)
         code = node.exit_code
         if stop.requested:
             node.get_logger().info(f"signal {stop.signal}: stopping")
@@ -84,6 +128,8 @@ def run(node_cls, name: str, args=None, executor: str = "events") -> int:
             except Exception:  # noqa: BLE001
                 traceback.print_exc()
                 code = code or 3
+            for sub in getattr(node, "loop_subscriptions", ()):
+                sub.destroy()
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

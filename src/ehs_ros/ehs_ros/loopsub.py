@@ -1,0 +1,133 @@
+"""The loop's own subscription, taken on the runner's main thread instead of by an executor.
+
+A lockstep run is a strict ping-pong (sample k -> controller -> command k -> plant), so every
+microsecond between "the message is in the reader's history" and "the callback runs" is paid
+twice per step.  rclpy's EventsExecutor costs ~30-40 us per hop more than waiting on an rcl
+wait set that holds only the loop subscription and taking the message directly (bare
+ping-pong of our message types, two processes on one CPU, measured on the CI VM:
+4.7-6.4k steps/s through the EventsExecutor, 6.2-8.4k with the direct take; docs/realtime.md).
+
+So a node asks for its one loop subscription with :func:`loop_subscription`; it is an ordinary
+rcl subscription of that node (same topic, remapping, QoS; ``ros2 topic info`` lists it), but
+it is not registered with the node's executor.  :func:`ehs_ros.runner.run` waits on it on the
+main thread and calls the callback under ``node.loop_lock``, while the executor serves
+everything else (timers, services, parameters, the other subscriptions) on a second thread;
+the node's slow callbacks that touch the loop's state take the same lock.
+
+``EHS_LOOP_TAKE=executor`` creates a normal executor subscription instead (for comparison, or
+should a future rclpy change the private wait-set API this relies on).
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.type_support import check_is_valid_msg_type
+
+
+def direct_take_enabled() -> bool:
+    mode = os.environ.get("EHS_LOOP_TAKE", "direct")
+    if mode not in ("direct", "executor"):
+        raise ValueError(f"EHS_LOOP_TAKE={mode!r}: expected 'direct' or 'executor'")
+    return mode == "direct"
+
+
+class LoopSubscription:
+    """An rcl subscription of ``node`` that no executor sees (taken by the runner)."""
+
+    def __init__(self, node, msg_type, topic: str, callback, qos):
+        self.msg_type = msg_type
+        self.topic = topic
+        self.callback = callback
+        self.qos_profile = qos
+        check_is_valid_msg_type(msg_type)      # also imports the type support, as create_subscription does
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+        self.taken = 0
+
+    def get_publisher_count(self) -> int:
+        with self.handle:
+            return self.handle.get_publisher_count()
+
+    def take(self):
+        """The next message of the reader's history, or None."""
+        with self.handle:
+            r = self.handle.take_message(self.msg_type, False)
+        return None if r is None else r[0]
+
+    def destroy(self):
+        self.handle.destroy_when_not_in_use()
+
+
+def loop_subscription(node, msg_type, topic: str, callback, qos):
+    """The node's loop subscription: direct take (default) or, with EHS_LOOP_TAKE=executor,
+    a normal one.  Both return an object with ``get_publisher_count()``.  A node may have one
+    or more; ``node.loop_lock`` (created here if missing) serialises their callbacks with the
+    node's executor callbacks."""
+    if not hasattr(node, "loop_lock"):
+        node.loop_lock = threading.RLock()
+    if not direct_take_enabled():
+        lock = node.loop_lock
+
+        def locked(msg):
+            with lock:
+                callback(msg)
+        return node.create_subscription(msg_type, topic, locked, qos)
+    sub = LoopSubscription(node, msg_type, topic, callback, qos)
+    if not hasattr(node, "loop_subscriptions"):
+        node.loop_subscriptions = []
+    node.loop_subscriptions.append(sub)
+    return sub
+
+
+class LoopWaiter:
+    """Waits on the loop subscriptions of one node and dispatches what arrived."""
+
+    def __init__(self, node, subs):
+        self.node = node
+        self.subs = list(subs)
+        ctx = node.context
+        with ctx.handle:
+            self.ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, ctx.handle)
+        self.handled = 0
+        self.callback_s = 0.0       # time spent in the callbacks (the node's own work + its publishes)
+        self.take_s = 0.0           # time spent taking (rmw take + conversion to a Python message)
+
+    def spin_once(self, timeout_s: float) -> int:
+        """Wait up to ``timeout_s`` for a loop message; run the callback of every message taken
+        (all of the history, in order).  Returns the number of messages handled."""
+        ws = self.ws
+        ws.clear_entities()
+        for s in self.subs:
+            with s.handle:
+                ws.add_subscription(s.handle)
+        ws.wait(int(timeout_s * 1e9))
+        n = 0
+        lock = self.node.loop_lock
+        for i, s in enumerate(self.subs):
+            if not ws.is_ready("subscription", i):
+                continue
+            t0 = time.perf_counter()
+            msg = s.take()          # one per wait: a second message makes the next wait return at once
+            t1 = time.perf_counter()
+            self.take_s += t1 - t0
+            if msg is None:
+                continue
+            s.taken += 1
+            n += 1
+            with lock:
+                s.callback(msg)
+            self.callback_s += time.perf_counter() - t1
+        self.handled += n
+        return n
+
+    def summary(self) -> str:
+        if not self.handled:
+            return "loop subscriptions: no message"
+        return (f"loop subscriptions: {self.handled} messages taken directly; per message take "
+                f"{1e6 * self.take_s / self.handled:.1f} us, callback {1e6 * self.callback_s / self.handled:.1f} us")
+
+    def destroy_wait_set(self):
+        self.ws.destroy_when_not_in_use()
