@@ -434,3 +434,76 @@ def test_shadow_nndob_adapts_on_the_controllers_sigma_exactly_as_the_controllers
         assert abs(got["nndob"][300].d2) > 1.0
     finally:
         ros.drop(n)
+
+
+def test_lockstep_through_the_executor_equals_the_direct_take(ros, tmp_path, monkeypatch):
+    """The loop subscriptions are taken on the runner's main thread by default (ehs_ros.loopsub);
+    EHS_LOOP_TAKE=executor hands them to the EventsExecutor instead: the same numbers either way."""
+    from ehs_core.config import load_scenario
+    from ehs_core.simulation import run_offline
+    scn = short_scenario(tmp_path, duration=0.3)
+    monkeypatch.setenv("EHS_LOOP_TAKE", "executor")
+    c, _ = lockstep_run(ros, scn, "executor", tmp_path, n=300)
+    assert c == run_offline(load_scenario(scn)).u[:300]
+
+
+def test_a_bad_loop_take_setting_is_a_configuration_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("EHS_LOOP_TAKE", "threads")
+    p = start_node("ehs_controllers", "controller_node", short_scenario(tmp_path, duration=0.1))
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 2 and "EHS_LOOP_TAKE" in out and "valid: direct, executor" in out
+
+
+def test_the_loop_subscription_is_the_nodes_own_in_the_graph(ros, tmp_path):
+    """Taken directly, the command subscription is still plant_node's (ros2 topic info shows it)."""
+    scn = short_scenario(tmp_path, duration=0.1)
+    p = start_node("ehs_plant_sim", "plant_node", scn, "-p", "lockstep.start_timeout:=20.0",
+                   log=tmp_path / "plant.log")
+    probe = ros.node("graph_probe")
+    try:
+        def found():
+            infos = probe.get_subscriptions_info_by_topic("/ehs/command")
+            return [i for i in infos if i.node_name == "ehs_plant"]
+        assert wait_for(lambda: bool(found()), timeout=15)
+        assert str(found()[0].topic_type) == "ehs_msgs/msg/ActuatorCommand"
+    finally:
+        ros.drop(probe)
+        p.send_signal(2)
+        p.wait(timeout=20)
+
+
+RUNNER_PROBE = r'''
+import sys
+from rclpy.node import Node
+from std_msgs.msg import UInt64
+from ehs_ros import topics
+from ehs_ros.loopsub import loop_subscription
+from ehs_ros.runner import run
+
+class Probe(Node):
+    done = False
+    exit_code = 0
+    def __init__(self, name):
+        super().__init__(name)
+        self.sub = loop_subscription(self, UInt64, "probe_loop", lambda m: None, topics.LOOP)
+        self.create_timer(0.05, self.boom)
+    def start(self):
+        pass
+    def boom(self):
+        raise RuntimeError("timer failed on the executor thread")
+    def on_exit(self):
+        print("on_exit ran", flush=True)
+
+sys.exit(run(Probe, "runner_probe"))
+'''
+
+
+def test_an_exception_on_the_executor_thread_ends_the_run_through_the_safe_exit():
+    """With loop subscriptions the executor serves the rest of the node on a second thread; a
+    failure there must end the run like one on the main thread: exit code 3, on_exit called."""
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-c", RUNNER_PROBE], capture_output=True, text=True, timeout=60)
+    out = p.stdout + p.stderr
+    assert p.returncode == 3, out
+    assert "timer failed on the executor thread" in out and "on_exit ran" in out

@@ -26,11 +26,13 @@ import time
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.type_support import check_is_valid_msg_type
 
+from ehs_core.params import ConfigError
+
 
 def direct_take_enabled() -> bool:
     mode = os.environ.get("EHS_LOOP_TAKE", "direct")
     if mode not in ("direct", "executor"):
-        raise ValueError(f"EHS_LOOP_TAKE={mode!r}: expected 'direct' or 'executor'")
+        raise ConfigError("EHS_LOOP_TAKE", f"environment variable is {mode!r}; valid: direct, executor")
     return mode == "direct"
 
 
