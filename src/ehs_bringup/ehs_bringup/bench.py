@@ -3,15 +3,20 @@
     ./ehs bench [--seconds N] [--scenario S.yaml] [--json]
 
 1. the composed real-time loop (ehs_bringup.rt_loop: sim plant + observer + controller in
-   one process, telemetry published) for N seconds at 1 kHz, and in the same run a bare
-   sleeping loop with no work and no ROS: the machine's own noise;
+   one process) for N seconds at 1 kHz, each run in a fresh process, and meanwhile a bare
+   sleeping loop with no work and no ROS in a process of its own: the machine's own noise over
+   the same seconds.  No reader is attached, so no telemetry is built (rt_loop skips topics
+   without a matched reader); then the same loop with a process reading all four telemetry
+   topics (as a bag recorder would), and the bridge + bench emulator loop (the board's samples
+   clock it);
 2. the per-step cost [us] of every observer + controller pair of the shipped scenarios
    (ControlStack.step only, plant excluded);
 3. lockstep over topics across two processes (plant_node + controller_node), steps/s, unpinned
-   and with both processes on one CPU (median of 3 each), and
-   the same two processes in real time: the share of commands later than the next tick;
-4. the offline batch (ehs_core.batch) of the ESO-based scenarios of Ch. 3-5, steps/s, on CPython
-   and on PyPy where ./ehs setup made a PyPy venv (same source; the digests must agree).
+   and with both processes on one CPU at SCHED_BATCH (median of 3 each), and the same two
+   processes in real time: the share of commands later than the next tick;
+4. the offline batch (ehs_core.batch) of the ESO-based scenarios of Ch. 3-5 (valve plant; the
+   checked figure) and of Ch. 7 (EHA, 8 RK4 sub-steps; reported), steps/s, on CPython and on
+   PyPy where ./ehs setup made a PyPy venv (same source; the digests must agree).
 
 Each figure is printed beside its target (issue 7).  On the bench PC run the same
 command; pass ``--rt-priority 80 --cpu 1`` to measure the loop at SCHED_FIFO.
@@ -37,23 +42,96 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
            "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
 
 
-def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim") -> dict:
-    """ehs_bringup.rt_loop as ``ros2 run ehs_bringup rt_loop`` runs it, on ``scenario``."""
+def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False) -> dict:
+    """ehs_bringup.rt_loop on ``scenario`` in a fresh process (each run starts from a clean DDS
+    state; a second composed run in the same process measured up to 2x slower telemetry here).
+    ``reader``: another process subscribes to the loop's telemetry meanwhile, as a bag recorder
+    would; its message counts come back under ``telemetry_received``."""
+    import json
+    import subprocess
+    code = ("import json, sys; from ehs_bringup.bench import composed_here; from ehs_core import jsonio; "
+            "print(jsonio.dumps(composed_here(*json.loads(sys.argv[1]))))")
+    r = subprocess.run([sys.executable, "-c", code, json.dumps([scenario, seconds, prio, cpu, source, reader])],
+                       stdout=subprocess.PIPE, text=True, timeout=seconds + 120)     # its log: our stderr
+    if r.returncode != 0:
+        raise RuntimeError(f"composed loop run on {scenario} failed (exit {r.returncode}; its log is above)")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim",
+                  reader: bool = False) -> dict:
+    """The composed loop in this process (rclpy initialised and shut down here)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from .rt_loop import compose_and_run
+    from .rt_loop import compose_and_run, synchronous_publishing
+    synchronous_publishing()
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
         f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
                 f"    source: {source}\n")
         rt_file = f.name
+    rd = start_reader(cpu) if reader else None
+    counts = None
     rclpy.init(args=["--ros-args", "--params-file", scenario, "--params-file", rt_file],
                signal_handler_options=SignalHandlerOptions.NO)
     try:
-        return compose_and_run()
+        res = compose_and_run(wait_for_readers=rd is not None)
     finally:
         rclpy.shutdown()
         os.unlink(rt_file)
+        if rd is not None:
+            counts = stop_reader(rd)
+    if rd is not None:
+        res["telemetry_received"] = counts
+    return res
+
+
+READER = r'''
+import json, signal, sys, time
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState
+from ehs_ros import topics
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+node = rclpy.create_node("ehs_bench_reader")
+counts = {}
+def sub(t, name):
+    counts[name] = 0
+    node.create_subscription(t, name, lambda m: counts.__setitem__(name, counts[name] + 1), topics.TELEMETRY)
+for t, name in ((SensorState, topics.SENSOR_STATE), (ActuatorCommand, topics.COMMAND),
+                (ControllerState, topics.CONTROLLER_STATE), (PlantTruth, topics.TRUTH)):
+    sub(t, name)
+stop = []
+signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+from rclpy.experimental import EventsExecutor
+ex = EventsExecutor(); ex.add_node(node)
+print("ready", flush=True)
+while not stop:
+    ex.spin_once(timeout_sec=0.05)
+t_end = time.monotonic() + 1.0
+while time.monotonic() < t_end:          # drain what is still in flight
+    ex.spin_once(timeout_sec=0.05)
+print(json.dumps(counts), flush=True)
+'''
+
+
+def start_reader(loop_cpu: int):
+    """A subscriber to the loop's telemetry in its own process (what a bag recorder does), off the
+    loop's CPU when it is pinned; returns the process once its readers exist."""
+    import subprocess
+    cpus = os.sched_getaffinity(0) - {loop_cpu}
+    pre = (lambda: os.sched_setaffinity(0, cpus)) if loop_cpu >= 0 and cpus else None
+    p = subprocess.Popen([sys.executable, "-c", READER], stdout=subprocess.PIPE, text=True, preexec_fn=pre)
+    if p.stdout.readline().strip() != "ready":
+        raise RuntimeError("the telemetry reader did not start")
+    return p
+
+
+def stop_reader(p) -> dict:
+    import json
+    p.send_signal(2)
+    out, _ = p.communicate(timeout=60)
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def bare_beside(seconds: float, loop_cpu: int):
@@ -154,15 +232,18 @@ def separate_processes_realtime(seconds: float = 5.0) -> dict:
 # the ESO-based controllers of Ch. 3-5 (ESOBC, 2-ESOBC, DESO-BC, SESO-BC, ESO-BC), full length
 OFFLINE_BATCH = ("ch3_esobc", "ch3_2esobc", "ch4_slow_deso_bc", "ch4_slow_seso_bc", "ch4_fast_deso_bc",
                  "ch4_fast_seso_bc", "ch5_slow_esobc", "ch5_fast_esobc")
+# the ESO-based output-feedback controllers of Ch. 7 on the EHA (DESO/SESO-OFRC): reported beside
+# it, not checked - the plant's 8 RK4 sub-steps per sample dominate (docs/realtime.md)
+OFFLINE_BATCH_EHA = ("ch7_case1_deso_ofrc", "ch7_case1_seso_ofrc", "ch7_case2_deso_ofrc", "ch7_case2_seso_ofrc")
 
 
-def offline_rates() -> dict:
-    """The offline batch of the ESO-based scenarios, back to back in one process: on CPython here
-    and on PyPy (ehs_core.batch; same source), whose digests must equal CPython's."""
+def offline_rates(names=OFFLINE_BATCH) -> dict:
+    """The offline batch of ``names``, back to back in one process: on CPython here and on PyPy
+    (ehs_core.batch; same source), whose digests must equal CPython's."""
     from ehs_core.batch import run_batch
 
     from . import pypy
-    paths = [f"scenarios/{n}.yaml" for n in OFFLINE_BATCH]
+    paths = [f"scenarios/{n}.yaml" for n in names]
     out = {"cpython": run_batch(paths), "pypy": None, "pypy_error": "", "bit_identical": None}
     try:
         out["pypy"] = pypy.run_batch(paths)           # RuntimeError(pypy.MISSING) without PyPy
@@ -182,6 +263,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lockstep-cpu", type=int, default=None,
                     help="CPU of the co-located lockstep run (default: the last CPU this process may use)")
     ap.add_argument("--lockstep-runs", type=int, default=3, help="lockstep runs per placement (median)")
+    ap.add_argument("--reader-seconds", type=float, default=20.0,
+                    help="length of the composed loop run with a telemetry reader attached (0 = skip it)")
     ap.add_argument("--bridge-seconds", type=float, default=20.0,
                     help="length of the bridge + emulator loop run (0 = skip it)")
     ap.add_argument("--bridge-scenario", default=BRIDGE, help="scenario of that run (default: %(default)s)")
@@ -191,9 +274,14 @@ def main(argv=None) -> int:
     scenario = str(find_config(a.scenario))
     print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}) with a bare loop beside it, "
           f"bridge + emulator loop {a.bridge_seconds:g} s, step costs, lockstep, offline ...", file=sys.stderr)
+    from .experiment import isolate_graph
+    isolate_graph(lambda s: print(s, file=sys.stderr))
     bare_proc = bare_beside(a.seconds, a.cpu)
     loop = composed(scenario, a.seconds, a.rt_priority, a.cpu)
     bare = bare_result(bare_proc, a.seconds)
+    with_reader = None
+    if a.reader_seconds > 0:
+        with_reader = composed(scenario, a.reader_seconds, a.rt_priority, a.cpu, reader=True)
     bridge = None
     if a.bridge_seconds > 0:
         bridge = composed(str(find_config(a.bridge_scenario)), a.bridge_seconds, a.rt_priority, a.cpu, "bridge")
@@ -205,6 +293,7 @@ def main(argv=None) -> int:
     best_ls = max(lock["unpinned_median"], lock["colocated_median"])
     sep = separate_processes_realtime()
     off = offline_rates()
+    off_eha = offline_rates(OFFLINE_BATCH_EHA)
     best_off = off["pypy"] or off["cpython"]
     nn = [r for r in steps if r["controller"] == "nn_smc"]
     other = [r for r in steps if r["controller"] != "nn_smc"]
@@ -223,9 +312,9 @@ def main(argv=None) -> int:
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
             and off["bit_identical"] is not False),
     }
-    res = {"composed_loop": loop, "bare_loop": bare, "bridge_loop": bridge, "step_costs": steps, "lockstep": lock,
+    res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge, "step_costs": steps, "lockstep": lock,
            "separate_processes_realtime": sep,
-           "offline": off, "targets": TARGETS,
+           "offline": off, "offline_eha_ch7": off_eha, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
     if a.json:
         print(jsonio.dumps(res, indent=2, default=str))
@@ -243,6 +332,14 @@ def main(argv=None) -> int:
           f"{bare['jitter_p50_us']:.0f} / p99 {bare['jitter_p99_us']:.0f} / max {bare['jitter_max_us']:.0f} us; "
           f"missed {bare['missed']} ({bare['missed_pct']:.2f} %), max in a row {bare['max_consecutive_missed']}; "
           f"CPU {bare['cpu_pct']:.1f} %")
+    if with_reader is not None:
+        w = with_reader
+        print(f"the same loop with a telemetry reader in another process ({w['seconds']:.0f} s; received "
+              f"{', '.join(f'{k.split(chr(47))[-1]} {v}' for k, v in (w.get('telemetry_received') or {}).items())}): "
+              f"sensor->command p50 {w['latency_p50_us']:.0f} / p99 {w['latency_p99_us']:.0f} us; missed "
+              f"{w['missed']} ({w['missed_pct']:.2f} %); CPU {w['cpu_pct']:.1f} %; telemetry p50 "
+              f"{w.get('telemetry_p50_us', math.nan):.0f} / p99 {w.get('telemetry_p99_us', math.nan):.0f} us, "
+              f"skipped {w['telemetry_skipped']}")
     if bridge is not None:
         b = bridge.get("bridge", {})
         print(f"bridge + emulator loop ({bridge['seconds']:.0f} s, {Path(a.bridge_scenario).stem}; the board's "
@@ -252,7 +349,9 @@ def main(argv=None) -> int:
               f" arrival jitter "
               f"p50 {bridge['jitter_p50_us']:.0f} / p99 {bridge['jitter_p99_us']:.0f} us; missed {bridge['missed']} "
               f"({bridge['missed_pct']:.2f} %); CPU: loop thread {bridge['loop_thread_cpu_pct']:.1f} %, process "
-              f"{bridge['cpu_pct']:.1f} % (the emulator thread included); bridge {b.get('state')}, "
+              f"{bridge['cpu_pct']:.1f} % (the emulator thread included); bridge {b.get('state')}"
+              + (f" ({b.get('fault')})" if b.get("fault") else "")
+              + (f", loop latched: {bridge['latched']}" if bridge.get("latched") else "") + ", "
               f"{b.get('frames_in')} frames in, bad {sum(v for k, v in b.items() if k.startswith('bad_'))}"
               + (f"; {bridge['error']}" if bridge.get("error") else ""))
     print("\nper-step cost of observer + controller (ControlStack.step):")
@@ -275,6 +374,15 @@ def main(argv=None) -> int:
               f"{max(r['steps_per_s'] for r in b['runs']):.0f})")
     if off["pypy"] is not None:
         print(f"  PyPy's command and error columns bit-identical to CPython's: {off['bit_identical']}")
+    print(f"offline batch, Ch. 7 on the EHA ({len(OFFLINE_BATCH_EHA)} DESO/SESO-OFRC scenarios, 8 RK4 sub-steps; "
+          f"reported, not checked):")
+    for key in ("cpython", "pypy"):
+        b = off_eha[key]
+        if b is not None:
+            print(f"  {b['interpreter']:14s} {b['samples']} samples in {b['seconds']:.2f} s: {b['steps_per_s']:.0f} "
+                  f"steps/s")
+    if off_eha["pypy"] is not None:
+        print(f"  bit-identical: {off_eha['bit_identical']}")
     print("\ntarget checks:")
     for k, (v, ok) in checks.items():
         print(f"  {k:40s} {v:12.1f}   {'meets' if ok else 'MISSES'} the target")

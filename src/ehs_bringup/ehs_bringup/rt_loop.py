@@ -333,20 +333,25 @@ def make_bridge_io(bcfg, dt: float, n_samples: int, log=print):
 
 
 def make_publish(cb, pubs):
-    """The loop's telemetry: each node's own topics, published after the command is written."""
+    """The loop's telemetry: each node's own topics, published after the command is written.
+    Every message is refilled in place, and a topic without a matched reader is neither built
+    nor published (DDS would drop the sample; the plant and controller nodes do the same)."""
     from ehs_ros import convert
     kind, ctype = cb.config.input_kind, cb.config.controller_type
 
-    from ehs_msgs.msg import ActuatorCommand, SensorState
-    sensor_msg, cmd_msg = SensorState(), ActuatorCommand()     # refilled every tick: no allocation
-    truth = pubs.get("truth")
+    from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState
+    sensor_msg, cmd_msg, state_msg, truth_msg = SensorState(), ActuatorCommand(), ControllerState(), PlantTruth()
+    p_sensor, p_cmd, p_state, p_truth = pubs["sensor"], pubs["cmd"], pubs["state"], pubs.get("truth")
 
     def publish(m, out, sim, u):
-        pubs["sensor"].publish(convert.sensor_msg(m, msg=sensor_msg))
-        pubs["cmd"].publish(convert.command_msg(out.command, m.k, m.t, kind, cmd_msg))
-        pubs["state"].publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command))
-        if sim is not None and truth is not None:
-            truth.publish(convert.truth_msg(sim.truth()))
+        if p_sensor.get_subscription_count():
+            p_sensor.publish(convert.sensor_msg(m, msg=sensor_msg))
+        if p_cmd.get_subscription_count():
+            p_cmd.publish(convert.command_msg(out.command, m.k, m.t, kind, cmd_msg))
+        if p_state.get_subscription_count():
+            p_state.publish(convert.controller_state_msg(ctype, m.k, out.reference, out.command, state_msg))
+        if sim is not None and p_truth is not None and p_truth.get_subscription_count():
+            p_truth.publish(convert.truth_msg(sim.truth(), truth_msg))
     return publish
 
 
@@ -358,10 +363,19 @@ def make_executor(*nodes):
     return ex
 
 
-def compose_and_run() -> dict:
+def synchronous_publishing() -> None:
+    """Fast DDS writes in the publishing thread unless the user chose otherwise: with a reader of
+    all four telemetry topics, asynchronous publishing (a hand-off to Fast DDS's writer thread per
+    message) cost 43-44 % CPU and 1.9-4.8 % missed ticks here, synchronous 38-39 % and 0.2-0.3 %
+    (5-s runs; docs/realtime.md).  Must run before rclpy.init."""
+    os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+
+
+def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0) -> dict:
     """Build the composed process (rclpy initialised), run the loop, and always end safe: the
     bridge sends stop three times and closes the bus, the controller publishes its safe value
-    once more; then the nodes are destroyed.  Returns the loop's totals (+ ``rt_warning``)."""
+    once more; then the nodes are destroyed.  Returns the loop's totals (+ ``rt_warning``).
+    ``wait_for_readers``: start only once every telemetry topic has a matched reader (bench)."""
     from ehs_core.signals import safe_command
     from ehs_ros import convert, diag
     io_node, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
@@ -376,6 +390,13 @@ def compose_and_run() -> dict:
                          {k: (f"{v:.1f}" if isinstance(v, float) else v) for k, v in w.items()})
         pubs["diag"].publish(diag.array(rtn.get_clock().now().to_msg(), st))
 
+    if wait_for_readers:
+        tel = [p for k, p in pubs.items() if k != "diag"]
+        t_end = time.monotonic() + timeout
+        while not all(p.get_subscription_count() for p in tel):
+            if time.monotonic() > t_end:
+                raise RuntimeError(f"telemetry readers not matched within {timeout:g} s")
+            ex.spin_once(timeout_sec=0.05)
     io = emu_stop = loop = None
     old = {}
     try:
@@ -414,6 +435,7 @@ def main(args=None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from ehs_core.params import ConfigError
+    synchronous_publishing()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
         res = compose_and_run()

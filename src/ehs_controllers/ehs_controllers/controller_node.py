@@ -46,6 +46,7 @@ class ControllerNode(Node):
         self.t0_stamp = None
         self.faults_logged = 0
         self._cmd_msg = ActuatorCommand()
+        self._state_msg = ControllerState()      # telemetry, refilled too
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB)
         self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
         self.pub_est = None
@@ -101,7 +102,8 @@ class ControllerNode(Node):
             self.last_reason = ""
         # telemetry without a matched reader is not built (DDS would drop it): off the loop's path
         if self.pub_state.get_subscription_count():
-            self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c))
+            self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c,
+                                                                self._state_msg))
         if self.pub_est is not None and self.pub_est.get_subscription_count():
             self.pub_est.publish(convert.estimate_msg(out.estimates[0], m.k, m.t))
 

@@ -51,6 +51,7 @@ class PlantNode(Node):
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._sensor_msg = SensorState()      # refilled by convert.sensor_msg every sample
         self._clock_msg = Clock()
+        self._truth_msg = PlantTruth()
         # taken on the runner's main thread (ehs_ros.loopsub); poll/on_progress share loop_lock
         self.sub_cmd = loop_subscription(self, ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
@@ -137,7 +138,7 @@ class PlantNode(Node):
         # telemetry nobody reads is neither computed nor serialised (a DDS sample without a matched
         # reader is dropped anyway): ~10 us per stream and sample off the lockstep loop
         if self.ls.truth_every and k % self.ls.truth_every == 0 and self.pub_truth.get_subscription_count():
-            self.pub_truth.publish(convert.truth_msg(sim.truth()))
+            self.pub_truth.publish(convert.truth_msg(sim.truth(), self._truth_msg))
         if self.ls.joint_state_every and k % self.ls.joint_state_every == 0 and self.pub_js.get_subscription_count():
             self.pub_js.publish(convert.joint_state_msg(m))
 

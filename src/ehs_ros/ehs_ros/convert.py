@@ -70,9 +70,12 @@ def command_msg(c: Command, k: int, t: float, mode: str, msg: ActuatorCommand | 
     return msg
 
 
-def controller_state_msg(name: str, k: int, ref: Reference, c: Command) -> ControllerState:
-    msg = ControllerState()
-    msg.header.stamp = stamp(ref.t)
+def controller_state_msg(name: str, k: int, ref: Reference, c: Command,
+                         msg: ControllerState | None = None) -> ControllerState:
+    """``msg`` given: filled in place (every field is written)."""
+    if msg is None:
+        msg = ControllerState()
+    set_stamp(msg.header.stamp, ref.t)
     msg.sample = k
     msg.controller = name
     msg.reference, msg.reference_d1, msg.reference_d2, msg.reference_d3 = ref.r, ref.r_d, ref.r_dd, ref.r_ddd
@@ -99,9 +102,11 @@ def estimate_msg(e: Estimate, k: int, t: float) -> StateEstimate:
     return msg
 
 
-def truth_msg(tr: Truth) -> PlantTruth:
-    msg = PlantTruth()
-    msg.header.stamp = stamp(tr.t)
+def truth_msg(tr: Truth, msg: PlantTruth | None = None) -> PlantTruth:
+    """``msg`` given: filled in place (every field is written)."""
+    if msg is None:
+        msg = PlantTruth()
+    set_stamp(msg.header.stamp, tr.t)
     msg.sample = tr.k
     msg.model = tr.model
     msg.state_names = list(tr.state_names)
