@@ -3,7 +3,7 @@
 #   ros2 run ehs_hw_bridge bridge_node --ros-args --params-file THIS
 #   ros2 run ehs_controllers controller_node --ros-args --params-file THIS
 # Or composed in one process, the loop clocked by the board's samples (docs/realtime.md):
-#   ros2 run ehs_bringup rt_loop --ros-args --params-file THIS -p ehs_rt.fifo_priority:=80 -p ehs_rt.cpu:=3
+#   ros2 run ehs_bringup rt_loop --ros-args --params-file THIS -p ehs_rt:fifo_priority:=80 -p ehs_rt:cpu:=3
 # Calibrate md03/encoder/transmitter/safety for the rig before the first run (docs/can_protocol.md).
 /**:
   ros__parameters:

@@ -3,7 +3,7 @@
 # CAN (python-can virtual bus: MotorCommand frames, MD03 speed register) -> emulator thread (EHA
 # plant, 5000-ppr x4 encoder counts, 4-20 mA currents, 1 kHz on the wall clock) -> CAN -> rt_loop.
 # The board's samples clock the loop (docs/realtime.md); the bridge's 20-ms watchdogs are on.
-#   ros2 run ehs_bringup rt_loop --ros-args --params-file THIS [-p ehs_rt.seconds:=60]
+#   ros2 run ehs_bringup rt_loop --ros-args --params-file THIS [-p ehs_rt:seconds:=60]
 #   ./ehs bench measures it beside the sim-plant loop.
 # On the rig use bench_ch6a_esmobc.yaml instead (SocketCAN can0, no emulator).
 /**:

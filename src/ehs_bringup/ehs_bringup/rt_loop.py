@@ -1,23 +1,34 @@
-"""The composed real-time loop: plant (sim) + observer + controller in one process at 1 kHz.
+"""The composed real-time loop: plant (sim) or CAN bridge + observer + controller in one process.
 
-    ros2 run ehs_bringup rt_loop --ros-args --params-file config/scenarios/ch6a_esmobc.yaml [-p ehs_rt.seconds:=60]
+    ros2 run ehs_bringup rt_loop --ros-args --params-file config/scenarios/ch6a_esmobc.yaml [-p ehs_rt:seconds:=60]
+    ros2 run ehs_bringup rt_loop --ros-args --params-file config/scenarios/hw_emulated_rt_ch6a_esmobc.yaml
+    ros2 run ehs_bringup rt_loop --ros-args --params-file config/scenarios/bench_ch6a_esmobc.yaml \
+        -p ehs_rt:fifo_priority:=80 -p ehs_rt:cpu:=3                                  # the rig
 
 Why one loop thread and no executor thread (docs/architecture.md, notes/timing.md): a
 loop thread beside an executor thread loses 7-41 % of its deadlines to the GIL, each
 DDS hop costs 100-200 us, and an executor wake-up costs 300-400 us of CPU.  So the main
-thread sleeps to absolute deadlines (clock_nanosleep, 1 ns timer slack) and per tick:
+thread does, per tick:
 
-    read (plant.measure) -> estimate + control (ControlStack.step) -> write (plant.advance)
-    -> telemetry (publish; skipped, and counted, when the tick is late) -> rarely, spin_once(0)
+    read -> estimate + control (ControlStack.step) -> write
+    -> telemetry (published only to matched readers; skipped, and counted, when the tick is late)
+    -> every 20 ticks spin_once(0) (parameters, services)
 
-The plant and the controller stay two nodes (``ehs_plant``, ``ehs_controller``), each
+``ehs_rt.source: sim`` - read is plant.measure, write plant.advance, and the loop sleeps to
+absolute 1 kHz deadlines (clock_nanosleep, 1 ns timer slack).  ``ehs_rt.source: bridge`` -
+read waits for the board's next complete sample on the CAN bus, write sends the MotorCommand
+frame (ehs_hw_bridge.rt_io.BridgeIO: the bridge's watchdogs, limits and latched faults), so
+the board's sampling clock paces the loop; on every exit the motor gets stop three times.
+
+The I/O node (``ehs_plant`` or ``ehs_bridge``) and the controller stay nodes, each
 publishing its own topics with its own parameters from the scenario file; the ``ehs_rt``
 node holds the loop's parameters and publishes the timing diagnostics (loop rate,
 period jitter p50/p99/max, sensor-to-command latency, execution time per stage, missed
 deadlines) on /diagnostics at 1 Hz with warn/error levels from YAML.  After
 ``max_consecutive_misses`` missed ticks in a row the command goes to its safe value and
 the fault latches.  GC is frozen for the run; SCHED_FIFO and CPU affinity come from YAML
-and the loop warns when the system does not permit them.
+and the loop warns when the system does not permit them.  Fast DDS publishes synchronously
+(see :func:`synchronous_publishing`).
 """
 from __future__ import annotations
 

@@ -21,8 +21,9 @@ from launch_ros.actions import Node
 def generate_launch_description():
     default = os.path.join(get_package_share_directory("ehs_core"), "config", "scenarios", "ch4_slow_desmo_bc.yaml")
     loop = Node(package="ehs_bringup", executable="rt_loop", output="screen",
-                parameters=[LaunchConfiguration("params_file"),
-                            {"ehs_rt": {"ros__parameters": {}}}],
+                parameters=[LaunchConfiguration("params_file")],
+                # node-targeted overrides: one process holds several nodes (ehs_rt, the plant or the
+                # bridge, the controller), and only ehs_rt has these parameters
                 arguments=["--ros-args",
                            "-p", ["ehs_rt:source:=", LaunchConfiguration("source")],
                            "-p", ["ehs_rt:seconds:=", LaunchConfiguration("seconds")],
