@@ -2,10 +2,12 @@
 
 A lockstep run is a strict ping-pong (sample k -> controller -> command k -> plant), so every
 microsecond between "the message is in the reader's history" and "the callback runs" is paid
-twice per step.  rclpy's EventsExecutor costs ~30-40 us per hop more than waiting on an rcl
-wait set that holds only the loop subscription and taking the message directly (bare
-ping-pong of our message types, two processes on one CPU, measured on the CI VM:
-4.7-6.4k steps/s through the EventsExecutor, 6.2-8.4k with the direct take; docs/realtime.md).
+twice per step.  Waiting on an rcl wait set that holds only the loop subscription and taking
+the message directly skips the executor's dispatch: a bare ping-pong of our message types
+(two processes on one CPU, 6 interleaved runs each on the CI VM) ran at 5.2-6.8k steps/s
+through the EventsExecutor and 5.4-7.5k with the direct take (executor thread beside it).  In
+plant_node + controller_node the gain is a few per cent, inside the VM's noise
+(docs/realtime.md).
 
 So a node asks for its one loop subscription with :func:`loop_subscription`; it is an ordinary
 rcl subscription of that node (same topic, remapping, QoS; ``ros2 topic info`` lists it), but
