@@ -206,3 +206,37 @@ def test_bench_runs_end_to_end_and_writes_strict_json():
     b = d["bridge_loop"]
     assert b["ticks"] == 1001 and b["bridge"]["state"] == "inactive" and b["bridge"]["stop_frames_sent"] >= 3
     assert d["offline"]["bit_identical"] in (True, None) and d["offline_eha_ch7"]["bit_identical"] in (True, None)
+
+
+def test_rt_loop_on_the_bridge_has_estop_and_reset_services(ros, tmp_path):
+    """The composed loop's ehs_bridge node offers ~/estop and ~/reset as bridge_node does: estop
+    latches the bridge's fault (motor stopped), reset clears it and re-enables the output."""
+    import subprocess
+
+    from std_srvs.srv import Trigger
+
+    from conftest import executable
+    from ehs_core.config import find_config
+    from test_nodes import call_service, wait_for
+    log = tmp_path / "rt.log"
+    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
+                          str(find_config("scenarios/hw_emulated_rt_ch6a_esmobc.yaml")), "-p", "ehs_rt:seconds:=6.0"],
+                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    n = ros.node("rt_estop_client")
+    try:
+        cli = n.create_client(Trigger, "/ehs_bridge/estop")
+        assert wait_for(lambda: cli.service_is_ready(), timeout=20)
+        assert wait_for(lambda: "loop done" not in log.read_text() and "bench emulator" in log.read_text())
+        r = call_service(n, Trigger, "/ehs_bridge/estop", Trigger.Request())
+        assert r.success and "latched" in r.message
+        time.sleep(0.3)
+        r = call_service(n, Trigger, "/ehs_bridge/reset", Trigger.Request())
+        assert r.message.startswith("cleared: e-stop service"), r.message
+        assert p.wait(timeout=30) == 0
+    finally:
+        ros.drop(n)
+        if p.poll() is None:
+            p.kill()
+    out = log.read_text()
+    assert "e-stop service: motor stopped" in out and "reset: cleared: e-stop service" in out
+    assert "bridge stopped (inactive)" in out                # the fault was cleared; close() stopped it

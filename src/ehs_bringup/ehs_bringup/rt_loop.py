@@ -382,6 +382,35 @@ def synchronous_publishing() -> None:
     os.environ.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
 
 
+def add_bridge_services(node, io, loop_ref):
+    """``~/estop`` and ``~/reset`` (std_srvs/Trigger) on the composed loop's bridge node, as
+    bridge_node has them.  They run in the loop thread (the executor is spun from it), so they
+    act between two ticks.  reset also clears the loop's own consecutive-miss latch."""
+    from std_srvs.srv import Trigger
+
+    def estop(_req, resp):
+        io.estop()
+        node.get_logger().error("e-stop service: motor stopped (latched; ~/reset clears it)")
+        resp.success = True
+        resp.message = "motor stopped (latched; ~/reset to clear)"
+        return resp
+
+    def reset(_req, resp):
+        was = io.reset()
+        loop = loop_ref()
+        latched = loop.latched if loop is not None else ""
+        if loop is not None:
+            loop.latched = ""
+            loop.stats.consecutive = 0
+        cleared = "; ".join(x for x in (was, latched) if x)
+        resp.success = True
+        resp.message = f"cleared: {cleared}" if cleared else "no latched fault"
+        node.get_logger().info(f"reset: {resp.message}")
+        return resp
+    node.create_service(Trigger, "~/estop", estop)
+    node.create_service(Trigger, "~/reset", reset)
+
+
 def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0) -> dict:
     """Build the composed process (rclpy initialised), run the loop, and always end safe: the
     bridge sends stop three times and closes the bus, the controller publishes its safe value
@@ -414,6 +443,7 @@ def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0) -> di
         if rt.source == "bridge":
             n = int(round((rt.seconds or cb.config.run.duration) / cb.config.run.dt))
             io, emu_stop = make_bridge_io(pb.config, cb.config.run.dt, n, log=rtn.get_logger().info)
+            add_bridge_services(io_node, io, lambda: loop)
         loop = RtLoop(pb.config if io is None else None, cb.config, rt, make_publish(cb, pubs),
                       lambda: ex.spin_once(timeout_sec=0.0), publish_diag, io=io)
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -434,6 +464,11 @@ def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0) -> di
     res["rt_warning"] = warn
     rtn.get_logger().info("loop done: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
                                                      for k, v in res.items() if not isinstance(v, dict)))
+    if io is not None:
+        b = res["bridge"]
+        io_node.get_logger().info(f"bridge stopped ({b['state']}{': ' + b['fault'] if b['fault'] else ''}); "
+                                  f"{b['frames_in']} frames in, {b['frames_sent']} sent, "
+                                  f"{b['stop_frames_sent']} stop frames")
     if res.get("error"):
         rtn.get_logger().error(res["error"])
     for node in (io_node, ctrl, rtn):

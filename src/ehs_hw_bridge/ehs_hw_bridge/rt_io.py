@@ -46,6 +46,16 @@ class BridgeIO:
     def activate(self) -> None:
         self.core.activate(time.monotonic())
 
+    def estop(self, reason: str = "e-stop service") -> None:
+        """Stop now and latch the fault (until :meth:`reset`)."""
+        self._send(self.core.trip(reason, time.monotonic()))
+
+    def reset(self) -> str:
+        """Clear a latched fault and enable the output again; returns the fault that was cleared."""
+        was = self.core.reset()
+        self.core.activate(time.monotonic())
+        return was
+
     def close(self) -> None:
         """Safe state: stop, said three times (a lost frame must not leave the motor running)."""
         if self.closed:
