@@ -411,11 +411,13 @@ def add_bridge_services(node, io, loop_ref):
     node.create_service(Trigger, "~/reset", reset)
 
 
-def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0) -> dict:
+def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0, exiting: bool = False) -> dict:
     """Build the composed process (rclpy initialised), run the loop, and always end safe: the
     bridge sends stop three times and closes the bus, the controller publishes its safe value
     once more; then the nodes are destroyed.  Returns the loop's totals (+ ``rt_warning``).
-    ``wait_for_readers``: start only once every telemetry topic has a matched reader (bench)."""
+    ``wait_for_readers``: start only once every telemetry topic has a matched reader (bench).
+    ``exiting``: the process ends afterwards (``main``): the DDS teardown is bounded by
+    :func:`ehs_ros.teardown.arm_exit_watchdog` once the output is safe."""
     from ehs_core.signals import safe_command
     from ehs_ros import convert, diag
     io_node, pb, ctrl, cb, rtn, rt, pubs = make_nodes()
@@ -471,6 +473,9 @@ def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0) -> di
                                   f"{b['stop_frames_sent']} stop frames")
     if res.get("error"):
         rtn.get_logger().error(res["error"])
+    if exiting:
+        from ehs_ros.teardown import arm_exit_watchdog
+        arm_exit_watchdog(4 if res.get("error") else 0)
     for node in (io_node, ctrl, rtn):
         node.destroy_node()
     return res
@@ -484,7 +489,7 @@ def main(args=None) -> int:
     synchronous_publishing()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        res = compose_and_run()
+        res = compose_and_run(exiting=True)
     except ConfigError as e:
         print(f"rt_loop: configuration error: {e}", file=sys.stderr)
         return 2

@@ -79,10 +79,12 @@ def _spin_with_loop(node, ex, loop_subs, stop, timeout: float):
         raise failure[0]
 
 
-def run(node_cls, name: str, args=None, executor: str = "events") -> int:
+def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool = True) -> int:
     """Construct ``node_cls(name)``, spin until it is done or signalled; return an exit code.
 
     Exit codes: 0 done, 2 configuration error, 3 runtime failure, 130/143 signal.
+    ``exiting``: the process ends after this call (every node's ``main``); the DDS teardown is
+    then bounded by :func:`ehs_ros.teardown.arm_exit_watchdog` (a known Fast DDS hang).
     """
     stop = Stop()
     try:
@@ -128,6 +130,9 @@ def run(node_cls, name: str, args=None, executor: str = "events") -> int:
             except Exception:  # noqa: BLE001
                 traceback.print_exc()
                 code = code or 3
+            if exiting:               # the safe state is reached: teardown may not hang the exit
+                from .teardown import arm_exit_watchdog
+                arm_exit_watchdog(code)
             for sub in getattr(node, "loop_subscriptions", ()):
                 sub.destroy()
             node.destroy_node()
