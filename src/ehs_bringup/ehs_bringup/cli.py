@@ -28,7 +28,12 @@ def main(argv=None) -> int:
               f"{', '.join(n for n in COMMANDS if n != 'demo')} (./ehs --help)", file=sys.stderr)
         return 2
     import importlib
-    return importlib.import_module(COMMANDS[name][0]).main(rest)
+    code = importlib.import_module(COMMANDS[name][0]).main(rest)
+    # the work is done and printed: a DDS participant left for exit (experiment, demo) may not
+    # hang the exit (ehs_ros.teardown; a Fast DDS 2.14 teardown deadlock seen here)
+    from ehs_ros.teardown import arm_exit_watchdog
+    arm_exit_watchdog(int(code or 0))
+    return code
 
 
 if __name__ == "__main__":

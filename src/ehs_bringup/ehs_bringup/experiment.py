@@ -214,10 +214,19 @@ class Progress:
             self.ex.spin_once(timeout_sec=0.1)
 
     def close(self):
+        """Stop listening; the node and its DDS participant are destroyed at process exit, after
+        the report is written (ehs_bringup.cli bounds that teardown: ehs_ros.teardown)."""
         self._stop = True
         self._t.join(timeout=2.0)
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.ctx)
+        import atexit
+        atexit.register(self._destroy)
+
+    def _destroy(self):
+        try:
+            self.node.destroy_node()
+            self.rclpy.shutdown(context=self.ctx)
+        except Exception:  # noqa: BLE001 - at exit: nothing left to protect
+            pass
 
 
 def _bar(i: int, n_runs: int, label: str, k: int, n: int, t0: float) -> str:
