@@ -1,6 +1,7 @@
 """The offline batch (ehs_core.batch): metrics and digests of run_offline, a clear error for a bad
 scenario, and PyPy computing bit for bit what CPython computes (the accelerator of issue 7's
 offline figure).  Speed itself is measured by ``./ehs bench``, not here."""
+import json
 import os
 import subprocess
 import sys
@@ -78,3 +79,33 @@ def test_pypy_batch_reports_a_bad_scenario():
     _need_pypy()
     with pytest.raises(RuntimeError, match="not found"):
         pypy.run_batch(["scenarios/no_such.yaml"], timeout=120)
+
+
+def _cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "ehs_bringup.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _strict(text):
+    def no_nan(s):
+        raise AssertionError(f"non-JSON constant {s}")
+    return json.loads(text, parse_constant=no_nan)
+
+
+def test_convergence_cli_runs_and_writes_strict_json():
+    """./ehs convergence as a user runs it (session 3 broke it with a lost import; nothing ran it)."""
+    r = _cli("convergence", "scenarios/ch4_slow_deso_bc.yaml", "--substeps", "1", "2", "--duration", "0.5", "--json")
+    assert r.returncode == 0, r.stderr
+    rows = _strict(r.stdout)
+    assert [x["substeps"] for x in rows] == [1, 2] and all(x["finite"] for x in rows)
+    assert rows[0]["dM_e_vs_half_step"] < 0.05 and rows[0]["M_e"] > 0.0
+
+
+def test_reproduce_and_convergence_under_pypy_print_what_cpython_prints():
+    _need_pypy()
+    for args in (("reproduce", "ch4", "--json"),
+                 ("convergence", "scenarios/ch4_slow_deso_bc.yaml", "--substeps", "1", "2", "--duration", "2",
+                  "--json")):
+        cp, pp = _cli(*args), _cli(*args, "--pypy")
+        assert cp.returncode == 0 and pp.returncode == 0, (cp.stderr, pp.stderr)
+        assert pp.stdout == cp.stdout and _strict(cp.stdout)

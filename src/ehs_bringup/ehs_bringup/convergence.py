@@ -1,23 +1,25 @@
 """Convergence check of the plant integration step.
 
     ./ehs convergence SCENARIO.yaml [--substeps 1 2 4 8 16 32] [--semantics continuous|sampled]
-                                    [--duration S] [--json]
+                                    [--duration S] [--json] [--pypy]
 
 Runs the scenario offline with each number of RK4 sub-steps per sample (in the
 continuous semantics: of the one ODE of plant, observer and controller) and prints
 M_e, mu_e, sigma_e over the steady-state window, with the relative change of M_e
 against the next finer step.  A setting is converged when halving the step
 changes M_e by less than the tolerance (default 5 %, the criterion of issue 4).
+``--pypy`` runs it under PyPy (same source and numbers; not for the Ch. 5 NN scenarios, whose
+numpy vectors are slower there - see ehs_bringup.reproduce).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 
-from ehs_core.config import find_config, load_scenario, shortened
+from ehs_core import jsonio
+from ehs_core.config import Scenario, find_config, load_scenario, shortened
 from ehs_core.metrics import RAD2DEG, tracking_metrics
 from ehs_core.params import ConfigError
 from ehs_core.simulation import run
@@ -51,14 +53,28 @@ def main(argv=None) -> int:
                     help="default: the scenario's run.semantics")
     ap.add_argument("--duration", type=float, default=None, help="shorten the run to S seconds (window: 2nd half)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--pypy", action="store_true", help="run under PyPy (not the NN scenarios)")
     a = ap.parse_args(argv)
+    if a.pypy:
+        try:
+            nn = load_scenario(str(find_config(a.scenario))).controller.observer_type == "nndob"
+        except ConfigError as e:
+            print(f"ehs convergence: {e}", file=sys.stderr)
+            return 2
+        if nn:
+            print("ehs convergence --pypy: the NN-DOB's numpy vectors are slower under PyPy: running on CPython",
+                  file=sys.stderr)
+        else:
+            from . import pypy
+            rest = [x for x in (argv if argv is not None else sys.argv[1:]) if x != "--pypy"]
+            return pypy.run_module("ehs_bringup.convergence", rest)
     try:
         rows = check(str(find_config(a.scenario)), a.substeps, a.semantics, a.duration)
     except ConfigError as e:
         print(f"ehs convergence: {e}", file=sys.stderr)
         return 2
     if a.json:
-        print(json.dumps(rows, indent=2))
+        print(jsonio.dumps(rows, indent=2))
         return 0
     print(f"{'substeps':>8s} {'h [us]':>8s} {'M_e [deg]':>12s} {'mu_e [deg]':>12s} {'sigma_e [deg]':>14s} "
           f"{'dM_e vs h/2':>12s}")

@@ -24,11 +24,21 @@ def interpreter() -> str | None:
     return p if p and p != "none" and Path(p).exists() else None
 
 
-def _env() -> dict:
+def _env(extra: tuple = ()) -> dict:
     root = Path(os.environ.get("EHS_ROOT", Path(__file__).resolve().parents[3]))
     env = dict(os.environ, EHS_ROOT=str(root))
-    env["PYTHONPATH"] = os.pathsep.join(str(root / "src" / p) for p in PACKAGES)
+    env["PYTHONPATH"] = os.pathsep.join(str(root / "src" / p) for p in PACKAGES + tuple(extra))
     return env
+
+
+def run_module(module: str, argv: list, timeout: float | None = None) -> int:
+    """``pypy -m MODULE ARGV`` with its output on ours: for the ROS-free tools of ehs_bringup
+    (reproduce, convergence: they import only ehs_core, ehs_observers, ehs_controllers)."""
+    py = interpreter()
+    if py is None:
+        print(f"{module.rsplit('.', 1)[-1]} --pypy: {MISSING}", file=sys.stderr)
+        return 2
+    return subprocess.run([py, "-m", module, *argv], env=_env(("ehs_bringup",)), timeout=timeout).returncode
 
 
 def run_batch(args: list, timeout: float = 3600.0) -> dict:

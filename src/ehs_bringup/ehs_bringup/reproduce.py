@@ -1,11 +1,16 @@
 """Reproduce the thesis's simulation tables.
 
-    ./ehs reproduce ch3|ch4|ch5|ch6|ch7 [--semantics continuous|sampled] [--json]
+    ./ehs reproduce ch3|ch4|ch5|ch6|ch7 [--semantics continuous|sampled] [--json] [--pypy]
 
 Each table is printed with the thesis's number, the project's, and the relative
 difference.  ``--json`` prints every metric keyed by table, controller and column:
 ``{"table": {"controller": {"column": {"thesis": x, "project": y, "rel_diff": d}}}}``.
 The scenarios are the files under config/scenarios; nothing is tuned here.
+
+``--pypy`` runs the same source under PyPy (``./ehs setup`` makes the venv): ch4 in 1.8 s
+instead of 9.4 s here, the JSON byte-identical.  Not for ch5: its RBF networks are numpy
+vectors, which PyPy runs through its C-API emulation - 3x slower (97 s against 32 s, sampled),
+and with PyPy's older numpy the sums differ in the last bits; ch5 stays on CPython, with a note.
 """
 from __future__ import annotations
 
@@ -187,7 +192,16 @@ def main(argv=None) -> int:
     ap.add_argument("chapter", choices=sorted(CHAPTERS))
     ap.add_argument("--semantics", choices=("continuous", "sampled"), default="continuous")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--pypy", action="store_true", help="run under PyPy (./ehs setup's venv; not ch5)")
     a = ap.parse_args(argv)
+    if a.pypy:
+        if a.chapter == "ch5":
+            print("ehs reproduce --pypy: ch5's RBF networks are numpy vectors, slower under PyPy and not "
+                  "bit-identical: running on CPython", file=sys.stderr)
+        else:
+            from . import pypy
+            rest = [x for x in (argv if argv is not None else sys.argv[1:]) if x != "--pypy"]
+            return pypy.run_module("ehs_bringup.reproduce", rest)
     t0 = time.monotonic()
     try:
         res = CHAPTERS[a.chapter](a.semantics)
