@@ -347,6 +347,12 @@ def test_realtime_mode_runs_at_the_wall_clock(tmp_path):
     plog, clog = (tmp_path / "p.log").read_text(), (tmp_path / "c.log").read_text()
     assert "run ended at sample 1000 (code 0)" in plog, plog
     assert "safe state" not in clog, clog                     # stamps and ages are consistent
+    # the two-process latency is measured: sample k published -> command k back at the plant
+    import re
+    m = re.search(r"round trip sample->command p50 (\d+) / p99 (\d+) us over (\d+) answers", plog)
+    assert m, plog
+    p50, p99, answers = map(int, m.groups())
+    assert 0 < p50 <= p99 and answers >= 500                  # most samples answered before the next one
 
 
 def test_shadow_observers_estimate_on_the_same_data_as_offline(ros, tmp_path):

@@ -222,11 +222,15 @@ def lockstep_rate(seconds: float = 5.0, cpu: int | None = None) -> float:
 def separate_processes_realtime(seconds: float = 5.0) -> dict:
     """The same two processes in real time at 1 kHz: the share of samples whose command came
     later than the next tick (the plant holds the last one)."""
-    m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", _two_processes(seconds, "realtime"))
+    log = _two_processes(seconds, "realtime")
+    m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", log)
     if not m:
         return {"samples": None, "late_pct": math.nan, "overruns": None}
     n, missed, over = map(int, m.groups())
-    return {"samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over}
+    rt = re.search(r"round trip sample->command p50 (\d+) / p99 (\d+) us", log)
+    return {"samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over,
+            "round_trip_p50_us": float(rt.group(1)) if rt else math.nan,
+            "round_trip_p99_us": float(rt.group(2)) if rt else math.nan}
 
 
 # the ESO-based controllers of Ch. 3-5 (ESOBC, 2-ESOBC, DESO-BC, SESO-BC, ESO-BC), full length
@@ -361,8 +365,9 @@ def main(argv=None) -> int:
     print(f"\nlockstep over topics, 2 processes (ch5_slow_pid, 5 s), median of {a.lockstep_runs}: "
           f"{lock['unpinned_median']:.0f} steps/s unpinned {[int(v) for v in lock_free]}, "
           f"{lock['colocated_median']:.0f} steps/s both on CPU {ls_cpu} {[int(v) for v in lock_pinned]}")
-    print(f"real time, 2 processes (plant_node + controller_node, 5 s): {sep['late_pct']:.1f} % of commands "
-          f"later than the next tick, {sep['overruns']} overruns")
+    print(f"real time, 2 processes (plant_node + controller_node, 5 s): sample -> command round trip p50 "
+          f"{sep.get('round_trip_p50_us', math.nan):.0f} / p99 {sep.get('round_trip_p99_us', math.nan):.0f} us; "
+          f"{sep['late_pct']:.1f} % of commands later than the next tick, {sep['overruns']} overruns")
     print(f"\noffline batch: the {len(OFFLINE_BATCH)} ESO-based scenarios of Ch. 3-5 back to back in one process")
     for key in ("cpython", "pypy"):
         b = off[key]

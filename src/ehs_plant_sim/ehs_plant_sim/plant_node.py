@@ -70,6 +70,8 @@ class PlantNode(Node):
         self.steps_per_s = 0.0
         self.u_hold = 0.0
         self.answered = -1
+        self.round_trips = []       # real time: sample k published -> command k received [s]
+        self.sent = (-1, 0.0)       # (k, time) of the last sample, taken just before its publish
         self.lock = threading.Lock()
         self._thread = None
         self.create_timer(1.0, self.publish_diagnostics)
@@ -130,6 +132,7 @@ class PlantNode(Node):
         msg = convert.sensor_msg(m, msg=self._sensor_msg)      # one message, refilled every sample
         if self.mode != "lockstep":
             msg.header.stamp = self.get_clock().now().to_msg()   # real time: the wall clock's stamp
+            self.sent = (k, time.monotonic())
         self.pub_sensor.publish(msg)
         self.last_pub = time.monotonic()
         if self.mode == "lockstep" and self.ls.clock and self.pub_clock.get_subscription_count():
@@ -146,9 +149,13 @@ class PlantNode(Node):
         if msg.safe_state:
             self.safe_commands += 1
         if self.mode != "lockstep":
+            now = time.monotonic()
             with self.lock:
                 self.u_hold = msg.value
                 self.answered = msg.sample
+                k_sent, t_sent = self.sent
+                if msg.sample == k_sent:              # the answer to the sample last published
+                    self.round_trips.append(now - t_sent)
             return
         if not self.started or self.done or msg.sample != self.sim.k:
             self.stale_commands += 1
@@ -214,11 +221,16 @@ class PlantNode(Node):
         msg = UInt64()
         msg.data = self.sim.k
         self.pub_done.publish(msg)
+        rt = ""
+        if self.round_trips:
+            from ehs_core.timing import percentile
+            rt = (f", round trip sample->command p50 {1e6 * percentile(self.round_trips, 50):.0f} / p99 "
+                  f"{1e6 * percentile(self.round_trips, 99):.0f} us over {len(self.round_trips)} answers")
         self.get_logger().info(
             f"run ended at sample {self.sim.k} (code {code}); resends {self.resends}, "
             f"stale commands {self.stale_commands}, missed {self.missed}, overruns {self.overruns}, "
             f"safe-state commands {self.safe_commands}, "
-            f"{self.steps_per_s:.0f} steps/s")
+            f"{self.steps_per_s:.0f} steps/s{rt}")
         self.publish_diagnostics()
         self.done = True
 
