@@ -34,7 +34,7 @@ from ehs_ros.runner import run
 
 from .config import bridge_config, bridge_specs
 from .core import ACTIVE, FAULT, BridgeCore
-from .protocol import Codec
+from .protocol import Codec, open_bus
 
 
 class BridgeNode(LifecycleNode):
@@ -79,8 +79,7 @@ class BridgeNode(LifecycleNode):
         import can
         c = self.cfg.can
         try:
-            kw = {} if c.interface in ("virtual", "socketcan") else {"bitrate": c.bitrate}
-            self.bus = can.Bus(interface=c.interface, channel=c.channel, receive_own_messages=False, **kw)
+            self.bus = open_bus(c)
         except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
             self.get_logger().error(f"cannot open CAN {c.interface}:{c.channel}: {e}")
             self.exit_code = 2
@@ -135,8 +134,8 @@ class BridgeNode(LifecycleNode):
             if self.logger_can is not None:
                 with self.log_lock:
                     self.logger_can.on_message_received(m)
-            if arb_id == self.codec.id_of["MotorCommand"] and data[1] == 0 and (data[0] & 0x3) == 0:
-                self.sent_stop += 1      # direction stop, speed 0 (the dead band included)
+            if self.core.is_stop(frame):
+                self.sent_stop += 1
         except Exception as e:  # noqa: BLE001 - a bus error must stop the motor, not the node
             with self.lock:
                 self.core.trip(f"CAN send failed: {e}", time.monotonic())

@@ -109,6 +109,11 @@ class BridgeCore:
         return self.codec.encode("MotorCommand", {"Direction": 0, "Speed": 0, "Acceleration": self.p.md03.acceleration,
                                                   "Sequence": self.seq})
 
+    def is_stop(self, frame) -> bool:
+        """A MotorCommand frame with direction stop and speed 0 (the dead band included)."""
+        arb_id, data = frame
+        return arb_id == self.codec.id_of["MotorCommand"] and data[1] == 0 and (data[0] & 0x3) == 0
+
     def command(self, omega: float, t: float, sample: int | None = None) -> tuple[tuple[int, bytes], bool]:
         """Pump speed [rad/s] -> (MotorCommand frame, saturated).  Stop unless active."""
         self.t_cmd = t

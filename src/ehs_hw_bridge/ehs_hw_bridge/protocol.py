@@ -46,6 +46,14 @@ class CanParams:
                                  self.id_heartbeat_pc, self.id_heartbeat_board)))
 
 
+def open_bus(c: CanParams):
+    """The python-can bus of ``c`` (bitrate passed where the interface takes one; virtual and
+    socketcan set it outside: ``ip link``).  Raises what python-can raises."""
+    import can
+    kw = {} if c.interface in ("virtual", "socketcan") else {"bitrate": c.bitrate}
+    return can.Bus(interface=c.interface, channel=c.channel, receive_own_messages=False, **kw)
+
+
 class FrameError(ValueError):
     """A received frame that cannot be used; ``kind`` is unknown_id, wrong_dlc or undecodable."""
 

@@ -35,7 +35,6 @@ class BridgeIO:
         self.codec = codec
         self.bus = bus
         self.dt = dt
-        self.cmd_id = codec.id_of["MotorCommand"]
         self.arrival = None        # monotonic time [s] the last complete sample arrived
         self.frames_sent = 0
         self.stop_frames = 0
@@ -76,7 +75,7 @@ class BridgeIO:
         try:
             self.bus.send(self._Message(arbitration_id=arb_id, data=data, is_extended_id=False))
             self.frames_sent += 1
-            if arb_id == self.cmd_id and data[1] == 0 and (data[0] & 0x3) == 0:
+            if self.core.is_stop(frame):
                 self.stop_frames += 1
         except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
             self.errors += 1
