@@ -140,7 +140,6 @@ class RtLoop:
         self.stop = False
         self.windows = []
         self.error = ""
-        self.thread_cpu_s = 0.0
         self.last_k = None
 
     def run(self) -> dict:
@@ -161,12 +160,12 @@ class RtLoop:
                 gc.enable()
             gc.unfreeze()
         wall = time.monotonic() - w0
-        self.thread_cpu_s = time.thread_time() - c0
+        thread_cpu = time.thread_time() - c0
         r1 = resource.getrusage(resource.RUSAGE_SELF)
         cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         tot = self.stats.totals()
         tot.update(seconds=wall, rate_hz=tot["ticks"] / wall if wall else math.nan, cpu_pct=100.0 * cpu / wall,
-                   loop_thread_cpu_pct=100.0 * self.thread_cpu_s / wall,
+                   loop_thread_cpu_pct=100.0 * thread_cpu / wall,
                    telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error)
         return tot
 
@@ -320,16 +319,13 @@ def make_bridge_io(bcfg, dt: float, n_samples: int, log=print):
     """Open the CAN bus of the ``ehs_bridge`` section (and start the in-process emulator when
     ``emulator.enabled``); returns (BridgeIO, emulator stop event or None).  Raises RuntimeError
     with the reason when the bus cannot be opened."""
-    import can
-
     from ehs_core.config import find_config, load_scenario
-    from ehs_hw_bridge.protocol import Codec
+    from ehs_hw_bridge.protocol import Codec, open_bus
     from ehs_hw_bridge.rt_io import BridgeIO, start_emulator
     c = bcfg.can
     codec = Codec(c)
     try:
-        kw = {} if c.interface in ("virtual", "socketcan") else {"bitrate": c.bitrate}
-        bus = can.Bus(interface=c.interface, channel=c.channel, receive_own_messages=False, **kw)
+        bus = open_bus(c)
     except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
         raise RuntimeError(f"cannot open CAN {c.interface}:{c.channel}: {e}") from None
     io = BridgeIO(bcfg.bridge, codec, bus, dt)
@@ -367,8 +363,8 @@ def make_publish(cb, pubs):
 
 
 def make_executor(*nodes):
-    from rclpy.experimental import EventsExecutor
-    ex = EventsExecutor()
+    from ehs_ros.runner import make_executor as events_executor
+    ex = events_executor()
     for n in nodes:
         ex.add_node(n)
     return ex

@@ -49,7 +49,6 @@ class LoopSubscription:
         check_is_valid_msg_type(msg_type)      # also imports the type support, as create_subscription does
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
-        self.taken = 0
 
     def get_publisher_count(self) -> int:
         with self.handle:
@@ -119,7 +118,6 @@ class LoopWaiter:
             self.take_s += t1 - t0
             if msg is None:
                 continue
-            s.taken += 1
             n += 1
             with lock:
                 s.callback(msg)
