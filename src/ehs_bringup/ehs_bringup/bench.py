@@ -55,7 +55,20 @@ def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
                        stdout=subprocess.PIPE, text=True, timeout=seconds + 120)     # its log: our stderr
     if r.returncode != 0:
         raise RuntimeError(f"composed loop run on {scenario} failed (exit {r.returncode}; its log is above)")
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return _last_json(r.stdout)
+
+
+def _last_json(out: str):
+    """The JSON a helper process printed as its last line."""
+    import json
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _off_loop_cpu(loop_cpu: int):
+    """preexec_fn keeping a helper process off the loop's CPU when the loop is pinned (else None)."""
+    from . import procs
+    cpus = os.sched_getaffinity(0) - {loop_cpu}
+    return procs.preexec(procs.RtOptions(cpus=tuple(sorted(cpus)))) if loop_cpu >= 0 and cpus else None
 
 
 def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim",
@@ -119,19 +132,17 @@ def start_reader(loop_cpu: int):
     """A subscriber to the loop's telemetry in its own process (what a bag recorder does), off the
     loop's CPU when it is pinned; returns the process once its readers exist."""
     import subprocess
-    cpus = os.sched_getaffinity(0) - {loop_cpu}
-    pre = (lambda: os.sched_setaffinity(0, cpus)) if loop_cpu >= 0 and cpus else None
-    p = subprocess.Popen([sys.executable, "-c", READER], stdout=subprocess.PIPE, text=True, preexec_fn=pre)
+    p = subprocess.Popen([sys.executable, "-c", READER], stdout=subprocess.PIPE, text=True,
+                         preexec_fn=_off_loop_cpu(loop_cpu))
     if p.stdout.readline().strip() != "ready":
         raise RuntimeError("the telemetry reader did not start")
     return p
 
 
 def stop_reader(p) -> dict:
-    import json
     p.send_signal(2)
     out, _ = p.communicate(timeout=60)
-    return json.loads(out.strip().splitlines()[-1])
+    return _last_json(out)
 
 
 def bare_beside(seconds: float, loop_cpu: int):
@@ -141,18 +152,15 @@ def bare_beside(seconds: float, loop_cpu: int):
     import subprocess
     code = ("import json, sys; from ehs_bringup.rt_loop import bare_loop; "
             "print(json.dumps(bare_loop(float(sys.argv[1]))))")
-    cpus = os.sched_getaffinity(0) - {loop_cpu}
-    pre = (lambda: os.sched_setaffinity(0, cpus)) if loop_cpu >= 0 and cpus else None
     return subprocess.Popen([sys.executable, "-c", code, str(seconds)], stdout=subprocess.PIPE, text=True,
-                            preexec_fn=pre)
+                            preexec_fn=_off_loop_cpu(loop_cpu))
 
 
 def bare_result(proc, seconds: float) -> dict:
-    import json
     out, _ = proc.communicate(timeout=seconds + 60)
     if proc.returncode != 0:
         raise RuntimeError(f"the bare loop process failed (exit {proc.returncode})")
-    return json.loads(out.strip().splitlines()[-1])
+    return _last_json(out)
 
 
 def step_costs(n: int = 1000) -> list:
@@ -316,8 +324,8 @@ def main(argv=None) -> int:
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
             and off["bit_identical"] is not False),
     }
-    res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge, "step_costs": steps, "lockstep": lock,
-           "separate_processes_realtime": sep,
+    res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge,
+           "step_costs": steps, "lockstep": lock, "separate_processes_realtime": sep,
            "offline": off, "offline_eha_ch7": off_eha, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
     if a.json:

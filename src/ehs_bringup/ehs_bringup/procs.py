@@ -70,7 +70,8 @@ def rt_check(opts: RtOptions) -> str:
     return ""
 
 
-def _preexec(opts: RtOptions):
+def preexec(opts: RtOptions):
+    """A preexec_fn applying ``opts`` in the child (failures ignored: rt_check warns beforehand)."""
     def apply():
         if opts.cpus:
             try:
@@ -99,4 +100,4 @@ def start(pkg: str, exe: str, args: list, log_path: Path, opts: RtOptions = RtOp
     # asynchronous writer thread that could starve a SCHED_FIFO process's executor
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
-                            preexec_fn=_preexec(opts) if (opts.cpus or opts.fifo_priority or opts.batch) else None)
+                            preexec_fn=preexec(opts) if (opts.cpus or opts.fifo_priority or opts.batch) else None)
