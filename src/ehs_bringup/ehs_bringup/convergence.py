@@ -66,8 +66,8 @@ def main(argv=None) -> int:
                   file=sys.stderr)
         else:
             from . import pypy
-            rest = [x for x in (argv if argv is not None else sys.argv[1:]) if x != "--pypy"]
-            return pypy.run_module("ehs_bringup.convergence", rest)
+            return pypy.run_module("ehs_bringup.convergence", argv if argv is not None else sys.argv[1:],
+                                   "ehs convergence")
     try:
         rows = check(str(find_config(a.scenario)), a.substeps, a.semantics, a.duration)
     except ConfigError as e:

@@ -31,13 +31,15 @@ def _env(extra: tuple = ()) -> dict:
     return env
 
 
-def run_module(module: str, argv: list, timeout: float | None = None) -> int:
-    """``pypy -m MODULE ARGV`` with its output on ours: for the ROS-free tools of ehs_bringup
-    (reproduce, convergence: they import only ehs_core, ehs_observers, ehs_controllers)."""
+def run_module(module: str, argv: list, prog: str, timeout: float | None = None) -> int:
+    """``pypy -m MODULE ARGV`` (``--pypy`` dropped from ARGV) with its output on ours: the batch
+    and the ROS-free tools of ehs_bringup (reproduce, convergence: they import only ehs_core,
+    ehs_observers, ehs_controllers).  Without PyPy: ``PROG --pypy: MISSING`` and exit code 2."""
     py = interpreter()
     if py is None:
-        print(f"{module.rsplit('.', 1)[-1]} --pypy: {MISSING}", file=sys.stderr)
+        print(f"{prog} --pypy: {MISSING}", file=sys.stderr)
         return 2
+    argv = [x for x in argv if x != "--pypy"]
     return subprocess.run([py, "-m", module, *argv], env=_env(("ehs_bringup",)), timeout=timeout).returncode
 
 
@@ -58,12 +60,7 @@ def main(argv=None) -> int:
     if "--pypy" not in argv:
         from ehs_core.batch import main as batch_main
         return batch_main(argv)
-    argv.remove("--pypy")
-    py = interpreter()
-    if py is None:
-        print(f"ehs batch --pypy: {MISSING}", file=sys.stderr)
-        return 2
-    return subprocess.run([py, "-m", "ehs_core.batch", *argv], env=_env()).returncode
+    return run_module("ehs_core.batch", argv, "ehs batch")
 
 
 if __name__ == "__main__":

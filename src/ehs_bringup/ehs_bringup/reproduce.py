@@ -200,8 +200,8 @@ def main(argv=None) -> int:
                   "bit-identical: running on CPython", file=sys.stderr)
         else:
             from . import pypy
-            rest = [x for x in (argv if argv is not None else sys.argv[1:]) if x != "--pypy"]
-            return pypy.run_module("ehs_bringup.reproduce", rest)
+            return pypy.run_module("ehs_bringup.reproduce", argv if argv is not None else sys.argv[1:],
+                                   "ehs reproduce")
     t0 = time.monotonic()
     try:
         res = CHAPTERS[a.chapter](a.semantics)
