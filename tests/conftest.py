@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import copy
+import math
 import os
 import random
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -42,7 +44,7 @@ def short_scenario(tmp_path: Path, duration: float = 1.0, name: str = "ch5_slow_
 
 
 def executable(pkg: str, exe: str) -> str:
-    from ehs_bringup.procs import executable as ex
+    from ehs_tools.procs import executable as ex
     return ex(pkg, exe)
 
 
@@ -90,11 +92,75 @@ def ros():
     rclpy.shutdown()
 
 
+# ------------------------------------------------------------------ waiting for events
+def wait_for(cond, timeout=20.0, step=0.02):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return True
+        time.sleep(step)
+    return False
+
+
+def call_service(node, srv_type, name, request, timeout=10.0):
+    """Call a service of a node under test and return its response."""
+    cli = node.create_client(srv_type, name)
+    assert cli.wait_for_service(timeout_sec=timeout), f"no service {name}"
+    fut = cli.call_async(request)
+    assert wait_for(fut.done, timeout=timeout), f"{name} did not answer"
+    return fut.result()
+
+
+def run_to_exit(p, timeout=60):
+    try:
+        out, _ = p.communicate(timeout=timeout)
+    except Exception:
+        p.kill()
+        out, _ = p.communicate()
+    return p.returncode, out or ""
+
+
+# -------------------------------------------------------- an exact linear plant for observers
+DT = 1e-3
+
+
+class LinearModel:
+    """x2' = x3 - a x2 + d1,  x3' = -b x3 + u + d2; x3 measured as p1 - p2."""
+    a, b = 5.0, 50.0
+
+    def f_mech(self, x1, x2):
+        return -self.a * x2
+
+    def df_mech(self, x1, x2):
+        return -self.a
+
+    def f_press(self, x1, x2, x3):
+        return -self.b * x3
+
+    def g_in(self, x1, x3, u):
+        return 1.0
+
+    def x3_from_pressures(self, p1, p2):
+        return p1 - p2
+
+
+def run_linear(obs, d1, d2, T=3.0, u=lambda t: 20.0 * math.sin(3 * t)):
+    """Simulate the linear plant exactly (fine RK4) and feed the observer sampled measurements."""
+    from ehs_core.integrators import rk4
+    from ehs_core.signals import Measurement
+    mod = LinearModel()
+    x = (0.0, 0.0, 0.0)
+    est = None
+    u_prev = 0.0
+    for k in range(int(T / DT) + 1):
+        t = k * DT
+        est = obs.step(Measurement(k=k, t=t, angle=x[0], p1=x[2], p2=0.0), u_prev, DT)
+        uk = u(t)
+        f = lambda tt, s: (s[1], s[2] + mod.f_mech(0, s[1]) + d1, mod.f_press(0, 0, s[2]) + uk + d2)
+        x = rk4(f, t, x, DT, 10)
+        u_prev = uk
+    return est, x
+
+
 def python() -> str:
     return sys.executable
-
-
-def pytest_configure(config):
-    config.addinivalue_line("markers", "ros: starts real ROS 2 nodes (processes) on a private DDS domain")
-    # lark (a rosidl dependency) still imports sre_parse; not ours to fix
-    config.addinivalue_line("filterwarnings", "ignore:module 'sre_:DeprecationWarning")

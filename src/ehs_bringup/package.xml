@@ -3,7 +3,7 @@
 <package format="3">
   <name>ehs_bringup</name>
   <version>0.1.0</version>
-  <description>Launch files, composed executables and the command-line tools (demo, experiments) of ehs_adrc.</description>
+  <description>Bringup of ehs_adrc: the launch files and the composed real-time process (rt_loop).</description>
   <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>

@@ -17,9 +17,7 @@ setup(
     zip_safe=True,
     maintainer="ehs_adrc maintainers",
     maintainer_email="maintainers@ehs-adrc.org",
-    description="Launch files, composed executables and the command-line tools (demo, experiments) of ehs_adrc.",
+    description="Bringup of ehs_adrc: the launch files and the composed real-time process (rt_loop).",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["demo = ehs_bringup.demo:main",
-                                      "rt_loop = ehs_bringup.rt_loop:main",
-                                      "recorder = ehs_bringup.recorder_node:main"]},
+    entry_points={"console_scripts": ["rt_loop = ehs_bringup.rt_loop:main"]},
 )

@@ -18,5 +18,17 @@ setup(
     maintainer_email="maintainers@ehs-adrc.org",
     description="Controllers of the thesis (backstepping, DESMO-BC, NN-DOB SMC, DSC, PID, PIDVFF, STW) and the controller node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["controller_node = ehs_controllers.controller_node:main"]},
+    entry_points={
+        "console_scripts": ["controller_node = ehs_controllers.controller_node:main"],
+        # the controllers as plug-ins of the kernel's registry (ehs_core.registry)
+        "ehs.controllers": [
+            "pid = ehs_controllers.pid:PID",
+            "pidvff = ehs_controllers.pid:PIDVFF",
+            "backstepping = ehs_controllers.backstepping:Backstepping",
+            "openloop = ehs_controllers.openloop:OpenLoop",
+            "nn_smc = ehs_controllers.nnsmc:NNSMC",
+            "dsc = ehs_controllers.dsc:DSC",
+            "stw = ehs_controllers.stw:SuperTwisting",
+        ],
+    },
 )

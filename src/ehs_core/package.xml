@@ -3,7 +3,7 @@
 <package format="3">
   <name>ehs_core</name>
   <version>0.1.0</version>
-  <description>ROS-free kernel of ehs_adrc: models, parameter sets, integrators, trajectories, disturbances, metrics, registries and the sampled closed loop.</description>
+  <description>The ROS-free kernel of ehs_adrc: plug-in interfaces and registries, plant models, signals, parameter sets, integrators, trajectories, disturbances, sensors, metrics and the configuration schema.</description>
   <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>python3-numpy</exec_depend>

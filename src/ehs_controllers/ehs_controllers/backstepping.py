@@ -28,29 +28,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import Controller
+from ehs_core.params import ParamSet, pfield
 from ehs_core.signals import Command, Estimate, Measurement, Reference
 
-from .base import Controller
 
 
 @dataclass(frozen=True)
-class BacksteppingParams:
+class BacksteppingParams(ParamSet):
     k1: float = pfield(450.0, doc="position gain k1", unit="1/s", lo=0.0, lo_open=True)
     k2: float = pfield(350.0, doc="velocity gain k2", unit="1/s", lo=0.0, lo_open=True)
     k3: float = pfield(100.0, doc="pressure gain k3", unit="1/s", lo=0.0, lo_open=True)
     x3_source: str = pfield("measured", doc="x3 from the pressure sensors or from the observer",
                             choices=("measured", "estimate"), runtime=False)
 
-    def __post_init__(self):
-        check_ranges(self)
-
 
 class Backstepping(Controller):
     Params = BacksteppingParams
     name = "backstepping"
     _names = ("alpha1", "alpha2", "alpha2_dot", "z1", "z2", "z3")
-    continuous_ok = True      # a pure function of its inputs: usable at every RK4 stage
+    continuous_form = "static"      # a pure function of its inputs: usable at every RK4 stage
 
     @property
     def uses_pressures(self):

@@ -1,14 +1,22 @@
 """Controller node: one controller (and its observer) selected by YAML.
 
-Subscribes ``ehs/sensor_state``; for every new sample it calls
-:class:`ehs_core.simulation.ControlStack` (guard -> observer -> controller ->
-saturation) and publishes ``ehs/command`` (valve voltage or pump speed, chosen by
-the model), ``ehs/controller_state`` and ``ehs/estimate``.
+    ros2 run ehs_controllers controller_node --ros-args --params-file SCENARIO.yaml
 
-Safety: bad samples (NaN, invalid, out of range, stale) give the safe value with
-the reason on the command, on ``ehs/controller_state`` and on /diagnostics.  The
-node sends the safe value once more when it stops, on SIGINT/SIGTERM too.
-``~/reset`` (std_srvs/Trigger) clears a latched fault.
+Subscribes ``ehs/sensor_state``; for every new sample it calls :meth:`ControllerNode.step`
+(the control stack: guard -> observer -> controller -> saturation) and publishes
+``ehs/command`` (valve voltage or pump speed, chosen by the model), ``ehs/controller_state``
+and ``ehs/estimate/<observer>``.
+
+The same class is the controller of the composed real-time loop (ehs_bringup.rt_loop): there
+the loop calls :meth:`step` directly with each sample and :meth:`publish_telemetry` after the
+command went out (``composed=True``: no sensor subscription).  So a parameter change, a fault
+and the safe exit behave the same in both.
+
+Safety: bad samples (NaN, invalid, out of range, stale) give the safe value with the reason on
+the command, on ``ehs/controller_state`` and on /diagnostics.  The node sends the safe value
+once more when it stops, on SIGINT/SIGTERM too.  ``~/reset`` (std_srvs/Trigger) clears a
+latched fault.  A ``ros2 param set`` that validates is applied at the next sample
+(:meth:`ehs_runtime.stack.ControlStack.apply`).
 """
 from __future__ import annotations
 
@@ -17,18 +25,19 @@ from rclpy.node import Node
 from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
-from ehs_core.config import controller_config, controller_specs
+from ehs_core.schema import controller_config, controller_specs
 from ehs_core.signals import safe_command
-from ehs_core.simulation import ControlStack
 from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, diag, topics
-from ehs_ros.loopsub import loop_subscription
-from ehs_ros.params import ParamBinder
+from ehs_ros.node import EhsNode
+from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_runtime.scenario import CONTROLLER_NODE
+from ehs_runtime.stack import ControlStack, StackOutput
 
 
-class ControllerNode(Node):
-    def __init__(self, name: str = "ehs_controller"):
+class ControllerNode(EhsNode, Node):
+    def __init__(self, name: str = CONTROLLER_NODE, composed: bool = False):
         super().__init__(name)
         self.binder = ParamBinder(self, controller_config, controller_specs)
         self.cfg = cfg = self.binder.config
@@ -36,8 +45,6 @@ class ControllerNode(Node):
         self.mode = cfg.input_kind
         self.lockstep = cfg.run.mode == "lockstep"
         self.dt = cfg.run.dt
-        self.done = False
-        self.exit_code = 0
         self.last_k = None
         self.last_cmd_msg = None
         self.faults = 0
@@ -54,42 +61,28 @@ class ControllerNode(Node):
             self.pub_est = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{cfg.observer_type}",
                                                  topics.TELEMETRY)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
-        # taken on the runner's main thread (ehs_ros.loopsub); on_reset shares loop_lock
-        self.sub_sensor = loop_subscription(self, SensorState, topics.SENSOR_STATE, self.on_sensor, topics.LOOP)
-        self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
+        if not composed:
+            # taken on the runner's main thread (ehs_ros.loopsub); on_reset shares loop_lock
+            self.sub_sensor = self.create_loop_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor,
+                                                            topics.LOOP)
+            self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(f"{cfg.controller_type} on {cfg.nominal.type} ({cfg.nominal.param_set}), "
                                f"observer {cfg.observer_type}, output {self.mode} |u| <= {cfg.output_limit:g}")
 
-    def start(self):
-        pass
-
-    def on_sensor(self, msg: SensorState):
-        if self.last_k is not None and msg.sample == self.last_k and self.last_cmd_msg is not None:
-            self.pub_cmd.publish(self.last_cmd_msg)     # a lockstep resend: answer again, do not step
-            return
+    # --- the loop's step (the standalone node and the composed loop) ---------------------------
+    def step(self, m, age: float | None = None) -> StackOutput:
+        """One sample through the stack, after applying an accepted parameter change."""
         pending = self.binder.take_pending()
-        if pending is not None:                          # new gains, applied between two ticks
-            self.stack.set_controller_params(pending.controller_params)
+        if pending is not None:                          # validated; applied between two samples
+            self.cfg = pending
+            self.stack.apply(pending)
             self.get_logger().info("parameters updated")
-        if self.lockstep:
-            m = convert.measurement(msg, t=msg.sample * self.dt)   # canonical sample time t_k = k dt
-            age = None
-        else:
-            # real time: samples carry the sensor's clock; the run starts at the first sample
-            stamp = convert.stamp_to_s(msg.header.stamp)
-            if self.t0_stamp is None:
-                self.t0_stamp = stamp
-            m = convert.measurement(msg, t=stamp - self.t0_stamp)
-            age = self.get_clock().now().nanoseconds * 1e-9 - stamp
         out = self.stack.step(m, age)
-        c = out.command
-        cmd = convert.command_msg(c, m.k, m.t, self.mode, self._cmd_msg)   # refilled every sample
-        self.pub_cmd.publish(cmd)
-        self.last_cmd_msg = cmd
-        self.last_k = msg.sample
+        self.last_k = m.k
         self.samples += 1
+        c = out.command
         if c.safe:
             self.faults += 1
             if not self.last_reason:        # first fault of a series: say why at once
@@ -100,12 +93,39 @@ class ControllerNode(Node):
                                    f"samples; last: {self.last_reason}")
             self.faults_logged = self.faults
             self.last_reason = ""
-        # telemetry without a matched reader is not built (DDS would drop it): off the loop's path
+        return out
+
+    def publish_command(self, out: StackOutput, m) -> ActuatorCommand:
+        cmd = convert.command_msg(out.command, m.k, m.t, self.mode, self._cmd_msg)   # refilled every sample
+        self.pub_cmd.publish(cmd)
+        return cmd
+
+    def publish_telemetry(self, out: StackOutput, m) -> None:
+        """Controller state and estimate, built only for matched readers (DDS would drop them)."""
         if self.pub_state.get_subscription_count():
-            self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference, c,
-                                                                self._state_msg))
+            self.pub_state.publish(convert.controller_state_msg(self.cfg.controller_type, m.k, out.reference,
+                                                                out.command, self._state_msg))
         if self.pub_est is not None and self.pub_est.get_subscription_count():
             self.pub_est.publish(convert.estimate_msg(out.estimates[0], m.k, m.t))
+
+    # --- the standalone node ---------------------------------------------------------------------
+    def on_sensor(self, msg: SensorState):
+        if self.last_k is not None and msg.sample == self.last_k and self.last_cmd_msg is not None:
+            self.pub_cmd.publish(self.last_cmd_msg)     # a lockstep resend: answer again, do not step
+            return
+        if self.lockstep:
+            m = convert.measurement(msg, t=msg.sample * self.dt)   # canonical sample time t_k = k dt
+            age = None
+        else:
+            # real time: samples carry the sensor's clock; the run starts at the first sample
+            stamp = convert.stamp_to_s(msg.header.stamp)
+            if self.t0_stamp is None:
+                self.t0_stamp = stamp
+            m = convert.measurement(msg, t=stamp - self.t0_stamp)
+            age = self.get_clock().now().nanoseconds * 1e-9 - stamp
+        out = self.step(m, age)
+        self.last_cmd_msg = self.publish_command(out, m)
+        self.publish_telemetry(out, m)
 
     def on_done(self, msg: UInt64):
         self.get_logger().info(f"plant reports end of run at sample {msg.data}")
@@ -137,9 +157,9 @@ class ControllerNode(Node):
                          {"samples": self.samples, "safe_state_samples": self.faults})
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
 
-    def on_exit(self):
+    def on_exit(self, reason: str = "controller stopped"):
         """Leave the actuator in its safe state: send the safe value once more."""
-        c = safe_command(self.cfg.output.safe_value, 0.0, "controller stopped")
+        c = safe_command(self.stack.safe_value, 0.0, reason)
         k = (self.last_k + 1) if self.last_k is not None else 0
         self.pub_cmd.publish(convert.command_msg(c, k, k * self.dt, self.mode))
         # deliver it (and the telemetry a recorder may still be draining) before the participant goes
@@ -148,7 +168,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    raise SystemExit(run(ControllerNode, "ehs_controller", args))
+    raise SystemExit(run(ControllerNode, CONTROLLER_NODE, args))
 
 
 if __name__ == "__main__":

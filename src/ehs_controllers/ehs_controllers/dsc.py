@@ -32,14 +32,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import Controller
+from ehs_core.params import ParamSet, pfield
 from ehs_core.signals import Command, Estimate, Measurement, Reference
 
-from .base import Controller
 
 
 @dataclass(frozen=True)
-class DSCParams:
+class DSCParams(ParamSet):
     k1: float = pfield(80.0, doc="position gain k1 (Ch. 6.3.1 and 7.3.1: 80)", unit="1/s", lo=0.0, lo_open=True)
     k2: float = pfield(15.0, doc="velocity gain k2 (Ch. 6.3.1: 505; 7.3.1: 15)", unit="1/s", lo=0.0)
     k3: float = pfield(30.0, doc="pressure-term gain k3 (Ch. 6.3.1 and 7.3.1: 30)", unit="1/s", lo=0.0,
@@ -47,15 +47,12 @@ class DSCParams:
     tau1: float = pfield(0.01, doc="time constant of the alpha1 filter (7.27)", unit="s", lo=0.0, lo_open=True)
     tau2: float = pfield(0.01, doc="time constant of the alpha2 filter (7.35)", unit="s", lo=0.0, lo_open=True)
 
-    def __post_init__(self):
-        check_ranges(self)
-
 
 class DSC(Controller):
     Params = DSCParams
     name = "dsc"
     uses_pressures = False
-    continuous_ode = True
+    continuous_form = "ode"         # own states integrated with the plant: c_initial, c_output, c_rhs
     _names = ("alpha1", "alpha1f", "alpha2", "alpha2f", "e1", "e2", "e3")
 
     def reset(self) -> None:

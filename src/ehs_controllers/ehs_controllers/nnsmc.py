@@ -15,7 +15,7 @@ measured x3, the approximations f1_hat, df1_hat, f2_hat, g2_hat, G1_hat, G2_hat
     u_sw = -(eta1 sgn(sigma) + eta2 sigma) / g2_hat                          (5.31)
     u = u_eq + u_sw
 
-The controller has no state of its own (``continuous_ok``): the adaptation laws
+The controller has no state of its own (``continuous_form = "static"``): the adaptation laws
 live in the observer, which receives sigma and lambda + k with the command
 (virtual values ``sigma`` and ``lam_k``).
 """
@@ -24,14 +24,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import Controller
+from ehs_core.params import ParamSet, pfield
 from ehs_core.signals import Command, Estimate, Measurement, Reference
 
-from .base import Controller
 
 
 @dataclass(frozen=True)
-class NNSMCParams:
+class NNSMCParams(ParamSet):
     lam: float = pfield(1000.0, doc="sliding surface slope lambda (5.2); Ch. 5.4.1: 1000", unit="1/s", lo=0.0,
                         lo_open=True)
     k: float = pfield(150.0, doc="auxiliary surface gain k (5.3); Ch. 5.4.1: 150", unit="1/s", lo=0.0,
@@ -43,15 +43,12 @@ class NNSMCParams:
                        "estimates, x3 + f1_hat + d1_hat - x1d'' + lambda e2; 'differentiator' = x2_bar' - x1d'' "
                        "+ lambda e2 with x2_bar' from (5.15)", choices=("model", "differentiator"))
 
-    def __post_init__(self):
-        check_ranges(self)
-
 
 class NNSMC(Controller):
     Params = NNSMCParams
     name = "nn_smc"
     requires_observer = ("nndob",)
-    continuous_ok = True
+    continuous_form = "static"      # a pure function of its inputs: usable at every RK4 stage
     _names = ("sigma", "lam_k", "s", "u_eq", "u_sw", "g2_hat")
 
     def step(self, ref: Reference, m: Measurement, est: Estimate, dt: float) -> Command:

@@ -9,27 +9,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import Controller
+from ehs_core.params import ParamSet, pfield
 from ehs_core.signals import Command, Estimate, Measurement, Reference
 
-from .base import Controller
 
 
 @dataclass(frozen=True)
-class OpenLoopParams:
+class OpenLoopParams(ParamSet):
     amplitude: float = pfield(5.0, doc="amplitude A", unit="V or rad/s")
     omega: float = pfield(2 * math.pi, doc="angular frequency w", unit="rad/s", lo=0.0)
     offset: float = pfield(0.0, doc="offset", unit="V or rad/s")
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class OpenLoop(Controller):
     Params = OpenLoopParams
     name = "openloop"
     uses_pressures = False
-    continuous_ok = True      # a pure function of its inputs: usable at every RK4 stage
+    continuous_form = "static"      # a pure function of its inputs: usable at every RK4 stage
 
     def step(self, ref: Reference, m: Measurement, est: Estimate, dt: float) -> Command:
         p = self.p

@@ -18,14 +18,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import Controller
+from ehs_core.params import ParamSet, pfield
 from ehs_core.signals import Command, Estimate, Measurement, Reference
 
-from .base import Controller
 
 
 @dataclass(frozen=True)
-class PIDParams:
+class PIDParams(ParamSet):
     kp: float = pfield(doc="proportional gain K_P", unit="u/rad", lo=0.0)
     ki: float = pfield(0.0, doc="integral gain K_I", unit="u/(rad s)", lo=0.0)
     kd: float = pfield(0.0, doc="derivative gain K_D", unit="u s/rad", lo=0.0)
@@ -34,14 +34,12 @@ class PIDParams:
     kt: float = pfield(0.0, doc="back-calculation tracking gain K_t", unit="1/s", lo=0.0)
     kv: float = pfield(0.0, doc="velocity feed-forward gain K_V (PIDVFF only)", unit="u s/rad", lo=0.0)
 
-    def __post_init__(self):
-        check_ranges(self)
-
 
 class PID(Controller):
     Params = PIDParams
     name = "pid"
     uses_pressures = False
+    continuous_form = "ode"         # own states integrated with the plant: c_initial, c_output, c_rhs
     _names = ("P", "I", "D", "FF")
 
     def reset(self):
@@ -84,7 +82,6 @@ class PID(Controller):
     # States: I = int e dt, and y_f, a first-order filter of the measurement that realises the
     # derivative: D = K_D (x1d' - (y - y_f)/T_c), T_c = derivative_tc, or the sample period when
     # derivative_tc = 0 (an ideal derivative is not a causal block; interpretation P-1).
-    continuous_ode = True
 
     def c_initial(self, ref: Reference, m: Measurement, est: Estimate, dt: float) -> tuple:
         return (0.0, m.angle)

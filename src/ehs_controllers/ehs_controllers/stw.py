@@ -24,22 +24,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import Controller
+from ehs_core.params import ParamSet, pfield
 from ehs_core.signals import Command, Estimate, Measurement, Reference
 
-from .base import Controller
 
 
 @dataclass(frozen=True)
-class STWParams:
+class STWParams(ParamSet):
     l1: float = pfield(458.0, doc="l1 of (6.26) (Ch. 6.3.1: 4.58e2)", unit="u/(s rad^0.5)", lo=0.0)
     l2: float = pfield(15.0, doc="l2 of (6.26) (Ch. 6.3.1: 15)", unit="u/s^2", lo=0.0)
     form: str = pfield("standard", doc="standard: u = -l1 |e|^0.5 sgn e + v (the super-twisting algorithm); "
                        "printed: u' = -l1 |e|^0.5 sgn e + v as (6.26) prints it (D-4)",
                        choices=("standard", "printed"), runtime=False)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 def _sgn(e: float) -> float:
@@ -50,7 +47,7 @@ class SuperTwisting(Controller):
     Params = STWParams
     name = "stw"
     uses_pressures = False
-    continuous_ode = True
+    continuous_form = "ode"         # own states integrated with the plant: c_initial, c_output, c_rhs
     _names = ("u_state", "v")
 
     def reset(self) -> None:

@@ -1,7 +1,8 @@
-"""ehs_core: the ROS-free kernel of ehs_adrc.
+"""ehs_core: the ROS-free kernel of ehs_adrc, the ground floor every other package stands on.
 
-Models, parameter sets, integrators, trajectories, disturbance profiles, metrics,
-registries and the sampled closed loop.  Nothing here imports rclpy or reads a
-clock; everything is plain Python floats (numpy where arrays help).
+Plug-in interfaces and their entry-point registries, plant models, signals, parameter sets,
+integrators, trajectories, disturbances, sensor models, metrics and the configuration schema.
+Nothing here imports rclpy, names another package of the project or reads a clock;
+everything is plain Python floats (numpy where arrays help).
 """
 __version__ = "0.1.0"

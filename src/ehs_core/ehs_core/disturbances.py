@@ -15,29 +15,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .params import check_ranges, pfield
+from .params import ParamSet, pfield
 
 
 @dataclass(frozen=True)
-class SineParams:
+class SineParams(ParamSet):
     amplitude: float = pfield(0.0, doc="amplitude A (0 disables)", unit="channel unit")
     omega: float = pfield(0.0, doc="angular frequency w", unit="rad/s", lo=0.0)
     phase: float = pfield(0.0, doc="phase", unit="rad")
     t_start: float = pfield(0.0, doc="switch-on time; the sine's argument starts there (3.45)", unit="s", lo=0.0)
 
-    def __post_init__(self):
-        check_ranges(self)
-
 
 @dataclass(frozen=True)
-class DisturbanceParams:
+class DisturbanceParams(ParamSet):
     """``disturbance.*`` in a scenario."""
     d1: SineParams = pfield(SineParams(), doc="mismatched disturbance d1 [rad/s^2]")
     d2: SineParams = pfield(SineParams(), doc="matched disturbance d2 [rad/s^3]")
     tau: SineParams = pfield(SineParams(), doc="external torque [N m] (EHA only)")
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 def _zero(t: float) -> float:

@@ -24,7 +24,7 @@ from dataclasses import MISSING, dataclass
 from typing import Any, Mapping
 
 __all__ = [
-    "ConfigError", "pfield", "check_ranges", "from_mapping", "to_mapping",
+    "ConfigError", "ParamSet", "pfield", "check_ranges", "from_mapping", "to_mapping",
     "ParamSpec", "specs", "unflatten",
 ]
 
@@ -54,6 +54,22 @@ def pfield(default: Any = MISSING, *, doc: str, unit: str = "", lo: float | None
     if isinstance(default, (list, dict, set)):
         raise TypeError("use a tuple for sequence defaults")
     return dataclasses.field(default=default, metadata=meta)
+
+
+class ParamSet:
+    """Base of every parameter set: ``@dataclass(frozen=True) class XParams(ParamSet)``.
+
+    Construction checks every field against its :func:`pfield` range (:func:`check_ranges`)
+    and then calls :meth:`validate` for the relations between fields, so no set can exist
+    with an out-of-range value, however it was built (YAML, ``ros2 param set``, code).
+    """
+
+    def __post_init__(self):
+        check_ranges(self)
+        self.validate()
+
+    def validate(self) -> None:
+        """Relations between fields (raise :class:`ConfigError` naming the field); none by default."""
 
 
 def _hints(cls) -> dict:

@@ -16,12 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .params import ConfigError, check_ranges, pfield
+from .params import ConfigError, ParamSet, pfield
 from .signals import Measurement
 
 
 @dataclass(frozen=True)
-class GuardParams:
+class GuardParams(ParamSet):
     angle_min: float = pfield(-2 * math.pi, doc="lowest plausible angle", unit="rad")
     angle_max: float = pfield(2 * math.pi, doc="highest plausible angle", unit="rad")
     pressure_min: float = pfield(-1.0e6, doc="lowest plausible chamber pressure", unit="Pa")
@@ -31,8 +31,7 @@ class GuardParams:
                             unit="s", lo=0.0)
     latch: bool = pfield(True, doc="a value fault (NaN, invalid, out of range) holds the safe value until reset")
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.angle_max <= self.angle_min:
             raise ConfigError("angle_max", f"must exceed angle_min ({self.angle_min})")
         if self.pressure_max <= self.pressure_min:

@@ -16,20 +16,17 @@ import math
 import random
 from dataclasses import dataclass
 
-from .params import ConfigError, check_ranges, pfield
+from .params import ConfigError, ParamSet, pfield
 from .signals import Measurement
 
 
 @dataclass(frozen=True)
-class EncoderParams:
+class EncoderParams(ParamSet):
     enabled: bool = pfield(False, doc="quantize the angle like the incremental encoder", runtime=False)
     ppr: int = pfield(5000, doc="pulses per revolution", lo=1, runtime=False)
     quadrature: int = pfield(4, doc="decoding factor", choices=(1, 2, 4), runtime=False)
     zero_offset: float = pfield(0.0, doc="angle at which the count is zero", unit="rad")
     direction: float = pfield(1.0, doc="count direction", choices=(1.0, -1.0))
-
-    def __post_init__(self):
-        check_ranges(self)
 
     @property
     def counts_per_rad(self) -> float:
@@ -37,27 +34,23 @@ class EncoderParams:
 
 
 @dataclass(frozen=True)
-class PressureSensorParams:
+class PressureSensorParams(ParamSet):
     enabled: bool = pfield(False, doc="apply noise, range and quantization", runtime=False)
     noise_std: float = pfield(0.0, doc="standard deviation of additive Gaussian noise", unit="Pa", lo=0.0)
     range_min: float = pfield(0.0, doc="lower end of the measuring range (4 mA)", unit="Pa")
     range_max: float = pfield(2.5e7, doc="upper end of the measuring range (20 mA)", unit="Pa")
     bits: int = pfield(12, doc="ADC resolution over the range; 0 = none", lo=0, hi=32)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.range_max <= self.range_min:
             raise ConfigError("range_max", f"must exceed range_min ({self.range_min})")
 
 
 @dataclass(frozen=True)
-class SensorParams:
+class SensorParams(ParamSet):
     encoder: EncoderParams = pfield(EncoderParams(), doc="angle sensor")
     pressure: PressureSensorParams = pfield(PressureSensorParams(), doc="both pressure transmitters")
     seed: int = pfield(0, doc="seed of the noise generator", lo=0, runtime=False)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class SensorModel:

@@ -17,14 +17,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .params import ConfigError, check_ranges, pfield
+from .params import ConfigError, ParamSet, pfield
 from .signals import Reference
 
 DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)
-class TrajectoryParams:
+class TrajectoryParams(ParamSet):
     """``trajectory.*`` in a scenario.  ``type`` is a shape or a thesis preset name."""
     type: str = pfield(doc="shape (ramped_cosine, sine, constant) or thesis preset (see PRESETS)", runtime=False)
     amplitude: float = pfield(0.0, doc="amplitude A", unit="unit")
@@ -34,8 +34,7 @@ class TrajectoryParams:
     ramp_rate: float = pfield(1.0, doc="lam of the (1 - exp(-lam t)) start-up factor; 0 = none", unit="1/s", lo=0.0)
     unit: str = pfield("deg", doc="unit of amplitude and offset", choices=("deg", "rad"))
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.type not in SHAPES and self.type not in PRESETS:
             raise ConfigError("type", f"unknown trajectory '{self.type}'; valid: "
                                       f"{', '.join(sorted(SHAPES) + sorted(PRESETS))}")

@@ -1,22 +1,28 @@
 """Hardware bridge node: the pump bench over CAN, with the sim plant node's topics.
 
-    ros2 run ehs_hw_bridge bridge_node --ros-args --params-file config/scenarios/hw_ch6a_esmobc.yaml
+    ros2 run ehs_hw_bridge bridge_node --ros-args --params-file config/scenarios/bench_ch6a_esmobc.yaml
 
-It publishes ``ehs/sensor_state`` (one per encoder frame, pressures from the latest
-Pressures frame) and turns ``ehs/command`` (pump speed, rad/s) into MotorCommand
-frames, so the controller and observers cannot tell it from ``plant_node``.
+It publishes ``ehs/sensor_state`` (one per complete sample of the board: EncoderCounts, then
+Pressures) and turns ``ehs/command`` (pump speed, rad/s) into MotorCommand frames, so the
+controller and observers cannot tell it from ``plant_node``.
 
-Lifecycle (rclpy LifecycleNode, as ros2_control's hardware components): configure
-opens the bus; activate enables output; deactivate, cleanup and shutdown send stop.
-With ``autostart`` (default) it configures and activates itself at start.
+Lifecycle (rclpy LifecycleNode, as ros2_control's hardware components): configure opens the
+bus; activate enables output; deactivate, cleanup and shutdown send stop.  With ``autostart``
+(default) it configures and activates itself at start.
 
-Safety (ehs_hw_bridge.core): command watchdog, sensor timeout, angle limits, pressure
-limit, the ``~/estop`` service; ``~/reset`` clears a latched fault. Every fault is on
-/diagnostics with its cause, and the motor is stopped on every exit path, SIGINT and
-SIGTERM included. Bad frames are counted (diagnostics) and ignored.
+Safety (ehs_hw_bridge.core): command watchdog, sensor timeout, angle limits, pressure limit,
+the ``~/estop`` service; ``~/reset`` clears a latched fault.  Every fault is logged when it
+latches and is on /diagnostics with its cause, and the motor is stopped on every exit path,
+SIGINT and SIGTERM included.  Bad frames are counted (diagnostics) and ignored.
 
-With ``emulator.enabled`` the bench emulator runs in this process on the virtual bus
-(plant "hw-emulated"): in lockstep it ends the run like the sim plant (ehs/run_done).
+The bus side is :class:`~ehs_hw_bridge.bridge_io.BridgeIO` in both drives: standalone, a reader
+thread calls its ``read`` and the command callback its ``write``; in the composed real-time
+loop (ehs_bringup.rt_loop, ``composed=True``) the loop calls :meth:`read` and :meth:`write` of
+this node itself (a sampled :class:`ehs_runtime.rt.LoopIO`).  The services, the lifecycle and
+the safe exit are this class's in both.
+
+With ``emulator.enabled`` the bench emulator runs in this process on the virtual bus (plant
+"hw-emulated"): in lockstep it ends the run like the sim plant (ehs/run_done).
 """
 from __future__ import annotations
 
@@ -29,245 +35,214 @@ from std_srvs.srv import Trigger
 
 from ehs_msgs.msg import ActuatorCommand, SensorState
 from ehs_ros import convert, diag, topics
-from ehs_ros.params import ParamBinder
+from ehs_ros.node import EhsNode
+from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_runtime.scenario import BRIDGE_NODE, load_scenario
 
-from .config import bridge_config, bridge_specs
-from .core import ACTIVE, FAULT, BridgeCore
+from .bridge_config import bridge_config, bridge_specs
+from .bridge_io import BridgeIO
+from .core import ACTIVE, FAULT
+from .emulator import start_emulator
 from .protocol import Codec, open_bus
 
 
-class BridgeNode(LifecycleNode):
-    TICK = 0.002    # s: watchdog / heartbeat period
+class BridgeNode(EhsNode, LifecycleNode):
+    clocked = False           # as a LoopIO: the board's samples clock the composed loop
 
-    def __init__(self, name: str = "ehs_bridge"):
+    def __init__(self, name: str = BRIDGE_NODE, composed: bool = False, n_samples: int | None = None):
         super().__init__(name)
         self.binder = ParamBinder(self, bridge_config, bridge_specs)
         self.cfg = cfg = self.binder.config
         self.codec = Codec(cfg.can)
-        self.core = BridgeCore(cfg.bridge, self.codec)
-        self.lock = threading.Lock()
-        self.log_lock = threading.Lock()     # python-can writers are not thread-safe
-        self.lockstep = cfg.run.mode == "lockstep"
+        self.composed = composed
+        self.lockstep = cfg.run.mode == "lockstep" and not composed
         self.dt = cfg.run.dt
-        self.bus = None
-        self.logger_can = None
-        self.done = False
-        self.exit_code = 0
+        self.n_samples = n_samples if n_samples is not None else cfg.run.n_samples
+        self.io: BridgeIO | None = None
         self._stop = threading.Event()
-        self._threads = []
+        self._reader_thread = None
         self.emu_thread = None
-        self.sent_stop = 0
+        self.reset_hooks = []                # more latches the ~/reset service clears (the composed loop's)
+        self._sensor_msg = SensorState()
         self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        if not composed:
+            self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.create_service(Trigger, "~/estop", self.on_estop)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
-        self.last_fault_logged = ""
         self.active = False
 
     # --- lifecycle ----------------------------------------------------------------------------
     def start(self):
         if self.cfg.autostart:
             self.trigger_configure()
-            if self.bus is not None:          # configure failed: the error is logged, the node exits 2
+            if self.io is not None:           # configure failed: the error is logged, the node exits 2
                 self.trigger_activate()
 
     def on_configure(self, state):
         import can
         c = self.cfg.can
         try:
-            self.bus = open_bus(c)
+            bus = open_bus(c)
         except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
             self.get_logger().error(f"cannot open CAN {c.interface}:{c.channel}: {e}")
             self.exit_code = 2
             self.done = True
             return TransitionCallbackReturn.FAILURE
-        if c.log_file:
-            self.logger_can = can.Logger(c.log_file)
+        log = can.Logger(c.log_file) if c.log_file else None
+        self.io = BridgeIO(self.cfg.bridge, self.codec, bus, self.dt, can_log=log)
+        self.io.on_fault = lambda reason: self.get_logger().error(f"motor stopped: {reason}")
         if self.cfg.emulator.enabled:
             self._start_emulator()
-        for target in (self._reader, self._ticker):
-            th = threading.Thread(target=target, daemon=True)
-            th.start()
-            self._threads.append(th)
+        if not self.composed:
+            self._reader_thread = threading.Thread(target=self._reader, name="bridge-reader", daemon=True)
+            self._reader_thread.start()
         self.get_logger().info(f"CAN {c.interface}:{c.channel} open; output disabled until activate")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
-        with self.lock:
-            try:
-                self.core.activate(time.monotonic())
-            except RuntimeError as e:
-                self.get_logger().error(str(e))
-                return TransitionCallbackReturn.FAILURE
+        try:
+            self.io.activate()
+        except RuntimeError as e:
+            self.get_logger().error(str(e))
+            return TransitionCallbackReturn.FAILURE
         self.active = True
         self.get_logger().info("output enabled")
         return super().on_activate(state)
 
     def on_deactivate(self, state):
         self.active = False
-        with self.lock:
-            self._send(self.core.deactivate())
+        self.io.deactivate()
         self.get_logger().info("output disabled: motor stopped")
         return super().on_deactivate(state)
 
     def on_cleanup(self, state):
-        self._shutdown_bus()
+        self._close()
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state):
-        self._shutdown_bus()
+        self._close()
         return TransitionCallbackReturn.SUCCESS
 
-    # --- bus ------------------------------------------------------------------------------------
-    def _send(self, frame):
-        if frame is None or self.bus is None:
-            return
-        import can
-        arb_id, data = frame
-        m = can.Message(arbitration_id=arb_id, data=data, is_extended_id=False, timestamp=time.time())
-        try:
-            self.bus.send(m)
-            if self.logger_can is not None:
-                with self.log_lock:
-                    self.logger_can.on_message_received(m)
-            if self.core.is_stop(frame):
-                self.sent_stop += 1
-        except Exception as e:  # noqa: BLE001 - a bus error must stop the motor, not the node
-            with self.lock:
-                self.core.trip(f"CAN send failed: {e}", time.monotonic())
-
-    def _reader(self):
-        while not self._stop.is_set():
-            try:
-                msg = self.bus.recv(timeout=0.005)
-            except Exception as e:  # noqa: BLE001
-                with self.lock:
-                    self._send(self.core.trip(f"CAN receive failed: {e}", time.monotonic()))
-                time.sleep(0.01)
-                continue
-            if msg is None:
-                continue
-            if self.logger_can is not None:
-                with self.log_lock:
-                    self.logger_can.on_message_received(msg)
-            now = time.monotonic()
-            with self.lock:
-                m, frames = self.core.on_frame(msg.arbitration_id, bytes(msg.data), now)
-                for f in frames:
-                    self._send(f)
-            if m is not None:
-                out = convert.sensor_msg(m)
-                if self.lockstep:
-                    out.header.stamp = convert.stamp(m.k * self.dt)
-                else:
-                    out.header.stamp = self.get_clock().now().to_msg()
-                out.angle_valid = True
-                self.pub_sensor.publish(out)
-
-    def _ticker(self):
-        while not self._stop.is_set():
-            with self.lock:
-                for f in self.core.tick(time.monotonic()):
-                    self._send(f)
-            if self.core.state == FAULT and self.core.fault != self.last_fault_logged:
-                self.last_fault_logged = self.core.fault
-                self.get_logger().error(f"motor stopped: {self.core.fault}")
-            time.sleep(self.TICK)
-
     def _start_emulator(self):
-        import can
+        e = self.cfg.emulator
+        scn = load_scenario(e.scenario)
+        if self.lockstep:
+            def ready():
+                return self.pub_sensor.get_subscription_count() >= e.wait_for_subscribers
 
-        from ehs_core.config import find_config, load_scenario
+            def done(k):
+                if k >= scn.plant.run.n_samples:
+                    time.sleep(0.05)
+                    msg = UInt64()
+                    msg.data = k
+                    self.pub_done.publish(msg)
+                    self.get_logger().info(f"emulated run ended at sample {k}")
+                    self.done = True
+            n = scn.plant.run.n_samples
+        else:
+            ready = done = None
+            n = self.n_samples + 1000            # the board streams on while the loop stops
+        self.emu_thread, _core = start_emulator(scn.plant, self.codec, self.cfg.bridge.md03, self.cfg.bridge.transmitter,
+                                         self.cfg.can.channel, n, scn.plant.run.dt, self.lockstep, self._stop,
+                                         ready, done)
+        self.get_logger().info(f"bench emulator on the virtual bus '{self.cfg.can.channel}' (plant of "
+                               f"{e.scenario}), {'lockstep' if self.lockstep else 'real time'}")
 
-        from .emulator import EmulatorCore, run_bus
-        scn = load_scenario(str(find_config(self.cfg.emulator.scenario)))
-        core = EmulatorCore(scn.plant, self.codec, self.cfg.bridge.md03, self.cfg.bridge.transmitter)
-        ebus = can.Bus(interface="virtual", channel=self.cfg.can.channel, receive_own_messages=False)
+    # --- the loop's I/O (composed: called by the loop's thread) --------------------------------
+    @property
+    def arrival(self):
+        return self.io.arrival
 
-        def body():
-            need = self.cfg.emulator.wait_for_subscribers
-            while not self._stop.is_set() and self.pub_sensor.get_subscription_count() < need:
-                time.sleep(0.01)
-            time.sleep(0.5)                 # let the graph connect, like the sim plant's settle time
-            try:
-                k = run_bus(core, ebus, scn.plant.run.n_samples, scn.plant.run.dt, self.lockstep, self._stop)
-            finally:
-                ebus.shutdown()
-            if self.lockstep and k >= scn.plant.run.n_samples:
-                time.sleep(0.05)
-                msg = UInt64()
-                msg.data = k
-                self.pub_done.publish(msg)
-                self.get_logger().info(f"emulated run ended at sample {k}")
-                self.done = True
-        self.emu_thread = threading.Thread(target=body, daemon=True)
-        self.emu_thread.start()
+    def read(self, deadline: float):
+        return self.io.read(deadline)
 
-    # --- ROS side -------------------------------------------------------------------------------
+    def write(self, u: float, m) -> None:
+        self.io.write(u, m)
+
+    def flush(self) -> int:
+        return self.io.flush()
+
+    def status(self) -> dict:
+        return self.io.status()
+
+    def telemetry_publishers(self) -> list:
+        """The per-sample topics of this node (no ground truth on a bench)."""
+        return [self.pub_sensor]
+
+    def publish_telemetry(self, m) -> None:
+        """The sample as ``ehs/sensor_state`` (stamped with its sample time k dt)."""
+        if not self.composed or self.pub_sensor.get_subscription_count():
+            self.pub_sensor.publish(convert.sensor_msg(m, msg=self._sensor_msg))
+
+    # --- the standalone node ---------------------------------------------------------------------
+    def _reader(self):
+        io = self.io
+        while not self._stop.is_set() and not io.closed:
+            m = io.read(time.monotonic() + 0.05)
+            if m is None:
+                continue
+            out = convert.sensor_msg(m)
+            if not self.lockstep:
+                out.header.stamp = self.get_clock().now().to_msg()   # real time: the PC's clock
+            self.pub_sensor.publish(out)
+
     def on_command(self, msg: ActuatorCommand):
-        with self.lock:
-            frame, _sat = self.core.command(msg.value, time.monotonic(), msg.sample if self.lockstep else None)
-            self._send(frame)
+        if self.io is not None:
+            self.io.write(msg.value, None, msg.sample if self.lockstep else None)
 
     def on_estop(self, _req, resp):
-        with self.lock:
-            self._send(self.core.trip("e-stop service", time.monotonic()))
+        self.io.estop("e-stop service")
+        self.get_logger().error("e-stop service: motor stopped (latched; ~/reset clears it)")
         resp.success = True
         resp.message = "motor stopped (latched; ~/reset to clear)"
         return resp
 
     def on_reset(self, _req, resp):
-        with self.lock:
-            was = self.core.reset()
-            if self.active:
-                self.core.activate(time.monotonic())
+        cleared = [self.io.reset(activate=self.active)] + [hook() for hook in self.reset_hooks]
+        cleared = "; ".join(c for c in cleared if c)
         resp.success = True
-        resp.message = f"cleared: {was}" if was else "no latched fault"
+        resp.message = f"cleared: {cleared}" if cleared else "no latched fault"
+        self.get_logger().info(f"reset: {resp.message}")
         return resp
 
     def publish_diagnostics(self):
-        c = self.core
+        if self.io is None:
+            return
+        c = self.io.core
         level = diag.ERROR if c.state == FAULT else (diag.OK if c.state == ACTIVE else diag.WARN)
-        vals = {"state": c.state, "fault": c.fault, "sample": max(c.k, 0), "frames_in": c.frames_in,
-                "stop_frames_sent": self.sent_stop,
-                **{f"bad_{k}": v for k, v in c.bad.items()}}
+        vals = dict(self.io.status())
         vals.update({f"md03_{k}": v for k, v in c.status.items()})
         st = diag.status(f"{self.get_name()}: bridge", f"{self.cfg.can.interface}:{self.cfg.can.channel}", level,
                          c.fault or c.state, vals)
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
 
-    def _shutdown_bus(self):
-        if self.bus is None:
+    def _close(self):
+        """Stop (three times), then close the bus; the reader and the emulator end."""
+        if self.io is None:
             return
-        with self.lock:
-            self.core.state = "inactive" if self.core.state != FAULT else FAULT
-            for _ in range(3):              # stop, said three times: a lost frame must not leave it running
-                self._send(self.core.stop_frame())
+        self.io.close()
         self._stop.set()
-        for th in self._threads:
-            th.join(timeout=1.0)
-        if self.emu_thread is not None:
-            self.emu_thread.join(timeout=1.0)
-        if self.logger_can is not None:
-            self.logger_can.stop()
-            self.logger_can = None
-        self.bus.shutdown()
-        self.bus = None
+        for th in (self._reader_thread, self.emu_thread):
+            if th is not None:
+                th.join(timeout=1.0)
 
     def on_exit(self):
         """Every exit path: the motor is stopped before the bus closes."""
         self.publish_diagnostics()
-        self._shutdown_bus()
-        self.get_logger().info(f"bridge stopped ({self.core.state}{': ' + self.core.fault if self.core.fault else ''}); "
-                               f"{self.core.frames_in} frames in, bad {self.core.bad}, last sample {self.core.k}")
+        self._close()
+        if self.io is not None:
+            s = self.io.status()
+            self.get_logger().info(f"bridge stopped ({s['state']}{': ' + s['fault'] if s['fault'] else ''}); "
+                                   f"{s['frames_in']} frames in, {s['frames_sent']} sent, {s['stop_frames_sent']} "
+                                   f"stop frames, bad {self.io.core.bad}, last sample {self.io.core.k}")
 
 
 def main(args=None):
-    raise SystemExit(run(BridgeNode, "ehs_bridge", args))
+    raise SystemExit(run(BridgeNode, BRIDGE_NODE, args))
 
 
 if __name__ == "__main__":

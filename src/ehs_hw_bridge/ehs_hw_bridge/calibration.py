@@ -14,13 +14,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.params import ConfigError, ParamSet, pfield
 
 STOP, FORWARD, REVERSE = 0, 1, 2
 
 
 @dataclass(frozen=True)
-class MD03Params:
+class MD03Params(ParamSet):
     speed_max_byte: int = pfield(243, doc="largest speed register value", lo=1, hi=255)
     gain: float = pfield(243.0 / 314.0, doc="speed register counts per rad/s of pump speed", unit="1/(rad/s)",
                          lo=0.0, lo_open=True)
@@ -29,8 +29,7 @@ class MD03Params:
     direction: float = pfield(1.0, doc="+1: positive pump speed is MD03 'forward'", choices=(1.0, -1.0))
     acceleration: int = pfield(0, doc="MD03 acceleration register (0 = fastest)", lo=0, hi=255)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.offset >= self.speed_max_byte:
             raise ConfigError("offset", f"must be below speed_max_byte ({self.speed_max_byte})")
 
@@ -57,14 +56,13 @@ def md03_speed(command: int, byte: int, p: MD03Params) -> float:
 
 
 @dataclass(frozen=True)
-class TransmitterParams:
+class TransmitterParams(ParamSet):
     range_min: float = pfield(0.0, doc="pressure at 4 mA", unit="Pa")
     range_max: float = pfield(2.5e7, doc="pressure at 20 mA", unit="Pa")
     fault_low: float = pfield(3.6, doc="below this current the loop is broken (NE 43)", unit="mA", lo=0.0)
     fault_high: float = pfield(21.0, doc="above this current the transmitter is faulty (NE 43)", unit="mA")
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.range_max <= self.range_min:
             raise ConfigError("range_max", f"must exceed range_min ({self.range_min})")
         if not self.fault_low < 4.0 < 20.0 < self.fault_high:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.params import ConfigError, ParamSet, pfield
 from ehs_core.sensors import EncoderParams
 from ehs_core.signals import Measurement
 
@@ -31,7 +31,7 @@ HB_STATE = {INACTIVE: 1, ACTIVE: 2, FAULT: 3}
 
 
 @dataclass(frozen=True)
-class SafetyParams:
+class SafetyParams(ParamSet):
     command_timeout: float = pfield(0.02, doc="stop when no command for this long (once commands flow)", unit="s",
                                     lo=0.0, lo_open=True)
     sensor_timeout: float = pfield(0.02, doc="stop when no encoder frame for this long (once frames flow)",
@@ -41,8 +41,7 @@ class SafetyParams:
     pressure_max: float = pfield(1.2e7, doc="stop when P1 or P2 exceeds this", unit="Pa", lo=0.0, lo_open=True)
     heartbeat_period: float = pfield(0.1, doc="HeartbeatPC period", unit="s", lo=0.0, lo_open=True)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.angle_max <= self.angle_min:
             raise ConfigError("safety.angle_max", f"must exceed angle_min ({self.angle_min})")
 

@@ -25,24 +25,20 @@ import sys
 import threading
 import time
 
-from ehs_core.config import PlantNodeConfig, find_config, load_scenario
+from ehs_core.files import find_config
 from ehs_core.params import ConfigError
-from ehs_core.simulation import PlantSimulator
+from ehs_core.schema import PlantConfig
+from ehs_runtime.plant import PlantSimulator
+from ehs_runtime.scenario import load_scenario
 
-from .calibration import MD03Params, TransmitterParams, md03_speed
+from .calibration import MD03Params, TransmitterParams, current_from_pressure, md03_speed
 from .protocol import CanParams, Codec, FrameError
-
-
-def current_from_pressure(p: float, t: TransmitterParams) -> float:
-    """Pa -> mA of a 4-20 mA transmitter (clipped to 3.8..20.5 mA like a real one's saturation)."""
-    mA = 4.0 + 16.0 * (p - t.range_min) / (t.range_max - t.range_min)
-    return min(max(mA, 3.8), 20.5)
 
 
 class EmulatorCore:
     """The board and the plant, without a bus or a clock."""
 
-    def __init__(self, plant: PlantNodeConfig, codec: Codec, md03: MD03Params = MD03Params(),
+    def __init__(self, plant: PlantConfig, codec: Codec, md03: MD03Params = MD03Params(),
                  transmitter: TransmitterParams = TransmitterParams()):
         self.sim = PlantSimulator(plant)
         self.codec = codec
@@ -136,6 +132,32 @@ def run_bus(core: EmulatorCore, bus, n_samples: int, dt: float, lockstep: bool, 
             send(core.status_frames())
             next_status = now + 0.1
     return core.sim.k
+
+
+def start_emulator(plant_cfg, codec: Codec, md03: MD03Params, transmitter: TransmitterParams, channel: str,
+                   n_samples: int, dt: float, lockstep: bool, stop: threading.Event, ready=None, on_done=None):
+    """The bench emulator on python-can's virtual bus ``channel`` in a thread of this process (the
+    in-process hardware path of a simulated experiment).  ``ready()`` (optional) is polled until
+    true before sample 0, then the graph gets 0.5 s to settle, as the sim plant's settle time;
+    ``on_done(k)`` (optional) is called when the run is over.  Returns (thread, EmulatorCore)."""
+    import can
+    core = EmulatorCore(plant_cfg, codec, md03, transmitter)
+    ebus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+
+    def body():
+        try:
+            if ready is not None:
+                while not stop.is_set() and not ready():
+                    time.sleep(0.01)
+                time.sleep(0.5)
+            k = run_bus(core, ebus, n_samples, dt, lockstep, stop)
+        finally:
+            ebus.shutdown()
+        if on_done is not None:
+            on_done(k)
+    th = threading.Thread(target=body, name="bench-emulator", daemon=True)
+    th.start()
+    return th, core
 
 
 def main(argv=None) -> int:

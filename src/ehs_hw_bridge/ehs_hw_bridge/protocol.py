@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.config import find_config
-from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.files import find_config
+from ehs_core.params import ConfigError, ParamSet, pfield
 
 FRAMES = ("MotorCommand", "EncoderCounts", "Pressures", "BoardStatus", "HeartbeatPC", "HeartbeatBoard")
 
 
 @dataclass(frozen=True)
-class CanParams:
+class CanParams(ParamSet):
     interface: str = pfield("virtual", doc="python-can interface: socketcan, virtual (in-process), udp_multicast, "
                             "pcan, kvaser, ...", runtime=False)
     channel: str = pfield("ehs_bench", doc="python-can channel (e.g. can0, vcan0)", runtime=False)
@@ -34,8 +34,7 @@ class CanParams:
     log_file: str = pfield("", doc="raw CAN log (python-can writer by extension: .blf, .asc, .log); '' = off",
                            runtime=False)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         ids = [self.id_command, self.id_encoder, self.id_pressure, self.id_status, self.id_heartbeat_pc,
                self.id_heartbeat_board]
         if len(set(ids)) != len(ids):

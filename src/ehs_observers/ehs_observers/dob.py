@@ -12,20 +12,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import OdeParams
+from ehs_core.params import pfield
 
 from .levant import WithDifferentiator
 
 
 @dataclass(frozen=True)
-class DOBParams:
+class DOBParams(OdeParams):
     l1: float = pfield(450.0, doc="gain of the mismatched-disturbance observer (3.6)", unit="1/s", lo=0.0, lo_open=True)
     l2: float = pfield(450.0, doc="gain of the matched-disturbance observer (3.16)", unit="1/s", lo=0.0, lo_open=True)
     levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="lambda_1..3 of the differentiator (3.1)")
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class DualDOB(WithDifferentiator):

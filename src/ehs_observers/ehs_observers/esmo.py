@@ -1,53 +1,60 @@
-"""The dual extended sliding mode observers of Ch. 4, (4.3)-(4.4).
+"""Ch. 6: the extended sliding mode observer (6.2) of the pump-controlled EHA, on
+position only.
 
-    x1h' = x2h + eta1 S(e1)                               e1 = x1 - x1h
-    x2h' = x3 + f1(x2h) + xe1h + 2 w1 eta1 S(e1)
-    xe1h' = w1^2 eta1 S(e1)                                              (4.3)
-    x3h' = f2(x2h, x3) + g2(x3, u) u + xe2h + eta2 S(e3)  e3 = x3 - x3h
-    xe2h' = 2 w2 eta2 S(e3)                                              (4.4)
+    v_eq  = eta S(x1 - x1h)
+    x1h'  = x2h + v_eq
+    x2h'  = x3h + f1(x2h) + 3 w v_eq
+    x3h'  = f2(x1, x2h, x3h) + g2(x1) u + xeh + 3 w^2 v_eq                  (6.2)
+    xeh'  = w^3 v_eq
 
-with S the boundary-layer sign of Remark 4-3, S(e) = tanh(e / eps); eps -> 0 is
-the discontinuous sign of (4.3)-(4.4).  The layer widths eps1 [rad] and eps2
-[rad/s^2] are parameters; their values are not in the thesis.  eps1 = 1e-3 rad and
-eps2 = 10 rad/s^2 keep the in-layer gains eta/eps (1e3 and 2e3 1/s) inside RK4's
-stability region at 1 ms and reproduce Fig. 4-2 (docs/reproduction.md).
+f1, f2, g2 of (6.2) are the EHA's f2, f3, g3 of (2.15) (the common model interface
+f_mech, f_press, g_in).  S is the boundary-layer sign S(e) = tanh(e / eps) of
+Remark 4-3 (the same choice as the dual ESMO of Ch. 4); the thesis gives neither
+eta nor a layer width for (6.2): interpretation E-8.  v_eq and omega are published
+in ``extras`` because ESMOBC (6.19) uses them.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
-
-from .eso import DualESO
+from ehs_core.interfaces import OdeObserver, OdeParams
+from ehs_core.params import pfield
+from ehs_core.signals import Estimate
 
 
 @dataclass(frozen=True)
-class DESMOParams:
-    omega1: float = pfield(450.0, doc="bandwidth of the mechanical ESMO (4.3)", unit="rad/s", lo=0.0, lo_open=True)
-    omega2: float = pfield(450.0, doc="bandwidth of the pressure ESMO (4.4)", unit="rad/s", lo=0.0, lo_open=True)
-    eta1: float = pfield(1.0, doc="switching gain of (4.3)", unit="rad/s", lo=0.0, lo_open=True)
-    eta2: float = pfield(2.0e4, doc="switching gain of (4.4)", unit="rad/s^3", lo=0.0, lo_open=True)
-    eps1: float = pfield(1.0e-3, doc="boundary layer of tanh(e1/eps1) (Remark 4-3)", unit="rad", lo=0.0, lo_open=True)
-    eps2: float = pfield(10.0, doc="boundary layer of tanh(e3/eps2) (Remark 4-3); inside it the gain is "
-                         "eta2/eps2, which RK4 at step h keeps stable only if h eta2/eps2 < 2.78",
-                         unit="rad/s^2", lo=0.0, lo_open=True)
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
-
-    def __post_init__(self):
-        check_ranges(self)
+class ESMOParams(OdeParams):
+    omega: float = pfield(120.0, doc="observer bandwidth omega (Ch. 6.3.1: 120)", unit="rad/s", lo=0.0, lo_open=True)
+    eta: float = pfield(0.5, doc="switching gain eta (6.2): must exceed the velocity estimation error "
+                        "(Theorem 6-1); not given in the thesis (E-8)", unit="rad/s", lo=0.0)
+    eps: float = pfield(5.0e-4, doc="boundary layer of S(e) = tanh(e/eps) (Remark 4-3; E-8): ~1.6 encoder "
+                        "counts, and eta/eps = 1000 1/s stays inside RK4's stability region at 1 ms",
+                        unit="rad", lo=0.0, lo_open=True)
 
 
-class DualESMO(DualESO):
-    """The dual ESO's structure with the sliding-mode injections of (4.3)-(4.4)."""
-    Params = DESMOParams
-    name = "desmo"
+class ESMO(OdeObserver):
+    Params = ESMOParams
+    name = "esmo"
+    uses_pressures = False
+    names = ("x1", "x2", "x3", "xe")
 
-    def corrections(self, e1: float, e3: float) -> tuple:
-        p = self.p
-        s1 = p.eta1 * math.tanh(e1 / p.eps1)
-        s3 = p.eta2 * math.tanh(e3 / p.eps2)
-        return (s1, 2 * p.omega1 * s1, p.omega1 ** 2 * s1), (s3, 2 * p.omega2 * s3)
+    def initial(self, y1, y3):
+        return (y1, 0.0, 0.0, 0.0)
 
-    def extras(self, z, y1, y3) -> tuple:
-        return (("x3_hat", z[3]), ("sliding_e1", y1 - z[0]), ("sliding_e3", y3 - z[3]))
+    def veq(self, z, y1) -> float:
+        return self.p.eta * math.tanh((y1 - z[0]) / self.p.eps)
+
+    def rhs(self, z, y1, y3, u):
+        m, w = self.model, self.p.omega
+        x1, x2, x3, xe = z
+        v = self.veq(z, y1)
+        return (x2 + v,
+                x3 + m.f_mech(y1, x2) + 3.0 * w * v,
+                m.f_press(y1, x2, x3) + m.g_in(y1, x3, u) * u + xe + 3.0 * w * w * v,
+                w ** 3 * v)
+
+    def output(self, z, y1, y3, u):
+        r = self.rhs(z, y1, y3, u)
+        return Estimate(observer=self.name, states=tuple(z), state_names=self.names, rates=r,
+                        d2=z[3], extras=(("v_eq", self.veq(z, y1)), ("omega", self.p.omega)))

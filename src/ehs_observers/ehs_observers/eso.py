@@ -22,20 +22,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import OdeObserver, OdeParams
+from ehs_core.params import pfield
 from ehs_core.signals import Estimate
-
-from .base import OdeObserver
 
 
 @dataclass(frozen=True)
-class ESOParams:
+class ESOParams(OdeParams):
     omega: float = pfield(450.0, doc="observer bandwidth omega_0 (H = [4w, 6w^2, 4w^3, w^4])", unit="rad/s",
                           lo=0.0, lo_open=True)
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class SingleESO(OdeObserver):
@@ -63,13 +58,9 @@ class SingleESO(OdeObserver):
 
 
 @dataclass(frozen=True)
-class DESOParams:
+class DESOParams(OdeParams):
     omega1: float = pfield(450.0, doc="bandwidth of the mechanical ESO (4.36)", unit="rad/s", lo=0.0, lo_open=True)
     omega2: float = pfield(450.0, doc="bandwidth of the pressure ESO (4.37)", unit="rad/s", lo=0.0, lo_open=True)
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class DualESO(OdeObserver):

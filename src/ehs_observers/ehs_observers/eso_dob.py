@@ -17,22 +17,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import OdeObserver, OdeParams
+from ehs_core.params import pfield
 from ehs_core.signals import Estimate
-
-from .base import OdeObserver
 
 
 @dataclass(frozen=True)
-class EsoDobParams:
+class EsoDobParams(OdeParams):
     omega1: float = pfield(50.0, doc="bandwidth of the ESO (7.2) (Ch. 7.3.1: 50)", unit="rad/s", lo=0.0, lo_open=True)
     omega2: float = pfield(50.0, doc="bandwidth of the mismatched DOB (7.17) (Ch. 7.3.1: 50)", unit="rad/s",
                            lo=0.0, lo_open=True)
     use_dob: bool = pfield(True, doc="run the mismatched DOB (7.17) (DESO-OFRC) or not (SESO-OFRC)", runtime=False)
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class EsoDob(OdeObserver):

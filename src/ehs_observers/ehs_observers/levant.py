@@ -17,20 +17,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.interfaces import OdeObserver, OdeParams
+from ehs_core.params import ConfigError, pfield
 from ehs_core.signals import Estimate
 
-from .base import OdeObserver, sign
+
+def sign(v: float) -> float:
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
 @dataclass(frozen=True)
-class LevantParams:
+class LevantParams(OdeParams):
     gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="lambda_0..lambda_n (n + 1 gains: order n); "
                                       "(3.1): 5, 5, 10")
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if len(self.gains) < 2:
             raise ConfigError("gains", "needs at least 2 gains (a first-order differentiator)")
         if any(g <= 0 for g in self.gains):
@@ -67,9 +68,8 @@ class Levant(OdeObserver):
     name = "levant"
     uses_pressures = False
 
-    def __init__(self, params, model):
-        self.core = LevantCore(params.gains)
-        super().__init__(params, model)
+    def configure(self):
+        self.core = LevantCore(self.p.gains)
 
     def initial(self, y1, y3):
         return (y1,) + (0.0,) * self.core.n
@@ -87,9 +87,8 @@ class WithDifferentiator(OdeObserver):
     """Base of observers whose velocity comes from Levant's differentiator of x1 (DOB, UDE):
     the state is (differentiator states..., own states...); ``params.levant_gains`` set it."""
 
-    def __init__(self, params, model):
-        self.lev = LevantCore(params.levant_gains)
-        super().__init__(params, model)
+    def configure(self):
+        self.lev = LevantCore(self.p.levant_gains)
 
     def split(self, z, y1):
         """(v, x2_hat, x2_hat', own states) for the state z."""

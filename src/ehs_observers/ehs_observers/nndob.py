@@ -39,10 +39,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.interfaces import OdeObserver, OdeParams
+from ehs_core.params import ConfigError, pfield
 from ehs_core.signals import Command, Estimate
 
-from .base import OdeObserver
 from .levant import LevantCore
 from .rbf import RBFBasis, RBFBasisParams
 
@@ -56,7 +56,7 @@ def _basis(scales):
 
 
 @dataclass(frozen=True)
-class NNDOBParams:
+class NNDOBParams(OdeParams):
     levant_x1: tuple[float, ...] = pfield((100.0, 50.0, 100.0, 100.0), doc="varsigma_1..4 of (5.15)",
                                           runtime=False)
     levant_x3: tuple[float, ...] = pfield((350.0, 1.5e4, 1.5e4), doc="xi_1..3 of (5.16)", runtime=False)
@@ -88,10 +88,8 @@ class NNDOBParams:
     g2_min: float = pfield(1.0e4, doc="lower bound of g2_hat (g2 > 0, Assumption 2-1): the projection of "
                            "W_g2' and the floor of the reported g2_hat (N-4)", unit="rad/s^3/V", lo=0.0,
                            lo_open=True)
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if len(self.levant_x1) != 4:
             raise ConfigError("levant_x1", f"(5.15) has 4 gains; got {len(self.levant_x1)}")
         if len(self.levant_x3) != 3:
@@ -110,9 +108,10 @@ class NNDOB(OdeObserver):
     Params = NNDOBParams
     name = "nndob"
     names = ("x1", "x2", "x3")
+    adapted_by_controller = True         # learns on the controller's sigma (feedback)
 
-    def __init__(self, params: NNDOBParams, model):
-        p = params
+    def configure(self) -> None:
+        p = self.p
         self.lev1 = LevantCore(p.levant_x1)
         self.lev3 = LevantCore(p.levant_x3)
         self.bx = RBFBasis(p.x_basis)
@@ -126,7 +125,7 @@ class NNDOB(OdeObserver):
         self.size = o + 3 * nc
         self.leak = np.concatenate([np.full(nx, p.leak_f1), np.full(nx, p.leak_df1), np.full(nx, p.leak_f2),
                                     np.full(nc, p.leak_g2), np.full(nc, p.leak_G1), np.full(nc, p.leak_G2)])
-        super().__init__(params, model)
+        self._last = None
 
     def reset(self) -> None:
         super().reset()

@@ -20,18 +20,21 @@ import time
 
 from rclpy.node import Node
 
-from ehs_core.config import observer_config, observer_specs
 from ehs_core.registry import OBSERVERS
+from ehs_core.schema import observer_config, observer_specs
 from ehs_core.signals import Command
 from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, topics
-from ehs_ros.params import ParamBinder
+from ehs_ros.node import EhsNode
+from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_runtime.scenario import OBSERVER_NODE
 
 
-class ObserverNode(Node):
+class ObserverNode(EhsNode, Node):
     SETTLE = 0.5   # s
-    def __init__(self, name: str = "ehs_observer"):
+
+    def __init__(self, name: str = OBSERVER_NODE):
         super().__init__(name)
         self.binder = ParamBinder(self, observer_config, observer_specs)
         cfg = self.cfg = self.binder.config
@@ -39,8 +42,6 @@ class ObserverNode(Node):
         self.label = cfg.label
         self.lockstep = cfg.run.mode == "lockstep"
         self.dt = cfg.run.dt
-        self.done = False
-        self.exit_code = 0
         self.u_held = 0.0
         self.last_k = None
         self.t_prev = None
@@ -48,7 +49,7 @@ class ObserverNode(Node):
         self.cmds: dict = {}
         self.pending: dict = {}
         self.states: dict = {}
-        self.feedback = getattr(self.obs, "feedback", None)
+        self.feedback = self.obs.feedback if self.obs.adapted_by_controller else None
         self.state_held = None
         self.pub = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{self.label}", topics.TELEMETRY)
         self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
@@ -64,9 +65,6 @@ class ObserverNode(Node):
         from std_msgs.msg import UInt64
         self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
         self.get_logger().info(f"shadow observer {cfg.observer_type} -> {topics.ESTIMATE}/{self.label}")
-
-    def start(self):
-        pass
 
     def _subscribe_when_matched(self):
         """DDS matching is asymmetric: our reader can see the controller's writer before that writer
@@ -124,6 +122,12 @@ class ObserverNode(Node):
                 return
 
     def _estimate(self, msg: SensorState, u: float):
+        pending = self.binder.take_pending()
+        if pending is not None:                  # validated; applied between two samples
+            self.cfg = pending
+            self.obs.model = pending.nominal.model
+            self.obs.set_params(pending.observer_params)
+            self.get_logger().info("parameters updated")
         if self.lockstep:
             m = convert.measurement(msg, t=msg.sample * self.dt)
         else:
@@ -146,7 +150,7 @@ class ObserverNode(Node):
 
 
 def main(args=None):
-    raise SystemExit(run(ObserverNode, "ehs_observer", args))
+    raise SystemExit(run(ObserverNode, OBSERVER_NODE, args))
 
 
 if __name__ == "__main__":

@@ -21,11 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehs_core.params import ConfigError, check_ranges, pfield
+from ehs_core.params import ConfigError, ParamSet, pfield
 
 
 @dataclass(frozen=True)
-class RBFBasisParams:
+class RBFBasisParams(ParamSet):
     """The hidden layer (5.18): how many Gaussians, where, how wide, and the input scaling."""
     nodes: int = pfield(51, doc="hidden nodes (Ch. 5.4.1: 51)", lo=1, hi=10000, runtime=False)
     scales: tuple[float, ...] = pfield((1.0,), doc="input scaling s_i = x_i / scale_i, one per input",
@@ -35,8 +35,7 @@ class RBFBasisParams:
     width: float = pfield(0.5, doc="Gaussian width b_j of every node (scaled units)", lo=0.0, lo_open=True,
                           runtime=False)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if not self.scales or any(not s > 0 for s in self.scales):
             raise ConfigError("scales", f"must all be > 0; got {self.scales}")
 

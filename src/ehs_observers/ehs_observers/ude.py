@@ -11,20 +11,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.params import check_ranges, pfield
+from ehs_core.interfaces import OdeParams
+from ehs_core.params import pfield
 
 from .levant import WithDifferentiator
 
 
 @dataclass(frozen=True)
-class UDEParams:
+class UDEParams(OdeParams):
     T1: float = pfield(0.01, doc="time constant of the low-pass filter q1 (3.40)", unit="s", lo=0.0, lo_open=True)
     T2: float = pfield(0.01, doc="time constant of the low-pass filter q2 (3.40)", unit="s", lo=0.0, lo_open=True)
     levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="differentiator gains for x2_hat (3.1)")
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
-
-    def __post_init__(self):
-        check_ranges(self)
 
 
 class UDE(WithDifferentiator):

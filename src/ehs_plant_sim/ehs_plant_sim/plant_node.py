@@ -1,5 +1,7 @@
 """Simulated plant node: publishes the sensor topics of either actuator model.
 
+    ros2 run ehs_plant_sim plant_node --ros-args --params-file SCENARIO.yaml
+
 Modes (``run.mode``):
 
 * ``lockstep``: sample k is published (with ``/clock`` = t_k); the plant integrates
@@ -9,11 +11,15 @@ Modes (``run.mode``):
   command is held; a command that has not arrived by the next tick is counted
   as missed.
 
-All physics is :class:`ehs_core.simulation.PlantSimulator`; this file only
-converts and publishes.
+All physics is :class:`ehs_runtime.plant.PlantSimulator`.  The node is also the I/O of the
+composed real-time loop (ehs_bringup.rt_loop, ``composed=True``): :meth:`read` and
+:meth:`write` are the loop's read and write (a clocked :class:`ehs_runtime.rt.LoopIO`), and
+the standalone modes use the same two methods, so an accepted parameter change takes effect
+at the next sample in both.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -22,26 +28,30 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
-from ehs_core.config import plant_config, plant_specs
-from ehs_core.simulation import PlantSimulator
+from ehs_core.schema import plant_config, plant_specs
 from ehs_msgs.msg import ActuatorCommand, PlantTruth, SensorState
 from ehs_ros import convert, diag, topics
-from ehs_ros.loopsub import loop_subscription
-from ehs_ros.params import ParamBinder
+from ehs_ros.node import EhsNode
+from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_runtime.plant import PlantSimulator
+from ehs_runtime.scenario import PLANT_NODE
+from ehs_runtime.timing import percentile
 from sensor_msgs.msg import JointState
 
 
-class PlantNode(Node):
-    def __init__(self, name: str = "ehs_plant"):
+class PlantNode(EhsNode, Node):
+    clocked = True            # as a LoopIO: the composed loop's deadlines clock the sim
+    arrival = math.nan
+
+    def __init__(self, name: str = PLANT_NODE, composed: bool = False):
         super().__init__(name)
         self.binder = ParamBinder(self, plant_config, plant_specs)
         self.cfg = cfg = self.binder.config
         self.sim = PlantSimulator(cfg)
         self.n = cfg.run.n_samples
         self.mode = cfg.run.mode
-        self.done = False
-        self.exit_code = 0
+        self.composed = composed
         self.ls = cfg.lockstep
         self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB)
         self.pub_truth = self.create_publisher(PlantTruth, topics.TRUTH, topics.TELEMETRY)
@@ -52,12 +62,14 @@ class PlantNode(Node):
         self._sensor_msg = SensorState()      # refilled by convert.sensor_msg every sample
         self._clock_msg = Clock()
         self._truth_msg = PlantTruth()
-        # taken on the runner's main thread (ehs_ros.loopsub); poll/on_progress share loop_lock
-        self.sub_cmd = loop_subscription(self, ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
         self.held = False           # lockstep: the next sample waits for a recorder
         self.holds = 0
-        self.sub_progress = self.create_subscription(UInt64, topics.RECORDER_PROGRESS, self.on_progress, 10)
+        if not composed:
+            # taken on the runner's main thread (ehs_ros.loopsub); poll/on_progress share loop_lock
+            self.sub_cmd = self.create_loop_subscription(ActuatorCommand, topics.COMMAND, self.on_command,
+                                                         topics.LOOP)
+            self.sub_progress = self.create_subscription(UInt64, topics.RECORDER_PROGRESS, self.on_progress, 10)
         self.started = False
         self.last_pub = 0.0
         self.resends = 0
@@ -79,9 +91,57 @@ class PlantNode(Node):
             f"{cfg.run.name}: {cfg.true.type} plant ({cfg.true.param_set}), {self.mode}, "
             f"{self.n} samples of {cfg.run.dt * 1e3:g} ms, {cfg.plant.substeps} RK4 sub-steps")
 
-    # ------------------------------------------------------------------ lifecycle
+    # ------------------------------------------------------------ the loop's I/O (both drives)
+    def read(self, deadline: float = 0.0):
+        """The sample at t_k, after applying an accepted parameter change (LoopIO.read)."""
+        pending = self.binder.take_pending()
+        if pending is not None:
+            self.cfg = pending
+            self.sim.apply(pending)
+            self.get_logger().info("parameters updated")
+        return self.sim.measure()
+
+    def write(self, u: float, m) -> None:
+        """Hold ``u`` over the next sample and integrate (LoopIO.write); samples 0..n as run_offline."""
+        if m is not None and self.sim.k < self.n:
+            self.sim.advance(u)
+
+    def status(self) -> dict:
+        return {}
+
+    def flush(self) -> int:
+        return 0
+
+    def telemetry_publishers(self) -> list:
+        """The per-sample topics of this node (what a recorder of the composed loop must match)."""
+        return [self.pub_sensor, self.pub_truth]
+
+    def publish_telemetry(self, m, sensor: bool = True) -> None:
+        """Sensor sample (``sensor``), /clock in lockstep, ground truth and JointState: each only
+        for matched readers (a DDS sample without one is dropped anyway: ~10 us saved per stream)."""
+        k = m.k
+        if sensor and (not self.composed or self.pub_sensor.get_subscription_count()):
+            self._publish_sensor(m)
+        if self.mode == "lockstep" and self.ls.clock and self.pub_clock.get_subscription_count():
+            convert.set_stamp(self._clock_msg.clock, m.t)
+            self.pub_clock.publish(self._clock_msg)
+        if self.ls.truth_every and k % self.ls.truth_every == 0 and self.pub_truth.get_subscription_count():
+            self.pub_truth.publish(convert.truth_msg(self.sim.truth(), self._truth_msg))
+        if self.ls.joint_state_every and k % self.ls.joint_state_every == 0 and self.pub_js.get_subscription_count():
+            self.pub_js.publish(convert.joint_state_msg(m))
+
+    def _publish_sensor(self, m) -> None:
+        msg = convert.sensor_msg(m, msg=self._sensor_msg)      # one message, refilled every sample
+        if self.mode != "lockstep":
+            msg.header.stamp = self.get_clock().now().to_msg()   # real time: the wall clock's stamp
+            self.sent = (m.k, time.monotonic())
+        self.pub_sensor.publish(msg)
+        self.last_pub = time.monotonic()
+
+    # ------------------------------------------------------------------ the standalone node
     def start(self):
-        self.create_timer(0.01, self.poll)
+        if not self.composed:
+            self.create_timer(0.01, self.poll)
 
     def poll(self):
         """Start once the graph is connected; afterwards resend unanswered samples (lockstep)."""
@@ -121,29 +181,12 @@ class PlantNode(Node):
                 self.finish(5)
                 return
             self.get_logger().warn(f"sample {self.sim.k} unanswered for {self.ls.resend_timeout} s: resending")
-            self.publish_sample()
+            self._publish_sensor(self.sim.measure())   # the same sample: no new noise, no parameter change
 
     def publish_sample(self):
         """Sensor sample first (it is on the loop's critical path), then /clock and telemetry,
         which the plant prepares while the controller computes."""
-        sim = self.sim
-        m = sim.measure()
-        k = sim.k
-        msg = convert.sensor_msg(m, msg=self._sensor_msg)      # one message, refilled every sample
-        if self.mode != "lockstep":
-            msg.header.stamp = self.get_clock().now().to_msg()   # real time: the wall clock's stamp
-            self.sent = (k, time.monotonic())
-        self.pub_sensor.publish(msg)
-        self.last_pub = time.monotonic()
-        if self.mode == "lockstep" and self.ls.clock and self.pub_clock.get_subscription_count():
-            convert.set_stamp(self._clock_msg.clock, m.t)
-            self.pub_clock.publish(self._clock_msg)
-        # telemetry nobody reads is neither computed nor serialised (a DDS sample without a matched
-        # reader is dropped anyway): ~10 us per stream and sample off the lockstep loop
-        if self.ls.truth_every and k % self.ls.truth_every == 0 and self.pub_truth.get_subscription_count():
-            self.pub_truth.publish(convert.truth_msg(sim.truth(), self._truth_msg))
-        if self.ls.joint_state_every and k % self.ls.joint_state_every == 0 and self.pub_js.get_subscription_count():
-            self.pub_js.publish(convert.joint_state_msg(m))
+        self.publish_telemetry(self.read())
 
     def on_command(self, msg: ActuatorCommand):
         if msg.safe_state:
@@ -164,7 +207,7 @@ class PlantNode(Node):
         if self.sim.k >= self.n:          # samples 0..n are published, as in run_offline
             self.finish(0)
             return
-        self.sim.advance(msg.value)
+        self.write(msg.value, self.sim.measure())
         if self._recorder_behind():
             self.held = True        # published by on_progress once the recorder has caught up
             self.holds += 1
@@ -208,7 +251,7 @@ class PlantNode(Node):
                 u, answered = self.u_hold, self.answered
             if answered != self.sim.k:
                 self.missed += 1          # no answer to this sample: the last command is held
-            self.sim.advance(u)
+            self.write(u, self.sim.measure())
             self.publish_sample()
         self.finish(0)
 
@@ -223,7 +266,6 @@ class PlantNode(Node):
         self.pub_done.publish(msg)
         rt = ""
         if self.round_trips:
-            from ehs_core.timing import percentile
             rt = (f", round trip sample->command p50 {1e6 * percentile(self.round_trips, 50):.0f} / p99 "
                   f"{1e6 * percentile(self.round_trips, 99):.0f} us over {len(self.round_trips)} answers")
         self.get_logger().info(
@@ -245,7 +287,7 @@ class PlantNode(Node):
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
 
     def on_exit(self):
-        if not self.done:
+        if not self.composed and not self.done:
             self.finish(self.exit_code)
         # Recorders may still be draining: wait until every reader has every sample, so that
         # a bag holds the whole run (bounded, so a dead reader cannot hold the exit).
@@ -254,7 +296,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    raise SystemExit(run(PlantNode, "ehs_plant", args))
+    raise SystemExit(run(PlantNode, PLANT_NODE, args))
 
 
 if __name__ == "__main__":

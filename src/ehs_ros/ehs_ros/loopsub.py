@@ -22,13 +22,13 @@ should a future rclpy change the private wait-set API this relies on).
 from __future__ import annotations
 
 import os
-import threading
 import time
 
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.type_support import check_is_valid_msg_type
 
 from ehs_core.params import ConfigError
+
+from .rclpy_compat import raw_subscription, wait_set
 
 
 def direct_take_enabled() -> bool:
@@ -47,8 +47,7 @@ class LoopSubscription:
         self.callback = callback
         self.qos_profile = qos
         check_is_valid_msg_type(msg_type)      # also imports the type support, as create_subscription does
-        with node.handle:
-            self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+        self.handle = raw_subscription(node, msg_type, topic, qos)
 
     def get_publisher_count(self) -> int:
         with self.handle:
@@ -65,12 +64,10 @@ class LoopSubscription:
 
 
 def loop_subscription(node, msg_type, topic: str, callback, qos):
-    """The node's loop subscription: direct take (default) or, with EHS_LOOP_TAKE=executor,
-    a normal one.  Both return an object with ``get_publisher_count()``.  A node may have one
-    or more; ``node.loop_lock`` (created here if missing) serialises their callbacks with the
-    node's executor callbacks."""
-    if not hasattr(node, "loop_lock"):
-        node.loop_lock = threading.RLock()
+    """The loop subscription of ``node`` (an :class:`ehs_ros.node.EhsNode`): direct take (default)
+    or, with EHS_LOOP_TAKE=executor, a normal one.  Both return an object with
+    ``get_publisher_count()``.  A node may have one or more; ``node.loop_lock`` serialises their
+    callbacks with the node's executor callbacks."""
     if not direct_take_enabled():
         lock = node.loop_lock
 
@@ -79,8 +76,6 @@ def loop_subscription(node, msg_type, topic: str, callback, qos):
                 callback(msg)
         return node.create_subscription(msg_type, topic, locked, qos)
     sub = LoopSubscription(node, msg_type, topic, callback, qos)
-    if not hasattr(node, "loop_subscriptions"):
-        node.loop_subscriptions = []
     node.loop_subscriptions.append(sub)
     return sub
 
@@ -91,9 +86,7 @@ class LoopWaiter:
     def __init__(self, node, subs):
         self.node = node
         self.subs = list(subs)
-        ctx = node.context
-        with ctx.handle:
-            self.ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, ctx.handle)
+        self.ws = wait_set(node.context, len(self.subs))
         self.handled = 0
         self.callback_s = 0.0       # time spent in the callbacks (the node's own work + its publishes)
         self.take_s = 0.0           # time spent taking (rmw take + conversion to a Python message)

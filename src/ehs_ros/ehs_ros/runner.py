@@ -80,7 +80,8 @@ def _spin_with_loop(node, ex, loop_subs, stop, timeout: float):
 
 
 def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool = True) -> int:
-    """Construct ``node_cls(name)``, spin until it is done or signalled; return an exit code.
+    """Construct ``node_cls(name)`` (an :class:`ehs_ros.node.EhsNode`), spin until it is done or
+    signalled; return an exit code.
 
     Exit codes: 0 done, 2 configuration error, 3 runtime failure, 130/143 signal.
     ``exiting``: the process ends after this call (every node's ``main``); the DDS teardown is
@@ -110,7 +111,7 @@ def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool 
             gc.freeze()        # start-up objects never get scanned again
             gc.disable()       # no collector pauses in the loop (the hot path creates no cycles)
         timeout = float(os.environ.get("EHS_SPIN_TIMEOUT", "0.05"))
-        loop_subs = getattr(node, "loop_subscriptions", None)
+        loop_subs = node.loop_subscriptions
         if loop_subs:
             _spin_with_loop(node, ex, loop_subs, stop, timeout)
         else:
@@ -133,7 +134,7 @@ def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool 
             if exiting:               # the safe state is reached: teardown may not hang the exit
                 from .teardown import arm_exit_watchdog
                 arm_exit_watchdog(code)
-            for sub in getattr(node, "loop_subscriptions", ()):
+            for sub in node.loop_subscriptions:
                 sub.destroy()
             node.destroy_node()
         if rclpy.ok():

@@ -28,14 +28,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..params import ConfigError, check_ranges, pfield
+from ..interfaces import PlantModel
+from ..params import ConfigError, ParamSet, pfield
 
 INPUT_KIND = "pump_speed"
 GRAVITY = 9.80665
 
 
 @dataclass(frozen=True)
-class EHAParams:
+class EHAParams(ParamSet):
     """Parameters of (2.9)-(2.16).  The first nine are Table 6-1 / 7-1."""
     B: float = pfield(doc="viscous friction coefficient B_f", unit="N m s/rad", lo=0.0)
     A_f: float = pfield(doc="Coulomb friction coefficient A_f", unit="N m", lo=0.0)
@@ -72,21 +73,22 @@ class EHAParams:
     V_min_frac: float = pfield(0.05, doc="chamber volume floor as a fraction of V0 (numerical guard)",
                                lo=0.0, lo_open=True, hi=1.0)
 
-    def __post_init__(self):
-        check_ranges(self)
+    def validate(self):
         if self.tau1 < self.tau2:
             raise ConfigError("tau1", f"must be >= tau2 ({self.tau2}) so that S_f has the friction sign")
 
 
-class EHAModel:
+class EHAModel(PlantModel):
     """(2.9)-(2.16) for one parameter set."""
 
+    Params = EHAParams
     kind = "eha"
     input_kind = INPUT_KIND
     state_names = ("phi", "phi_dot", "P1", "P2", "omega_m")
 
     def __init__(self, params: EHAParams):
-        self.params = p = params
+        super().__init__(params)
+        p = params
         self.J_total = p.J_A + p.m_load * p.r_drum ** 2           # drum load inertia adds to J_A
         self.tau_gravity = p.load_sign * p.m_load * GRAVITY * p.r_drum
         self._da_over_j = p.D_A / p.J_A
@@ -125,6 +127,11 @@ class EHAModel:
         p = self.params
         t1, t2 = math.tanh(p.tau1 * x2), math.tanh(p.tau2 * x2)
         return -(p.B + p.A_f * (p.tau1 * (1 - t1 * t1) - p.tau2 * (1 - t2 * t2))) / p.J_A
+
+    @property
+    def default_input_limit(self) -> float:
+        """The pump speed limit omega_max."""
+        return self.params.omega_max
 
     # --- common interface used by observers / controllers ------------------------
     def f_mech(self, x1: float, x2: float) -> float:
@@ -179,17 +186,17 @@ class EHAModel:
             a = max(-p.motor_accel_max, min(p.motor_accel_max, a))
         return a
 
-    def derivatives(self, t: float, x, u: float, d1: float = 0.0, d2: float = 0.0, tau_d: float = 0.0):
+    def derivatives(self, t: float, x, u: float, d1: float = 0.0, d2: float = 0.0, tau: float = 0.0):
         """Physical ODE.  ``u`` is the commanded pump speed [rad/s].
 
         ``d1`` [rad/s^2] and ``d2`` [rad/s^3] are injected in thesis units (E-6):
         d1 adds to phi'', d2 to x3' split equally over P1' and -P2'.
-        ``tau_d`` is an external torque [N m] opposing positive rotation.
+        ``tau`` is an external torque [N m] opposing positive rotation.
         """
         p = self.params
         phi, phi_dot, P1, P2, omega_m = x
         w = u if p.motor_tc <= 0.0 else omega_m
-        torque = p.D_A * (P1 - P2) - p.B * phi_dot - p.A_f * self.S_f(phi_dot) - self.tau_gravity - tau_d
+        torque = p.D_A * (P1 - P2) - p.B * phi_dot - p.A_f * self.S_f(phi_dot) - self.tau_gravity - tau
         acc = torque / self.J_total + d1
         dP1, dP2 = self.pressure_rates(phi, phi_dot, P1, P2, w)
         if d2 != 0.0:
@@ -208,7 +215,7 @@ class EHAModel:
         """d(P1 - P2)/dt."""
         return xdot[2] - xdot[3]
 
-    def initial_state(self, angle: float, p_mean: float = 2.0e6, **_):
+    def initial_state(self, angle: float, p_mean: float = 2.0e6):
         """At rest, holding the gravity torque: D_A (P1 - P2) = tau_gravity."""
         dp = self.tau_gravity / self.params.D_A
         return (angle, 0.0, p_mean + 0.5 * dp, p_mean - 0.5 * dp, 0.0)

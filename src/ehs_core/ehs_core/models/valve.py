@@ -21,13 +21,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..params import check_ranges, pfield
+from typing import Callable
+
+from ..interfaces import PlantModel
+from ..params import ParamSet, pfield
 
 INPUT_KIND = "valve_voltage"
+VALVE_LIMIT = 10.0      # V: the servo valve's input range (3.36)
 
 
 @dataclass(frozen=True)
-class ValveParams:
+class ValveParams(ParamSet):
     """Parameters of (2.1)-(2.6).  Defaults are none: every set names all values."""
     J: float = pfield(doc="inertia of the actuator and load", unit="kg m^2", lo=0.0, lo_open=True)
     B: float = pfield(doc="viscous friction coefficient", unit="N m s/rad", lo=0.0)
@@ -46,11 +50,8 @@ class ValveParams:
     C_0: float = pfield(0.0, doc="quadratic leakage coefficient (C_0, Table 5-1)", unit="m^3/(s Pa^2)", lo=0.0)
     C_2: float = pfield(0.0, doc="constant leakage magnitude (C_2, Table 5-1)", unit="m^3/s", lo=0.0)
 
-    def __post_init__(self):
-        check_ranges(self)
 
-
-class ValveModel:
+class ValveModel(PlantModel):
     """(2.6) for one parameter set.
 
     f1, f2 and g2 are built once per parameter set as closures over precomputed
@@ -59,12 +60,22 @@ class ValveModel:
     defined exactly once, here.
     """
 
+    Params = ValveParams
     kind = "valve"
     input_kind = INPUT_KIND
     state_names = ("x1", "x2", "x3")
+    # built per parameter set in __init__ (closures, see above)
+    derivatives: Callable
+    friction_torque: Callable
+    f1: Callable
+    df1: Callable
+    leakage_flow: Callable
+    f2: Callable
+    g2: Callable
 
     def __init__(self, params: ValveParams):
-        self.params = p = params
+        super().__init__(params)
+        p = params
         exp, tanh, sqrt = math.exp, math.tanh, math.sqrt
         J, B = p.J, p.B
         tau_c, tau_s, inv_ws, c_f = p.tau_c, p.tau_s, 1.0 / p.omega_s, p.c_f
@@ -125,10 +136,13 @@ class ValveModel:
             arg = P_s - (1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)) * j_over_dm * x3
             return k_g * sqrt(arg) if arg > 0.0 else 0.0
 
-        def derivatives(t: float, x, u: float, d1: float = 0.0, d2: float = 0.0):
-            """(2.6) with injected lumped disturbances d1 [rad/s^2], d2 [rad/s^3]."""
+        def derivatives(t: float, x, u: float, d1: float = 0.0, d2: float = 0.0, tau: float = 0.0):
+            """(2.6) with injected lumped disturbances d1 [rad/s^2], d2 [rad/s^3] and an external
+            torque tau [N m] opposing positive rotation, which enters (2.1) as -tau/J (V-7)."""
             x2 = x[1]
             x3 = x[2]
+            if tau:
+                d1 = d1 - tau / J
             return (x2, x3 + f1(x2) + d1, f2(x2, x3) + g2(x3, u) * u + d2)
 
         self.friction_torque = friction_torque
@@ -138,6 +152,11 @@ class ValveModel:
         self.f2 = f2
         self.g2 = g2
         self.derivatives = derivatives
+
+    @property
+    def default_input_limit(self) -> float:
+        """+/-10 V of the servo valve (3.36)."""
+        return VALVE_LIMIT
 
     # --- common interface used by observers / controllers ------------------------
     def f_mech(self, x1: float, x2: float) -> float:
@@ -169,7 +188,8 @@ class ValveModel:
         """d(P1 - P2)/dt = (J/D_m) x3'."""
         return self._j_over_dm * xdot[2]
 
-    def initial_state(self, angle: float, **_):
+    def initial_state(self, angle: float, p_mean: float = 2.0e6):
+        """At rest at ``angle`` with no load pressure (the mean pressure is P_s/2 by (2.3); V-6)."""
         return (angle, 0.0, 0.0)
 
 

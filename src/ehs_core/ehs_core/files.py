@@ -1,0 +1,74 @@
+"""Named configuration files: where they are searched, and the named parameter sets.
+
+A name such as ``plants/table_3_1.yaml`` or ``scenarios/ch4_slow_desmo_bc.yaml`` is looked up
+in, in order: ``$EHS_CONFIG_DIR``, ``share/ehs_core/config`` of every prefix on
+``AMENT_PREFIX_PATH`` (the installed copy) and the source checkout's ``config/``.  An existing
+path is used as it is.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+from .params import ConfigError, from_mapping
+from .registry import PLANTS
+from .yamlio import YAMLError, safe_load
+
+
+def config_dirs() -> list[Path]:
+    """Where named configuration files are searched, in order."""
+    dirs = []
+    if os.environ.get("EHS_CONFIG_DIR"):
+        dirs.append(Path(os.environ["EHS_CONFIG_DIR"]))
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        dirs.append(Path(prefix) / "share" / "ehs_core" / "config")
+    dirs.append(Path(__file__).resolve().parents[3] / "config")   # source checkout
+    return dirs
+
+
+def find_config(rel: str) -> Path:
+    p = Path(rel)
+    if p.is_absolute() or p.exists():
+        if p.exists():
+            return p
+        raise ConfigError("", f"file not found: {rel}")
+    for d in config_dirs():
+        if (d / rel).exists():
+            return d / rel
+    raise ConfigError("", f"'{rel}' not found under any of: {', '.join(map(str, config_dirs()))}")
+
+
+def load_yaml(path) -> Any:
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError("", f"file not found: {path}")
+    try:
+        with open(path) as f:
+            return safe_load(f)
+    except YAMLError as e:
+        raise ConfigError("", f"{path}: not valid YAML: {e}") from None
+
+
+def load_param_set(name: str, model: str):
+    """A named, validated parameter set (config/plants/<name>.yaml) of the plant model ``model``."""
+    path = find_config(f"plants/{name}.yaml")
+    doc = load_yaml(path)
+    if not isinstance(doc, Mapping) or "params" not in doc or "model" not in doc:
+        raise ConfigError("", f"{path}: a parameter set needs 'model' and 'params'")
+    if doc["model"] != model:
+        raise ConfigError("param_set", f"set '{name}' is for model '{doc['model']}', not '{model}'")
+    return from_mapping(PLANTS.resolve(model).Params, doc["params"], f"{name}.params")
+
+
+def param_set_names(model: str | None = None) -> list[str]:
+    names = set()
+    for d in config_dirs():
+        for f in (d / "plants").glob("*.yaml"):
+            try:
+                doc = load_yaml(f)
+            except ConfigError:
+                continue
+            if isinstance(doc, Mapping) and (model is None or doc.get("model") == model):
+                names.add(f.stem)
+    return sorted(names)

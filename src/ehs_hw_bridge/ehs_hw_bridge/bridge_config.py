@@ -1,0 +1,81 @@
+"""The bridge's configuration (ROS-free): the ``ehs_bridge`` section of a scenario.
+
+    ehs_bridge:
+      ros__parameters:
+        can: {interface: socketcan, channel: can0, bitrate: 1000000, id_command: 0x100, ...}
+        md03: {gain: 0.774, dead_band: 0.5, offset: 0, acceleration: 0, direction: 1.0}
+        encoder: {ppr: 5000, quadrature: 4, zero_offset: 0.0, direction: 1.0}
+        transmitter: {range_min: 0.0, range_max: 2.5e7}
+        safety: {command_timeout: 0.02, sensor_timeout: 0.02, angle_min: -0.2, angle_max: 1.6, pressure_max: 1.2e7}
+        emulator: {enabled: false}
+        autostart: true
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+from ehs_core.schema import RunParams
+from ehs_core.params import ConfigError, ParamSpec, from_mapping, pfield, specs
+from ehs_core.sensors import EncoderParams
+
+from .calibration import MD03Params, TransmitterParams
+from .core import BridgeParams, SafetyParams
+from .protocol import CanParams
+
+
+@dataclass(frozen=True)
+class EmulatorParams:
+    enabled: bool = pfield(False, doc="run the bench emulator in this process on the same CAN channel "
+                           "(plant 'hw-emulated'; needs can.interface virtual)", runtime=False)
+    scenario: str = pfield("", doc="scenario file whose ehs_plant section is the emulated rig", runtime=False)
+    wait_for_subscribers: int = pfield(1, doc="sensor_state readers (controller, recorders) to wait for before "
+                                       "sample 0", lo=0, runtime=False)
+
+
+@dataclass(frozen=True)
+class BridgeNodeConfig:
+    run: RunParams
+    can: CanParams
+    bridge: BridgeParams
+    emulator: EmulatorParams
+    autostart: bool
+
+
+KEYS = ("run", "model", "can", "md03", "encoder", "transmitter", "safety", "emulator", "autostart")
+
+
+def bridge_config(d: Mapping) -> BridgeNodeConfig:
+    d = dict(d)
+    for k in d:
+        if k not in KEYS:
+            raise ConfigError(k, f"unknown key; valid: {', '.join(KEYS)}")
+    run = from_mapping(RunParams, d.get("run"), "run")
+    can = from_mapping(CanParams, d.get("can"), "can")
+    bridge = BridgeParams(md03=from_mapping(MD03Params, d.get("md03"), "md03"),
+                          encoder=from_mapping(EncoderParams, d.get("encoder"), "encoder"),
+                          transmitter=from_mapping(TransmitterParams, d.get("transmitter"), "transmitter"),
+                          safety=from_mapping(SafetyParams, d.get("safety"), "safety"))
+    emu = from_mapping(EmulatorParams, d.get("emulator"), "emulator")
+    if emu.enabled and can.interface != "virtual":
+        raise ConfigError("emulator.enabled", f"the in-process emulator needs can.interface virtual; got "
+                                              f"'{can.interface}' (run bench_emulator as its own process instead)")
+    if emu.enabled and not emu.scenario:
+        raise ConfigError("emulator.scenario", "the scenario file of the emulated rig")
+    auto = d.get("autostart", True)
+    if not isinstance(auto, bool):
+        raise ConfigError("autostart", f"must be true or false; got {auto!r}")
+    return BridgeNodeConfig(run=run, can=can, bridge=bridge, emulator=emu, autostart=auto)
+
+
+def bridge_specs(c: BridgeNodeConfig) -> list[ParamSpec]:
+    out = specs(RunParams, "run.", c.run)
+    out += specs(CanParams, "can.", c.can)
+    out += specs(MD03Params, "md03.", c.bridge.md03)
+    out += specs(EncoderParams, "encoder.", c.bridge.encoder)
+    out += specs(TransmitterParams, "transmitter.", c.bridge.transmitter)
+    out += specs(SafetyParams, "safety.", c.bridge.safety)
+    out += specs(EmulatorParams, "emulator.", c.emulator)
+    out.append(ParamSpec("autostart", bool, c.autostart, "configure and activate at start (lifecycle)", "", None,
+                         None, None, False))
+    return out

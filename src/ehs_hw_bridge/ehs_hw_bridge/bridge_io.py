@@ -1,0 +1,183 @@
+"""The bridge's bus side (ROS-free): read a sample, write a command, on a python-can bus.
+
+ros2_control splits a hardware component into ``read()`` and ``write()`` that the controller
+manager calls once per cycle; this is that split for the pump bench, on top of
+:class:`~ehs_hw_bridge.core.BridgeCore` (frames <-> SI units, watchdogs, limits, latched faults).
+It is the one bus driver of both drives: the bridge node's reader thread calls :meth:`read` in
+a loop and its command callback :meth:`write`; the composed real-time loop (ehs_bringup.rt_loop)
+calls the same two on its own thread.
+
+The clock is the board's: it samples the encoder and the two transmitters every ``dt`` and
+sends EncoderCounts then Pressures.  So :meth:`read` blocks until a complete sample has
+arrived (or a deadline passes) instead of sleeping to the PC's own deadline: the command goes
+out tens of microseconds after the sample instead of up to a period later, and the two clocks
+cannot beat against each other.  The watchdogs and the heartbeat run while it waits.
+
+Every exit goes through :meth:`close`: the stop frame three times, then the bus is shut down.
+A CAN send or receive error trips the core (stop, latched fault); reading goes on so that the
+fault reaches /diagnostics.  The core and every send are serialised by one lock (the reader
+thread and the command callback of the bridge node run concurrently).
+"""
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+
+from .core import ACTIVE, FAULT, BridgeCore, BridgeParams
+from .protocol import Codec
+
+
+class BridgeIO:
+    clocked = False          # samples arrive on the board's clock (the sim I/O is clocked by the PC)
+
+    def __init__(self, bridge: BridgeParams, codec: Codec, bus, dt: float, can_log=None):
+        import can
+        self._Message = can.Message
+        self.core = BridgeCore(bridge, codec)
+        self.codec = codec
+        self.bus = bus
+        self.dt = dt
+        self.can_log = can_log     # a python-can Listener (can.Logger) that sees every frame, or None
+        self.lock = threading.RLock()
+        self.arrival = None        # monotonic time [s] the last complete sample arrived
+        self.frames_sent = 0
+        self.stop_frames = 0
+        self.errors = 0
+        self.closed = False
+        self.on_fault = None       # called with the reason when a fault latches (the node logs it)
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def activate(self) -> None:
+        with self.lock:
+            self.core.activate(time.monotonic())
+
+    def deactivate(self) -> None:
+        with self.lock:
+            self._send(self.core.deactivate())
+
+    def estop(self, reason: str = "e-stop service") -> None:
+        """Stop now and latch the fault (until :meth:`reset`)."""
+        with self.lock:
+            self._trip(reason)
+
+    def reset(self, activate: bool = True) -> str:
+        """Clear a latched fault (and enable the output again); returns the fault that was cleared."""
+        with self.lock:
+            was = self.core.reset()
+            if activate:
+                self.core.activate(time.monotonic())
+        return was
+
+    def close(self) -> None:
+        """Safe state: stop, said three times (a lost frame must not leave the motor running)."""
+        with self.lock:
+            if self.closed:
+                return
+            if self.core.state == ACTIVE:
+                self.core.deactivate()
+            for _ in range(3):
+                self._send(self.core.stop_frame())
+            self.closed = True
+        try:
+            self.bus.shutdown()
+        except Exception:  # noqa: BLE001 - the bus may already be gone
+            pass
+        if self.can_log is not None:
+            self.can_log.stop()
+
+    # --- bus -----------------------------------------------------------------------------------
+    def _trip(self, reason: str) -> None:
+        was = self.core.state
+        self._send(self.core.trip(reason, time.monotonic()))
+        if was != FAULT and self.on_fault is not None:
+            self.on_fault(self.core.fault)
+
+    def _send(self, frame) -> None:
+        if frame is None or self.closed:
+            return
+        arb_id, data = frame
+        msg = self._Message(arbitration_id=arb_id, data=data, is_extended_id=False, timestamp=time.time())
+        try:
+            self.bus.send(msg)
+            self.frames_sent += 1
+            if self.core.is_stop(frame):
+                self.stop_frames += 1
+            if self.can_log is not None:
+                self.can_log.on_message_received(msg)
+        except Exception as e:  # noqa: BLE001 - python-can raises per-interface errors
+            self.errors += 1
+            if self.core.state != FAULT:
+                self._trip(f"CAN send failed: {e}")
+
+    def read(self, deadline: float):
+        """Frames until a complete sample, or until ``deadline`` (monotonic s): the Measurement
+        (``t`` = k dt, the board's sample clock) or None.  Watchdog and heartbeat frames go out
+        while waiting."""
+        core, bus = self.core, self.bus
+        while not self.closed:
+            now = time.monotonic()
+            with self.lock:
+                was = core.state
+                for f in core.tick(now):
+                    self._send(f)
+                if was != FAULT and core.state == FAULT and self.on_fault is not None:
+                    self.on_fault(core.fault)
+            rem = deadline - now
+            if rem <= 0.0:
+                return None
+            try:
+                msg = bus.recv(timeout=min(rem, 0.002))
+            except Exception as e:  # noqa: BLE001
+                self.errors += 1
+                with self.lock:
+                    if core.state != FAULT:
+                        self._trip(f"CAN receive failed: {e}")
+                time.sleep(min(max(rem, 0.0), 0.001))
+                continue
+            if msg is None:
+                continue
+            t = time.monotonic()
+            with self.lock:                     # the log writer and the core: one thread at a time
+                if self.can_log is not None:
+                    self.can_log.on_message_received(msg)
+                was = core.state
+                m, frames = core.on_frame(msg.arbitration_id, bytes(msg.data), t)
+                for f in frames:
+                    self._send(f)
+                if was != FAULT and core.state == FAULT and self.on_fault is not None:
+                    self.on_fault(core.fault)
+            if m is not None:
+                self.arrival = t
+                return dataclasses.replace(m, t=m.k * self.dt)
+        return None
+
+    def flush(self) -> int:
+        """Drop what the receive queue holds from before the loop started (a board streams
+        all the time; its old samples are not the loop's to answer).  The frames still go
+        through the core, so its sample counter stays continuous.  Returns frames dropped."""
+        n = 0
+        while True:
+            try:
+                msg = self.bus.recv(timeout=0.0)
+            except Exception:  # noqa: BLE001 - read() reports bus errors
+                return n
+            if msg is None:
+                return n
+            with self.lock:
+                self.core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+            n += 1
+
+    def write(self, u: float, m, sequence: int | None = None) -> bool:
+        """Pump speed [rad/s] -> MotorCommand (stop unless active); ``sequence`` the command's sample
+        counter (lockstep), else the core's own.  Returns saturated."""
+        with self.lock:
+            frame, sat = self.core.command(u, time.monotonic(), sequence)
+            self._send(frame)
+        return sat
+
+    def status(self) -> dict:
+        c = self.core
+        return {"state": c.state, "fault": c.fault, "sample": max(c.k, 0), "frames_in": c.frames_in,
+                "frames_sent": self.frames_sent, "stop_frames_sent": self.stop_frames, "bus_errors": self.errors,
+                **{f"bad_{k}": v for k, v in c.bad.items()}}

@@ -1,0 +1,212 @@
+"""Recorder node: every topic of an ehs run into one rosbag2 bag (MCAP or sqlite3).
+
+    ros2 run ehs_bringup recorder --ros-args -p out:=runs/bag1 [-p storage:=sqlite3]
+        [-p scenario:=config/scenarios/ch4_slow_desmo_bc.yaml] [-p label:=DESMO-BC]
+        [-p estimates:="[desmo]"] [-p stop_on_run_done:=true]
+
+On a Jazzy PC ``ros2 bag record`` records the same topics; this node exists because
+this machine has no rosbag2, and because it also stores the scenario and every
+resolved parameter in the bag's ``custom_data`` (``ehs.scenario_yaml``,
+``ehs.parameters``, ``ehs.label``, ...).
+
+Messages are taken raw (the serialized CDR bytes rosbag2 stores), so recording
+costs no deserialization.  The bag is written through the rosbags library as
+rosbag2 metadata version 8.  It is closed on SIGINT/SIGTERM (ehs_ros.runner),
+on ``ehs/run_done`` once the telemetry has gone quiet, or at the end of the
+process: every message received until then is in it.
+
+Lockstep handshake: the truth topic is subscribed last, once the command,
+controller-state and named estimate publishers are matched (plus a settle time),
+so a plant that waits for its truth subscribers (``lockstep.wait_for_telemetry``)
+cannot start before the recorder can see every stream.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+
+from ehs_ros import topics
+from ehs_ros.node import EhsNode
+from ehs_ros.runner import run
+
+from . import bagio
+
+
+class RecorderNode(EhsNode, Node):
+    SETTLE = 0.5   # s after the publishers matched, as the observer node's handshake
+    QUIET = 10.0   # s without any message after run_done before the bag is closed anyway
+
+    def __init__(self, name: str = "ehs_recorder"):
+        super().__init__(name)
+        from ehs_core.params import ConfigError
+        d = self.declare_parameter
+        out = d("out", "").value
+        storage = d("storage", "mcap").value
+        self.scenario = d("scenario", "").value
+        self.label = d("label", "").value
+        self.estimates = list(d("estimates", [""]).value or [])
+        self.estimates = [e for e in self.estimates if e]
+        self.stop_on_done = d("stop_on_run_done", True).value
+        self.discover = d("discover_estimates", True).value
+        if not out:
+            raise ConfigError("out", "the bag directory to write (must not exist yet)")
+        self.path = Path(out)
+        if self.path.exists():
+            raise ConfigError("out", f"{self.path} exists already; rosbag2 bags are never overwritten")
+        try:
+            plugin = bagio.storage_plugin(storage)
+        except bagio.BagError as e:
+            raise ConfigError("storage", str(e)) from e
+        self.ts = bagio.typestore()
+        from rosbags.rosbag2 import Writer
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = Writer(self.path, version=bagio.BAG_VERSION, storage_plugin=plugin)
+        self._metadata()
+        self.writer.open()
+        self.conns: dict = {}
+        self.subs: dict = {}
+        self.counts: dict = {}
+        self.count = 0
+        self.final_sample = None
+        self.last_rx = time.monotonic()
+        self.run_done_at = None
+        from std_msgs.msg import UInt64
+        self._types = self._msg_classes()
+        for topic in bagio.TOPICS:
+            if topic != topics.TRUTH:
+                qos = topics.LATCHED if topic == topics.RUN_DONE else topics.TELEMETRY
+                if topic == topics.DIAGNOSTICS:
+                    qos = 100
+                self._subscribe(topic, bagio.TOPICS[topic], qos)
+        for label in self.estimates:
+            self._subscribe(f"{topics.ESTIMATE}/{label}", bagio.ESTIMATE_TYPE, topics.TELEMETRY)
+        self.create_subscription(UInt64, topics.RUN_DONE, self._on_done, topics.LATCHED)
+        # lockstep back-pressure: the plant holds its next sample while we are too far behind
+        self.pub_progress = self.create_publisher(UInt64, topics.RECORDER_PROGRESS, 10)
+        self._progress_msg = UInt64()
+        self._last_progress = -1
+        self._matched_at = None
+        self._timer = self.create_timer(0.05, self._tick)
+        self.get_logger().info(f"recording to {self.path} ({storage})")
+
+    # --- set-up -----------------------------------------------------------------------------
+    def _metadata(self):
+        w = self.writer
+        w.set_custom_data("ehs.label", self.label or self.path.name)
+        w.set_custom_data("ehs.recorded_by", "ehs_bringup/recorder_node (rosbags)")
+        w.set_custom_data("ehs.created", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        try:
+            rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                                 cwd=Path(__file__).resolve().parent).stdout.strip()
+        except Exception:  # noqa: BLE001
+            rev = ""
+        if rev:
+            w.set_custom_data("ehs.git_commit", rev)
+        if self.scenario:
+            from ehs_runtime.scenario import load_scenario
+            p = Path(self.scenario)
+            w.set_custom_data("ehs.scenario_file", str(p))
+            w.set_custom_data("ehs.scenario_yaml", p.read_text())
+            w.set_custom_data("ehs.parameters", json.dumps(bagio.scenario_parameters(load_scenario(str(p)))))
+
+    def _msg_classes(self):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState, StateEstimate
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import UInt64
+        return {"sensor_msgs/msg/JointState": JointState, "ehs_msgs/msg/SensorState": SensorState, "ehs_msgs/msg/ActuatorCommand": ActuatorCommand,
+                "ehs_msgs/msg/ControllerState": ControllerState, "ehs_msgs/msg/PlantTruth": PlantTruth,
+                "ehs_msgs/msg/StateEstimate": StateEstimate, "std_msgs/msg/UInt64": UInt64,
+                "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray, "rosgraph_msgs/msg/Clock": Clock}
+
+    def _subscribe(self, topic: str, msgtype: str, qos):
+        if topic in self.subs:
+            return
+        conn = self.writer.add_connection(self._name(topic), msgtype, typestore=self.ts)
+        self.conns[topic] = conn
+        write = self.writer.write
+
+        counts = self.counts
+        counts[topic] = 0
+
+        progress = topic == topics.CONTROLLER_STATE
+
+        def cb(raw: bytes, conn=conn, topic=topic):
+            write(conn, time.time_ns(), raw)
+            counts[topic] += 1
+            self.count += 1
+            self.last_rx = time.monotonic()
+            if progress and counts[topic] % 50 == 0:
+                self._publish_progress()
+        self.subs[topic] = self.create_subscription(self._types[msgtype], topic, cb, qos, raw=True)
+
+    @staticmethod
+    def _name(topic: str) -> str:
+        return topic if topic.startswith("/") else "/" + topic
+
+    # --- run ---------------------------------------------------------------------------------
+    def _per_sample_topics(self) -> list:
+        """The streams with one message per sample; truth only where there is any (a bench, or the
+        bridge, has no ground truth)."""
+        t = [topics.CONTROLLER_STATE] + [f"{topics.ESTIMATE}/{e}" for e in self.estimates]
+        if topics.TRUTH in self.subs and (self.counts.get(topics.TRUTH, 0) > 0 or
+                                          self.subs[topics.TRUTH].get_publisher_count() > 0):
+            t.append(topics.TRUTH)
+        return t
+
+    def _publish_progress(self):
+        # controller_state has one message per sample (truth may be decimated by truth_every)
+        done = self.counts.get(topics.CONTROLLER_STATE, 0) - 1
+        if done != self._last_progress:
+            self._last_progress = done
+            self._progress_msg.data = max(done, 0)
+            self.pub_progress.publish(self._progress_msg)
+
+    def _tick(self):
+        now = time.monotonic()
+        if topics.TRUTH not in self.subs:
+            needed = [topics.COMMAND, topics.CONTROLLER_STATE] + [f"{topics.ESTIMATE}/{e}" for e in self.estimates]
+            if all(self.subs[t].get_publisher_count() > 0 for t in needed):
+                self._matched_at = self._matched_at or now
+                if now - self._matched_at >= self.SETTLE:
+                    self._subscribe(topics.TRUTH, bagio.TOPICS[topics.TRUTH], topics.TELEMETRY)
+            else:
+                self._matched_at = None
+        if self.discover:
+            for name, types in self.get_topic_names_and_types():
+                rel = name.lstrip("/")
+                if rel.startswith(topics.ESTIMATE + "/") and bagio.ESTIMATE_TYPE in types:
+                    self._subscribe(rel, bagio.ESTIMATE_TYPE, topics.TELEMETRY)
+        self._publish_progress()
+        if self.run_done_at is not None and self.stop_on_done:
+            # every sample of the run is in when the per-sample streams hold final_sample + 1 messages
+            per_sample = self._per_sample_topics()
+            complete = all(self.counts.get(t, 0) >= self.final_sample + 1 for t in per_sample)
+            if complete or (now - self.last_rx >= self.QUIET and now - self.run_done_at >= self.QUIET):
+                missing = {t: self.final_sample + 1 - self.counts.get(t, 0) for t in per_sample
+                           if self.counts.get(t, 0) < self.final_sample + 1}
+                if missing:
+                    self.get_logger().warn(f"closing with samples missing: {missing}")
+                self.get_logger().info(f"run done at sample {self.final_sample}; {self.count} messages")
+                self.done = True
+
+    def _on_done(self, msg):
+        self.run_done_at = time.monotonic()
+        self.final_sample = int(msg.data)
+
+    def on_exit(self):
+        self.writer.close()
+        self.get_logger().info(f"bag closed: {self.path} ({self.count} messages)")
+
+
+def main(args=None):
+    raise SystemExit(run(RecorderNode, "ehs_recorder", args))
+
+
+if __name__ == "__main__":
+    main()

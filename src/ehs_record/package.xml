@@ -1,0 +1,14 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ehs_record</name>
+  <version>0.1.0</version>
+  <description>Recording of ehs runs: the recorder node (every topic into rosbag2 bags, MCAP or sqlite3) and bag I/O (reading runs back as columns).</description>
+  <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,50 @@
+"""The two private rclpy APIs this project relies on, in one place, checked at import.
+
+rclpy 7.1 (Jazzy) offers no public way to
+
+1. read the parameter overrides rcl parsed from ``--params-file`` / ``-p`` before the node
+   declares its parameters (``Node._parameter_overrides``): the ParamBinder needs them to
+   build and validate the whole configuration first, then declare every parameter with its
+   validated value and descriptor;
+2. create a subscription that no executor sees and wait on it on one thread
+   (``rclpy.impl.implementation_singleton.rclpy_implementation``: ``Subscription``,
+   ``WaitSet``), which the loop subscriptions (ehs_ros.loopsub) use to take the lockstep
+   sample directly.
+
+Both are used through the functions below only.  If a future rclpy changes them, this
+module fails at import with a message naming the API, and tests/ros/test_rclpy_compat.py
+fails, instead of a node misbehaving: the fall-back for (2) is ``EHS_LOOP_TAKE=executor``.
+"""
+from __future__ import annotations
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+RCLPY_API = ("Node._parameter_overrides", "rclpy_implementation.Subscription", "rclpy_implementation.WaitSet")
+
+for _name in ("Subscription", "WaitSet"):
+    if not hasattr(_rclpy, _name):
+        raise ImportError(f"ehs_ros.rclpy_compat: this rclpy has no rclpy_implementation.{_name}; "
+                          "set EHS_LOOP_TAKE=executor and report the rclpy version")
+
+
+def parameter_overrides(node: Node) -> dict:
+    """``{name: rclpy.parameter.Parameter}`` that rcl parsed for ``node`` (params files and -p)."""
+    try:
+        raw = node._parameter_overrides            # noqa: SLF001 - the private API this shim isolates
+    except AttributeError:
+        raise RuntimeError("ehs_ros.rclpy_compat: rclpy's Node has no _parameter_overrides; this rclpy "
+                           "version is not supported (Jazzy's rclpy 7.x is)") from None
+    return dict(raw)
+
+
+def raw_subscription(node: Node, msg_type, topic: str, qos):
+    """An rcl subscription of ``node`` that no executor sees (the caller waits on and takes it)."""
+    with node.handle:
+        return _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+
+
+def wait_set(context, n_subscriptions: int):
+    """An rcl wait set for ``n_subscriptions`` subscriptions in ``context``."""
+    with context.handle:
+        return _rclpy.WaitSet(n_subscriptions, 0, 0, 0, 0, 0, context.handle)

@@ -1,0 +1,319 @@
+"""The real-time loop core (ROS-free, clock-owning): read -> estimate + control -> write, at 1 kHz.
+
+One thread owns the hot path and the deadlines.  Per tick:
+
+    read (the I/O's sample) -> control (the controller node's step) -> write (the I/O)
+    -> publish (telemetry; skipped, and counted, when the tick is late)
+    -> every ``spin_every`` ticks: spin (parameters, services)
+
+The I/O is a :class:`LoopIO`:
+
+* clocked (``clocked = True``, the sim plant): the loop sleeps to absolute CLOCK_MONOTONIC
+  deadlines (clock_nanosleep, 1 ns timer slack) and reads at once;
+* sampled (``clocked = False``, the CAN board): ``read`` blocks until the board's next
+  complete sample, so the board's sampling clock paces the loop and the two clocks cannot
+  beat; lateness is the arrival against the previous arrival + dt, and no sample within two
+  periods is a missed tick.
+
+Timing statistics are :class:`~ehs_runtime.timing.LoopStats`.  After
+``max_consecutive_misses`` missed ticks in a row the output goes to its safe value and the
+fault latches (ros2_control's controller manager turns a missed update into an error the
+same way).  ehs_bringup.rt_loop wires the ROS nodes to this core.
+"""
+from __future__ import annotations
+
+import ctypes
+import gc
+import math
+import os
+import resource
+import time
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+from ehs_core.params import ParamSet, pfield
+from ehs_core.signals import Measurement
+
+from .timing import LoopStats, TimingThresholds
+
+CLOCK_MONOTONIC = 1
+TIMER_ABSTIME = 1
+PR_SET_TIMERSLACK = 29
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class Sleeper:
+    """Sleep to absolute CLOCK_MONOTONIC deadlines (clock_nanosleep TIMER_ABSTIME), 1 ns timer slack."""
+
+    def __init__(self):
+        try:
+            self.libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            self.libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)
+            self._ts = _Timespec()
+            self.ok = True
+        except OSError:
+            self.ok = False
+
+    def until(self, deadline_ns: int) -> None:
+        if not self.ok:
+            rem = deadline_ns - time.monotonic_ns()
+            if rem > 0:
+                time.sleep(rem * 1e-9)
+            return
+        self._ts.tv_sec, self._ts.tv_nsec = divmod(deadline_ns, 1_000_000_000)
+        while self.libc.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(self._ts), None) == 4:
+            pass                                         # EINTR: sleep on to the same deadline
+
+
+@dataclass(frozen=True)
+class RtParams(ParamSet):
+    seconds: float = pfield(0.0, doc="run length [s]; 0 = the scenario's run.duration", unit="s", lo=0.0,
+                            runtime=False)
+    fifo_priority: int = pfield(0, doc="SCHED_FIFO priority of the loop (0 = normal scheduling)", lo=0, hi=99,
+                                runtime=False)
+    cpu: int = pfield(-1, doc="pin the process to this CPU (-1 = no pinning)", lo=-1, hi=1023, runtime=False)
+    telemetry_budget_us: float = pfield(500.0, doc="publish telemetry only if the tick has used less than this",
+                                        unit="us", lo=0.0)
+    spin_every: int = pfield(20, doc="service the executor (parameters, services) every N ticks", lo=1)
+    source: str = pfield("sim", doc="sim: the sim plant, clocked by this loop; bridge: the CAN bridge "
+                         "(the scenario's ehs_bridge section), clocked by the board's samples",
+                         choices=("sim", "bridge"), runtime=False)
+    start_timeout: float = pfield(2.0, doc="bridge: wait this long for the board's first sample", unit="s",
+                                  lo=0.0, lo_open=True, runtime=False)
+    thresholds: TimingThresholds = pfield(TimingThresholds(), doc="diagnostic levels")
+
+
+def apply_rt(p: RtParams) -> str:
+    """CPU affinity and SCHED_FIFO for the calling thread; returns a warning ('' when all applied)."""
+    warn = []
+    if p.cpu >= 0:
+        try:
+            os.sched_setaffinity(0, {p.cpu})
+        except OSError as e:
+            warn.append(f"CPU affinity {p.cpu} not applied ({e.strerror})")
+    if p.fifo_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(p.fifo_priority))
+        except (OSError, PermissionError) as e:
+            warn.append(f"SCHED_FIFO {p.fifo_priority} not permitted ({getattr(e, 'strerror', e)}): "
+                        "running at normal priority (needs root or an rtprio limit)")
+    return "; ".join(warn)
+
+
+class LoopIO(Protocol):
+    """What the loop reads from and writes to (as a ros2_control hardware component's read/write)."""
+
+    clocked: bool        # True: the loop's deadlines clock it; False: read() waits for the source's sample
+    arrival: float       # sampled I/O: monotonic time [s] the last sample arrived
+
+    def read(self, deadline: float) -> Measurement | None:
+        """The next sample (clocked: now; sampled: waiting at most until ``deadline``, monotonic s)."""
+
+    def write(self, u: float, m: Measurement | None) -> None:
+        """Output ``u`` for the sample ``m`` (None: outside a tick, e.g. the safe value on a trip)."""
+
+    def status(self) -> dict:
+        """Figures for the loop's diagnostics window (empty when the I/O has none)."""
+
+    def flush(self) -> int:
+        """Drop what arrived before the loop started (a board streams all the time); returns how much."""
+
+
+class SimIO:
+    """The sim plant as the loop's I/O: read = measure, write = advance (clocked by the loop)."""
+
+    clocked = True
+    arrival = math.nan
+
+    def __init__(self, plant, n_samples: int):
+        self.plant = plant
+        self.n = n_samples
+
+    def read(self, deadline: float) -> Measurement:
+        return self.plant.measure()
+
+    def write(self, u: float, m: Measurement | None) -> None:
+        if m is not None and self.plant.k < self.n:       # samples 0..n, as run_offline
+            self.plant.advance(u)
+
+    def status(self) -> dict:
+        return {}
+
+    def flush(self) -> int:
+        return 0
+
+
+class RtLoop:
+    """The loop.  ``control(m) -> StackOutput`` is the controller's step; ``publish(m, out, u)``,
+    ``spin()`` and ``diag(window)`` connect it to the outside (ROS); the loop owns the timing."""
+
+    def __init__(self, io: LoopIO, control: Callable, rt: RtParams, dt: float, n_samples: int, safe_value: float,
+                 publish: Callable | None = None, spin: Callable | None = None, diag: Callable | None = None,
+                 on_trip: Callable | None = None):
+        self.io = io
+        self.control = control
+        self.rt = rt
+        self.dt = dt
+        self.n = n_samples
+        self.stats = LoopStats(dt, rt.thresholds)
+        self.publish = publish
+        self.spin = spin
+        self.diag = diag
+        self.on_trip = on_trip
+        self.safe_value = safe_value
+        self.latched = ""
+        self.telemetry_skipped = 0
+        self.stop = False
+        self.windows = []
+        self.error = ""
+        self.last_k = None
+
+    @classmethod
+    def offline(cls, plant_cfg, ctrl_cfg, rt: RtParams = RtParams()) -> "RtLoop":
+        """The loop on the sim plant and a bare control stack (no ROS): for tests and the bench."""
+        from .plant import PlantSimulator
+        from .stack import ControlStack
+        stack = ControlStack(ctrl_cfg)
+        dt = ctrl_cfg.run.dt
+        n = int(round((rt.seconds or ctrl_cfg.run.duration) / dt))
+        loop = cls(SimIO(PlantSimulator(plant_cfg), n), stack.step, rt, dt, n, ctrl_cfg.output.safe_value)
+        loop.stack = stack
+        return loop
+
+    def run(self) -> dict:
+        gc.collect()
+        gc.freeze()
+        gc_was = gc.isenabled()
+        gc.disable()
+        r0 = resource.getrusage(resource.RUSAGE_SELF)
+        c0 = time.thread_time()
+        w0 = time.monotonic()
+        try:
+            if self.io.clocked:
+                self._run_clocked()
+            else:
+                self._run_sampled()
+        finally:
+            if gc_was:
+                gc.enable()
+            gc.unfreeze()
+        wall = time.monotonic() - w0
+        thread_cpu = time.thread_time() - c0
+        r1 = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+        tot = self.stats.totals()
+        tot.update(seconds=wall, rate_hz=tot["ticks"] / wall if wall else math.nan, cpu_pct=100.0 * cpu / wall,
+                   loop_thread_cpu_pct=100.0 * thread_cpu / wall,
+                   telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error)
+        return tot
+
+    def clear_latch(self) -> str:
+        """Clear the consecutive-miss latch (a reset service); returns what was latched."""
+        was, self.latched = self.latched, ""
+        self.stats.consecutive = 0
+        return was
+
+    # one tick after the read: estimate + control -> write -> telemetry -> stats -> services
+    def _tick(self, k: int, m, t_wake: float, t1: float, lateness: float, budget: float, mono) -> None:
+        self.last_k = m.k
+        out = self.control(m)                                    # estimate + control
+        u = out.command.u
+        if self.latched:
+            u = self.safe_value
+        t2 = mono()
+        self.io.write(u, m)                                      # write
+        t3 = mono()
+        tel = 0.0
+        if self.publish is not None:
+            if t3 - t_wake < budget:
+                self.publish(m, out, u)
+                tel = mono() - t3
+            else:
+                self.telemetry_skipped += 1
+        self._account(k, lateness, {"read": t1 - t_wake, "estimate_control": t2 - t1, "write": t3 - t2,
+                                    "telemetry": tel}, mono() - t_wake)
+        if self.spin is not None and k % self.rt.spin_every == 0 and mono() - t_wake < budget:
+            self.spin()
+
+    def _account(self, k: int, lateness: float, stages: dict, busy: float) -> None:
+        missed = self.stats.tick(lateness, stages, busy)
+        if missed and self.stats.tripped and not self.latched:
+            self.latched = (f"{self.stats.consecutive} consecutive missed ticks at sample {k}: "
+                            f"output at its safe value")
+            self.io.write(self.safe_value, None)
+            if self.on_trip is not None:
+                self.on_trip(self.latched)
+        if k * self.dt >= self._next_diag:
+            self._next_diag += 1.0
+            w = self.stats.window()
+            w.update(telemetry_skipped=self.telemetry_skipped, latched=self.latched)
+            w.update(self.io.status())
+            self.windows.append(w)
+            if self.diag is not None:
+                self.diag(w)
+
+    def _run_clocked(self) -> None:
+        sleeper = Sleeper()
+        period = int(round(self.dt * 1e9))
+        budget = self.rt.telemetry_budget_us * 1e-6
+        start = time.monotonic_ns() + 2 * period
+        self._next_diag = 1.0
+        mono = time.monotonic
+        read = self.io.read
+        for k in range(self.n + 1):
+            if self.stop:
+                break
+            deadline = start + k * period
+            sleeper.until(deadline)
+            t_wake = mono()
+            lateness = t_wake - deadline * 1e-9
+            m = read(t_wake)                                     # read
+            self._tick(k, m, t_wake, mono(), lateness, budget, mono)
+
+    def _run_sampled(self) -> None:
+        io, dt = self.io, self.dt
+        budget = self.rt.telemetry_budget_us * 1e-6
+        self._next_diag = 1.0
+        mono = time.monotonic
+        io.flush()
+        m = io.read(mono() + self.rt.start_timeout)
+        if m is None:
+            self.error = f"no sample from the board within {self.rt.start_timeout:g} s"
+            io.write(self.safe_value, None)
+            return
+        expected = None
+        k = 0
+        while k <= self.n and not self.stop:
+            if m is not None:
+                t_wake = io.arrival
+                lateness = 0.0 if expected is None else t_wake - expected
+                expected = t_wake + dt
+                self._tick(k, m, t_wake, mono(), lateness, budget, mono)
+            else:                                                # no sample within two periods
+                lateness = mono() - expected
+                expected += dt
+                self._account(k, lateness, {}, 0.0)
+            k += 1
+            m = io.read(expected + dt)
+
+
+def bare_loop(seconds: float, dt: float = 1e-3) -> dict:
+    """The machine's own noise: the same sleeper with no work (no ROS), measured like the loop."""
+    sleeper = Sleeper()
+    period = int(round(dt * 1e9))
+    stats = LoopStats(dt)
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    w0 = time.monotonic()
+    start = time.monotonic_ns() + 2 * period
+    for k in range(int(seconds / dt)):
+        deadline = start + k * period
+        sleeper.until(deadline)
+        stats.tick(time.monotonic() - deadline * 1e-9, {}, 0.0)
+    wall = time.monotonic() - w0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    tot = stats.totals()
+    tot.update(seconds=wall, cpu_pct=100.0 * ((r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)) / wall)
+    return tot

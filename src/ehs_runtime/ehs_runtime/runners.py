@@ -1,0 +1,162 @@
+"""The offline runners: a scenario's closed loop with plain function calls (no ROS, no clock).
+
+* :func:`run_offline` - the sampled semantics: the controller at dt with a zero-order hold,
+  exactly what the ROS graph computes (the lockstep graph is checked against it, command for
+  command);
+* :func:`run_continuous` - the continuous semantics: plant, observer and controller
+  integrated as one ODE, as the thesis's Simulink models with a fixed-step RK4;
+* :func:`run` - a scenario in its own (or the given) semantics.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ehs_core.integrators import rk4, rk4_array
+from ehs_core.params import ConfigError
+from ehs_core.signals import Measurement
+
+from .plant import PlantSimulator
+from .scenario import Scenario
+from .stack import ControlStack
+
+
+@dataclass
+class RunLog:
+    """Columns of a run, one row per sample."""
+    t: list
+    k: list
+    r: list
+    y: list
+    e: list
+    u: list
+    u_raw: list
+    saturated: list
+    safe: list
+    x2: list
+    d1: list
+    d2: list
+    est_x2: list
+    est_d1: list
+    est_d2: list
+
+    @classmethod
+    def empty(cls):
+        return cls(*[[] for _ in range(15)])
+
+
+def run_offline(scn: Scenario, shadow_observers: tuple = ()) -> RunLog:
+    """The closed loop of ``scn`` with plain function calls (the batch reference)."""
+    plant = PlantSimulator(scn.plant)
+    stack = ControlStack(scn.controller, shadow_observers)
+    log = RunLog.empty()
+    n = scn.plant.run.n_samples
+    for _ in range(n + 1):
+        m = plant.measure()
+        tr = plant.truth()
+        out = stack.step(m)
+        c = out.command
+        est = out.estimates[0]
+        log.t.append(m.t); log.k.append(m.k); log.r.append(out.reference.r); log.y.append(m.angle)
+        log.e.append(tr.x1 - out.reference.r); log.u.append(c.u); log.u_raw.append(c.u_raw)
+        log.saturated.append(c.saturated); log.safe.append(c.safe)
+        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
+        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        if m.k < n:
+            plant.advance(c.u)
+    return log
+
+
+def run_continuous(scn: Scenario) -> RunLog:
+    """The "continuous" semantics: plant, observer and controller integrated as one ODE.
+
+    This is what a Simulink model of continuous blocks with a fixed-step RK4 solver
+    computes, and where the thesis's tables come from: at every RK4 stage the
+    measurement is the plant's output (ideal sensors), the observer's estimate is its
+    output map, and the controller is evaluated anew (no zero-order hold).  Requires a
+    controller with a declared continuous-time form (``continuous_form`` ``static`` or
+    ``ode``); an observer without one (``continuous`` false) is stepped at the sample rate.
+    """
+    plant = PlantSimulator(scn.plant)
+    stack = ControlStack(scn.controller)
+    ctrl, obs, traj = stack.controller, stack.observers[0], stack.trajectory
+    if ctrl.continuous_form == "none":
+        raise ConfigError("run.semantics", f"controller '{scn.controller.controller_type}' has discrete internal "
+                                           "state; run it in the sampled semantics")
+    code = ctrl.continuous_form == "ode"                # controller with its own ODE states
+    if scn.plant.sensors.encoder.enabled or scn.plant.sensors.pressure.enabled:
+        raise ConfigError("run.semantics", "the continuous semantics uses ideal sensors; disable sensors.*")
+    ode_obs = obs.continuous
+    fb = obs.feedback if obs.adapted_by_controller else None
+    nom = stack.model
+    lim = stack.limits
+    dt = scn.plant.run.dt
+    n = scn.plant.run.n_samples
+
+    def sig(x, t, k):
+        angle, p1, p2 = plant.model.outputs(x)
+        m = Measurement(k=k, t=t, angle=angle, p1=p1, p2=p2)
+        return m, angle, nom.x3_from_pressures(p1, p2)
+
+    def control(t, x, z, k, u_hint, cz=()):
+        m, y1, y3 = sig(x, t, k)
+        est = obs.output(z, y1, y3, u_hint) if ode_obs else obs.step(m, u_hint, dt)
+        c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, dt)
+        u = lim.clip(c.u)[0] if math.isfinite(c.u) else 0.0
+        if fb is not None:
+            fb(c)                # sigma of this stage drives the adaptation laws (Ch. 5)
+        return m, y1, y3, est, c, u
+
+    m0, y1, y3 = sig(plant.x, 0.0, 0)
+    z = obs.initial(y1, y3) if ode_obs else ()
+    array = isinstance(z, np.ndarray)    # observers with a vector state (Ch. 5 NN weights)
+    z = z if array else tuple(z)
+    est0 = obs.output(z, y1, y3, 0.0) if ode_obs else obs.step(m0, 0.0, dt)
+    cz = tuple(ctrl.c_initial(traj(0.0), m0, est0, dt)) if code else ()
+    nx, nz = len(plant.x), len(z)
+    u_last = 0.0
+    log = RunLog.empty()
+    for k in range(n + 1):
+        t = k * dt
+        m, y1, y3, est, c, u = control(t, plant.x, z, k, u_last, cz)
+        plant.u = u
+        tr = plant.truth()
+        r = traj(t)
+        log.t.append(t); log.k.append(k); log.r.append(r.r); log.y.append(m.angle)
+        log.e.append(tr.x1 - r.r); log.u.append(u); log.u_raw.append(c.u_raw)
+        log.saturated.append(c.saturated); log.safe.append(False)
+        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
+        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        if k == n:
+            break
+        hint = [u]
+
+        def F(tau, X):
+            x, zz, cc = X[:nx], X[nx:nx + nz], X[nx + nz:]
+            mm, yy1, yy3, ee, c_, uu = control(tau, x, zz, k, hint[0], cc)
+            hint[0] = uu
+            dx = plant._rhs(uu)(tau, x)
+            dz = obs.rhs(zz, yy1, yy3, uu) if ode_obs else ()
+            dc = ctrl.c_rhs(traj(tau), mm, ee, cc, c_, dt) if code else ()
+            if array:
+                return np.concatenate((dx, dz, dc))
+            return tuple(dx) + tuple(dz) + tuple(dc)
+
+        if array:
+            X = rk4_array(F, t, np.concatenate((plant.x, z, cz)), dt, scn.plant.plant.substeps)
+            plant.x, z, cz = tuple(float(v) for v in X[:nx]), X[nx:nx + nz], tuple(X[nx + nz:])
+        else:
+            X = rk4(F, t, tuple(plant.x) + tuple(z) + tuple(cz), dt, scn.plant.plant.substeps)
+            plant.x, z, cz = X[:nx], X[nx:nx + nz], X[nx + nz:]
+        plant.k = k + 1
+        plant.t = (k + 1) * dt
+        u_last = hint[0]
+    return log
+
+
+def run(scn: Scenario, semantics: str | None = None) -> RunLog:
+    """Run ``scn`` offline in its (or the given) semantics."""
+    sem = semantics or scn.plant.run.semantics
+    return run_continuous(scn) if sem == "continuous" else run_offline(scn)

@@ -1,0 +1,116 @@
+"""The control stack: guard -> observer(s) -> controller -> saturation, one sample at a time.
+
+The controller node, the composed real-time loop and the offline runners step this one class,
+so a lockstep run over topics and an offline run compute the same commands, bit for bit.
+
+For sample k the stack validates y_k (:class:`~ehs_core.safety.SensorGuard`), steps the
+observer(s) over [t_{k-1}, t_k] with the command u_{k-1} that was held there, evaluates the
+reference at t_k, calls ``controller.step(reference, y_k, estimate, dt)`` and saturates: u_k.
+A rejected sample, or an output that is not finite, gives the safe value with the reason.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ehs_core.registry import CONTROLLERS, OBSERVERS
+from ehs_core.safety import SensorGuard
+from ehs_core.schema import ControllerConfig
+from ehs_core.signals import NO_ESTIMATE, Command, Estimate, Limits, Measurement, Reference, safe_command
+from ehs_core.trajectories import make_trajectory
+
+
+@dataclass(frozen=True)
+class StackOutput:
+    command: Command
+    reference: Reference
+    estimates: tuple          # one Estimate per observer (active one first)
+
+
+class ControlStack:
+    """Guard -> observer(s) -> controller -> saturation, for one sample at a time."""
+
+    def __init__(self, cfg: ControllerConfig, shadow_observers: tuple = ()):
+        self.cfg = cfg
+        self.model = cfg.nominal.model
+        self.trajectory = make_trajectory(cfg.trajectory)
+        self.guard = SensorGuard(cfg.guard)
+        lim = cfg.output_limit
+        self.limits = Limits(-lim, lim)
+        self.safe_value = cfg.output.safe_value
+        self.dt = cfg.run.dt
+        self.controller = CONTROLLERS.resolve(cfg.controller_type)(cfg.controller_params, self.model, self.limits)
+        ocls = OBSERVERS.resolve(cfg.observer_type)
+        self.observers = [ocls(cfg.observer_params, self.model)] + list(shadow_observers)
+        # observers adapted by the controller's signals (Ch. 5 NN-DOB) get every command back
+        self.adapted = [o for o in self.observers if o.adapted_by_controller]
+        self.reset()
+
+    def reset(self):
+        self.guard.reset()
+        self.controller.reset()
+        for o in self.observers:
+            o.reset()
+        self.u_prev = self.safe_value
+        self.t_prev: float | None = None
+        self.last: StackOutput | None = None
+
+    def apply(self, cfg: ControllerConfig) -> None:
+        """A new (validated) configuration, applied between two samples: gains of the controller
+        and the observer, the nominal model's parameters, the trajectory's, the guard's limits,
+        the output limit and the safe value.  The states of controller and observer continue.
+        Structural choices (controller, observer and model type, parameter set) are read-only
+        parameters, so they are the same by construction."""
+        self.cfg = cfg
+        model = cfg.nominal.model
+        self.model = model
+        lim = cfg.output_limit
+        self.limits = Limits(-lim, lim)
+        self.safe_value = cfg.output.safe_value
+        self.trajectory = make_trajectory(cfg.trajectory)
+        self.guard.p = cfg.guard
+        c = self.controller
+        c.model = model
+        c.set_limits(self.limits)
+        c.set_params(cfg.controller_params)
+        active = self.observers[0]
+        active.model = model
+        active.set_params(cfg.observer_params)
+
+    def step(self, m: Measurement, age: float | None = None) -> StackOutput:
+        """One sample.  ``m.t`` is the run time (0 at the first sample); ``age`` the sample's
+        age on arrival, for the real-time staleness check."""
+        reason = self.guard.check(m, age)
+        if reason:
+            # the reference only for reporting, and only at a plausible time (a stamp fault may be
+            # NaN or absurd: the trajectory is never evaluated there)
+            ref = self.trajectory(m.t) if math.isfinite(m.t) and m.t >= 0.0 else Reference(m.t, math.nan)
+            e1 = (m.angle - ref.r) if math.isfinite(m.angle) else math.nan
+            cmd = safe_command(self.safe_value, e1, reason)
+            out = StackOutput(cmd, ref, tuple(NO_ESTIMATE for _ in self.observers))
+            for o in self.adapted:
+                o.feedback(cmd)
+            self.u_prev = cmd.u
+            self.last = out
+            return out
+        ref = self.trajectory(m.t)
+        e1 = m.angle - ref.r
+        dt = self.dt if self.t_prev is None else (m.t - self.t_prev)
+        self.t_prev = m.t
+        estimates = tuple(o.step(m, self.u_prev, dt) for o in self.observers)
+        est: Estimate = estimates[0]
+        cmd = self.controller.step(ref, m, est, dt)
+        if not math.isfinite(cmd.u) or not math.isfinite(cmd.u_raw):
+            cmd = safe_command(self.safe_value, e1, f"sample {m.k}: controller output is not finite ({cmd.u_raw})")
+            if self.cfg.guard.latch:
+                self.guard.latched = cmd.reason
+        else:
+            u, sat = self.limits.clip(cmd.u)
+            if u != cmd.u:
+                cmd = Command(u, cmd.u_raw, True, cmd.e1, cmd.virtual_names, cmd.virtual)
+        for o in self.adapted:
+            o.feedback(cmd)
+        self.u_prev = cmd.u
+        out = StackOutput(cmd, ref, estimates)
+        self.last = out
+        return out

@@ -1,0 +1,127 @@
+"""Loop-timing statistics (ROS-free, clock-free: the caller passes the times).
+
+Per tick: wake-up lateness against the absolute deadline (period jitter), the
+sensor-to-command latency, the execution time of each stage, missed deadlines (a
+tick that woke more than one period late, or whose work overran the period), and
+the run of consecutive misses that the real-time loop turns into a safe state
+(ros2_control's periodicity / execution-time diagnostics play the same role).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ehs_core.params import ParamSet, pfield
+
+
+@dataclass(frozen=True)
+class TimingThresholds(ParamSet):
+    jitter_warn_us: float = pfield(200.0, doc="p99 wake-up lateness above which /diagnostics warns", unit="us",
+                                   lo=0.0)
+    jitter_error_us: float = pfield(1000.0, doc="p99 wake-up lateness above which /diagnostics is an error",
+                                    unit="us", lo=0.0)
+    miss_warn_pct: float = pfield(1.0, doc="missed deadlines [% of ticks in the last second] to warn", lo=0.0)
+    miss_error_pct: float = pfield(5.0, doc="missed deadlines [%] for an error", lo=0.0)
+    exec_warn_us: float = pfield(500.0, doc="p99 sensor-to-command latency above which /diagnostics warns",
+                                 unit="us", lo=0.0)
+    max_consecutive_misses: int = pfield(10, doc="after this many missed ticks in a row the output goes to its "
+                                         "safe value and the fault latches", lo=1)
+
+
+def percentile(values, q: float) -> float:
+    """The q-th percentile (0-100) by nearest rank; NaN for no values."""
+    if not values:
+        return math.nan
+    s = sorted(values)
+    i = min(len(s) - 1, max(0, math.ceil(q / 100.0 * len(s)) - 1))
+    return s[i]
+
+
+class LoopStats:
+    """Accumulates per-tick figures; ``window()`` summarises and restarts the current window."""
+
+    STAGES = ("read", "estimate_control", "write", "telemetry")
+
+    def __init__(self, period: float, thresholds: TimingThresholds = TimingThresholds()):
+        self.period = period
+        self.th = thresholds
+        self.ticks = 0
+        self.missed = 0
+        self.consecutive = 0
+        self.max_consecutive = 0
+        self._reset_window()
+        self.all_late: list = []
+        self.all_latency: list = []
+        self.all_stage: dict = {}
+
+    def _reset_window(self):
+        self.w_late: list = []
+        self.w_latency: list = []
+        self.w_stage = {s: [] for s in self.STAGES}
+        self.w_ticks = 0
+        self.w_missed = 0
+
+    def tick(self, lateness: float, stages: dict, busy: float) -> bool:
+        """Record one tick: ``lateness`` [s] of the wake-up, ``stages`` {name: seconds},
+        ``busy`` [s] from wake-up to the end of the tick's work.  Returns True if it missed."""
+        self.ticks += 1
+        self.w_ticks += 1
+        missed = lateness > self.period or lateness + busy > 2 * self.period
+        if missed:
+            self.missed += 1
+            self.w_missed += 1
+            self.consecutive += 1
+            self.max_consecutive = max(self.max_consecutive, self.consecutive)
+        else:
+            self.consecutive = 0
+        self.w_late.append(lateness)
+        self.all_late.append(lateness)
+        if stages:          # a tick without a sample (hardware: none arrived) has no latency
+            lat = stages.get("read", 0.0) + stages.get("estimate_control", 0.0) + stages.get("write", 0.0)
+            self.w_latency.append(lat)
+            self.all_latency.append(lat)
+        for k, v in stages.items():
+            self.w_stage.setdefault(k, []).append(v)
+            self.all_stage.setdefault(k, []).append(v)
+        return missed
+
+    @property
+    def tripped(self) -> bool:
+        return self.consecutive >= self.th.max_consecutive_misses
+
+    def window(self) -> dict:
+        """Summary of the ticks since the last call [us, %], with a level: ok | warn | error."""
+        us = 1e6
+        d = {"ticks": self.w_ticks, "missed": self.w_missed,
+             "missed_pct": 100.0 * self.w_missed / self.w_ticks if self.w_ticks else 0.0,
+             "jitter_p50_us": percentile(self.w_late, 50) * us, "jitter_p99_us": percentile(self.w_late, 99) * us,
+             "jitter_max_us": (max(self.w_late) if self.w_late else math.nan) * us,
+             "latency_p50_us": percentile(self.w_latency, 50) * us,
+             "latency_p99_us": percentile(self.w_latency, 99) * us,
+             "latency_max_us": (max(self.w_latency) if self.w_latency else math.nan) * us}
+        for k, v in self.w_stage.items():
+            d[f"{k}_p50_us"] = percentile(v, 50) * us
+            d[f"{k}_p99_us"] = percentile(v, 99) * us
+        th = self.th
+        level = "ok"
+        if d["jitter_p99_us"] > th.jitter_warn_us or d["missed_pct"] > th.miss_warn_pct or \
+                d["latency_p99_us"] > th.exec_warn_us:
+            level = "warn"
+        if d["jitter_p99_us"] > th.jitter_error_us or d["missed_pct"] > th.miss_error_pct or self.tripped:
+            level = "error"
+        d["level"] = level
+        self._reset_window()
+        return d
+
+    def totals(self) -> dict:
+        us = 1e6
+        return {"ticks": self.ticks, "missed": self.missed,
+                "missed_pct": 100.0 * self.missed / self.ticks if self.ticks else 0.0,
+                "max_consecutive_missed": self.max_consecutive,
+                "jitter_p50_us": percentile(self.all_late, 50) * us, "jitter_p99_us": percentile(self.all_late, 99) * us,
+                "jitter_max_us": (max(self.all_late) if self.all_late else math.nan) * us,
+                "latency_p50_us": percentile(self.all_latency, 50) * us,
+                "latency_p99_us": percentile(self.all_latency, 99) * us,
+                "latency_max_us": (max(self.all_latency) if self.all_latency else math.nan) * us,
+                **{f"{k}_{q}_us": percentile(v, n) * us for k, v in self.all_stage.items()
+                   for q, n in (("p50", 50), ("p99", 99))}}

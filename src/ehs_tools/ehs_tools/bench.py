@@ -1,0 +1,408 @@
+"""Timing benchmark of this machine (figures, not a pass/fail test suite).
+
+    ./ehs bench [--seconds N] [--scenario S.yaml] [--json]
+
+1. the composed real-time loop (ehs_bringup.rt_loop: sim plant + observer + controller in
+   one process) for N seconds at 1 kHz, each run in a fresh process, and meanwhile a bare
+   sleeping loop with no work and no ROS in a process of its own: the machine's own noise over
+   the same seconds.  No reader is attached, so no telemetry is built (rt_loop skips topics
+   without a matched reader); then the same loop with a process reading all four telemetry
+   topics (as a bag recorder would), and the bridge + bench emulator loop (the board's samples
+   clock it);
+2. the per-step cost [us] of every observer + controller pair of the shipped scenarios
+   (ControlStack.step only, plant excluded);
+3. lockstep over topics across two processes (plant_node + controller_node), steps/s, unpinned
+   and with both processes on one CPU at SCHED_BATCH (median of 3 each), and the same two
+   processes in real time: the share of commands later than the next tick;
+4. the offline batch (ehs_runtime.batch) of the ESO-based scenarios of Ch. 3-5 (valve plant; the
+   checked figure) and of Ch. 7 (EHA, 8 RK4 sub-steps; reported), steps/s, on CPython and on
+   PyPy where ./ehs setup made a PyPy venv (same source; the digests must agree).
+
+Each figure is printed beside its target (issue 7).  On the bench PC run the same
+command; pass ``--rt-priority 80 --cpu 1`` to measure the loop at SCHED_FIFO.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ehs_core import jsonio
+from ehs_core.files import find_config
+from ehs_runtime.scenario import load_scenario
+from ehs_runtime.timing import percentile
+
+DEFAULT = "scenarios/ch4_slow_desmo_bc.yaml"
+BRIDGE = "scenarios/hw_emulated_rt_ch6a_esmobc.yaml"
+TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_missed_pct": 1.0, "loop_cpu_pct": 30.0,
+           "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
+
+
+def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False) -> dict:
+    """ehs_bringup.rt_loop on ``scenario`` in a fresh process (each run starts from a clean DDS
+    state; a second composed run in the same process measured up to 2x slower telemetry here).
+    ``reader``: another process subscribes to the loop's telemetry meanwhile, as a bag recorder
+    would; its message counts come back under ``telemetry_received``."""
+    import json
+    import subprocess
+    code = ("import json, sys; from ehs_tools.bench import composed_here; from ehs_core import jsonio; "
+            "print(jsonio.dumps(composed_here(*json.loads(sys.argv[1]))))")
+    r = subprocess.run([sys.executable, "-c", code, json.dumps([scenario, seconds, prio, cpu, source, reader])],
+                       stdout=subprocess.PIPE, text=True, timeout=seconds + 120)     # its log: our stderr
+    if r.returncode != 0:
+        raise RuntimeError(f"composed loop run on {scenario} failed (exit {r.returncode}; its log is above)")
+    return _last_json(r.stdout)
+
+
+def _last_json(out: str):
+    """The JSON a helper process printed as its last line."""
+    import json
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _off_loop_cpu(loop_cpu: int):
+    """preexec_fn keeping a helper process off the loop's CPU when the loop is pinned (else None)."""
+    from . import procs
+    cpus = os.sched_getaffinity(0) - {loop_cpu}
+    return procs.preexec(procs.RtOptions(cpus=tuple(sorted(cpus)))) if loop_cpu >= 0 and cpus else None
+
+
+def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim",
+                  reader: bool = False) -> dict:
+    """The composed loop in this process (rclpy initialised and shut down here)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from ehs_bringup.rt_loop import compose_and_run, synchronous_publishing
+    synchronous_publishing()
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
+                f"    source: {source}\n")
+        rt_file = f.name
+    rd = start_reader(cpu) if reader else None
+    counts = None
+    rclpy.init(args=["--ros-args", "--params-file", scenario, "--params-file", rt_file],
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        res = compose_and_run(wait_for_readers=rd is not None)
+    finally:
+        rclpy.shutdown()
+        os.unlink(rt_file)
+        if rd is not None:
+            counts = stop_reader(rd)
+    if rd is not None:
+        res["telemetry_received"] = counts
+    return res
+
+
+READER = r'''
+import json, signal, sys, time
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState
+from ehs_ros import topics
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+node = rclpy.create_node("ehs_bench_reader")
+counts = {}
+def sub(t, name):
+    counts[name] = 0
+    node.create_subscription(t, name, lambda m: counts.__setitem__(name, counts[name] + 1), topics.TELEMETRY)
+for t, name in ((SensorState, topics.SENSOR_STATE), (ActuatorCommand, topics.COMMAND),
+                (ControllerState, topics.CONTROLLER_STATE), (PlantTruth, topics.TRUTH)):
+    sub(t, name)
+stop = []
+signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+from rclpy.experimental import EventsExecutor
+ex = EventsExecutor(); ex.add_node(node)
+print("ready", flush=True)
+while not stop:
+    ex.spin_once(timeout_sec=0.05)
+t_end = time.monotonic() + 1.0
+while time.monotonic() < t_end:          # drain what is still in flight
+    ex.spin_once(timeout_sec=0.05)
+print(json.dumps(counts), flush=True)
+'''
+
+
+def start_reader(loop_cpu: int):
+    """A subscriber to the loop's telemetry in its own process (what a bag recorder does), off the
+    loop's CPU when it is pinned; returns the process once its readers exist."""
+    import subprocess
+    p = subprocess.Popen([sys.executable, "-c", READER], stdout=subprocess.PIPE, text=True,
+                         preexec_fn=_off_loop_cpu(loop_cpu))
+    if p.stdout.readline().strip() != "ready":
+        raise RuntimeError("the telemetry reader did not start")
+    return p
+
+
+def stop_reader(p) -> dict:
+    p.send_signal(2)
+    out, _ = p.communicate(timeout=60)
+    return _last_json(out)
+
+
+def bare_beside(seconds: float, loop_cpu: int):
+    """The bare loop in its own process while the composed loop runs (started first, same
+    length): both see the same stalls of the VM, so "2x the bare loop in the same run" compares
+    like with like.  Kept off the loop's CPU when the loop is pinned."""
+    import subprocess
+    code = ("import json, sys; from ehs_runtime.rt import bare_loop; "
+            "print(json.dumps(bare_loop(float(sys.argv[1]))))")
+    return subprocess.Popen([sys.executable, "-c", code, str(seconds)], stdout=subprocess.PIPE, text=True,
+                            preexec_fn=_off_loop_cpu(loop_cpu))
+
+
+def bare_result(proc, seconds: float) -> dict:
+    out, _ = proc.communicate(timeout=seconds + 60)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the bare loop process failed (exit {proc.returncode})")
+    return _last_json(out)
+
+
+def step_costs(n: int = 1000) -> list:
+    """ControlStack.step per sample, for every shipped scenario's observer + controller: median
+    (the step's own cost, checked against the target), mean and p99 (these include the VM's
+    preemptions: one 10-ms steal in 1,000 samples adds 10 us to the mean)."""
+    from ehs_runtime.plant import PlantSimulator
+    from ehs_runtime.stack import ControlStack
+    rows, seen = [], set()
+    for f in sorted(Path(find_config("scenarios")).glob("*.yaml")):
+        if f.name.startswith(("hw_", "bench_")):
+            continue
+        scn = load_scenario(str(f))
+        c = scn.controller
+        key = (c.controller_type, c.observer_type, c.nominal.type)
+        if key in seen:
+            continue
+        seen.add(key)
+        plant, stack = PlantSimulator(scn.plant), ControlStack(c)
+        times = []
+        for _ in range(n):
+            m = plant.measure()
+            t0 = time.perf_counter()
+            out = stack.step(m)
+            times.append(time.perf_counter() - t0)
+            plant.advance(out.command.u)
+        tail = times[n // 10:]
+        rows.append({"controller": c.controller_type, "observer": c.observer_type, "model": c.nominal.type,
+                     "scenario": f.stem, "median_us": 1e6 * percentile(tail, 50),
+                     "mean_us": 1e6 * sum(tail) / len(tail), "p99_us": 1e6 * percentile(tail, 99)})
+    return rows
+
+
+def _two_processes(seconds: float, mode: str, cpu: int | None = None) -> str:
+    """plant_node + controller_node as ``ros2 run`` starts them, on ch5_slow_pid cut to ``seconds``
+    in ``mode`` (lockstep | realtime), on a private ROS domain; returns the plant's log."""
+    import yaml
+
+    from . import procs
+    from .experiment import isolate_graph
+    isolate_graph(lambda s: None)
+    doc = yaml.safe_load(open(find_config("scenarios/ch5_slow_pid.yaml")))
+    doc["/**"]["ros__parameters"]["run"].update(duration=seconds, window_t0=seconds / 2, window_t1=seconds,
+                                                mode=mode)
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "s.yaml"
+        f.write_text(yaml.safe_dump(doc))
+        args = ["--ros-args", "--params-file", str(f)]
+        # co-located: one CPU and SCHED_BATCH (procs.RtOptions: no wake-up preemption mid-publish)
+        opts = procs.RtOptions(cpus=(cpu,), batch=True) if cpu is not None else procs.RtOptions()
+        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log", opts)
+        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log", opts)
+        p.wait(timeout=120)
+        if mode != "lockstep":
+            c.send_signal(2)              # in real time the controller does not end the run itself
+        c.wait(timeout=30)
+        return (Path(d) / "p.log").read_text()
+
+
+def lockstep_rate(seconds: float = 5.0, cpu: int | None = None) -> float:
+    """Lockstep over topics across the two processes: the plant's steps/s.  ``cpu``: both processes
+    pinned to that one CPU at SCHED_BATCH (lockstep is a strict ping-pong, so co-locating them
+    removes the cross-CPU wake-up from every hop; notes in docs/realtime.md)."""
+    m = re.findall(r"(\d+) steps/s", _two_processes(seconds, "lockstep", cpu))
+    return float(m[-1]) if m else math.nan
+
+
+def separate_processes_realtime(seconds: float = 5.0) -> dict:
+    """The same two processes in real time at 1 kHz: the share of samples whose command came
+    later than the next tick (the plant holds the last one)."""
+    log = _two_processes(seconds, "realtime")
+    m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", log)
+    if not m:
+        return {"samples": None, "late_pct": math.nan, "overruns": None}
+    n, missed, over = map(int, m.groups())
+    rt = re.search(r"round trip sample->command p50 (\d+) / p99 (\d+) us", log)
+    return {"samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over,
+            "round_trip_p50_us": float(rt.group(1)) if rt else math.nan,
+            "round_trip_p99_us": float(rt.group(2)) if rt else math.nan}
+
+
+# the ESO-based controllers of Ch. 3-5 (ESOBC, 2-ESOBC, DESO-BC, SESO-BC, ESO-BC), full length
+OFFLINE_BATCH = ("ch3_esobc", "ch3_2esobc", "ch4_slow_deso_bc", "ch4_slow_seso_bc", "ch4_fast_deso_bc",
+                 "ch4_fast_seso_bc", "ch5_slow_esobc", "ch5_fast_esobc")
+# the ESO-based output-feedback controllers of Ch. 7 on the EHA (DESO/SESO-OFRC): reported beside
+# it, not checked - the plant's 8 RK4 sub-steps per sample dominate (docs/realtime.md)
+OFFLINE_BATCH_EHA = ("ch7_case1_deso_ofrc", "ch7_case1_seso_ofrc", "ch7_case2_deso_ofrc", "ch7_case2_seso_ofrc")
+
+
+def offline_rates(names=OFFLINE_BATCH) -> dict:
+    """The offline batch of ``names``, back to back in one process: on CPython here and on PyPy
+    (ehs_runtime.batch; same source), whose digests must equal CPython's."""
+    from ehs_runtime.batch import run_batch
+
+    from . import pypy
+    paths = [f"scenarios/{n}.yaml" for n in names]
+    out = {"cpython": run_batch(paths), "pypy": None, "pypy_error": "", "bit_identical": None}
+    try:
+        out["pypy"] = pypy.run_batch(paths)           # RuntimeError(pypy.MISSING) without PyPy
+        out["bit_identical"] = ([r["digest"] for r in out["pypy"]["runs"]] ==
+                                [r["digest"] for r in out["cpython"]["runs"]])
+    except (RuntimeError, OSError, ValueError) as e:
+        out["pypy_error"] = str(e)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ehs bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--scenario", default=DEFAULT, help="scenario of the composed loop (default: %(default)s)")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0 = normal)")
+    ap.add_argument("--cpu", type=int, default=-1, help="pin the loop to this CPU")
+    ap.add_argument("--lockstep-cpu", type=int, default=None,
+                    help="CPU of the co-located lockstep run (default: the last CPU this process may use)")
+    ap.add_argument("--lockstep-runs", type=int, default=3, help="lockstep runs per placement (median)")
+    ap.add_argument("--reader-seconds", type=float, default=20.0,
+                    help="length of the composed loop run with a telemetry reader attached (0 = skip it)")
+    ap.add_argument("--bridge-seconds", type=float, default=20.0,
+                    help="length of the bridge + emulator loop run (0 = skip it)")
+    ap.add_argument("--bridge-scenario", default=BRIDGE, help="scenario of that run (default: %(default)s)")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
+    scenario = str(find_config(a.scenario))
+    print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}) with a bare loop beside it, "
+          f"bridge + emulator loop {a.bridge_seconds:g} s, step costs, lockstep, offline ...", file=sys.stderr)
+    from .experiment import isolate_graph
+    isolate_graph(lambda s: print(s, file=sys.stderr))
+    bare_proc = bare_beside(a.seconds, a.cpu)
+    loop = composed(scenario, a.seconds, a.rt_priority, a.cpu)
+    bare = bare_result(bare_proc, a.seconds)
+    with_reader = None
+    if a.reader_seconds > 0:
+        with_reader = composed(scenario, a.reader_seconds, a.rt_priority, a.cpu, reader=True)
+    bridge = None
+    if a.bridge_seconds > 0:
+        bridge = composed(str(find_config(a.bridge_scenario)), a.bridge_seconds, a.rt_priority, a.cpu, "bridge")
+    steps = step_costs()
+    lock_free = [lockstep_rate() for _ in range(a.lockstep_runs)]
+    lock_pinned = [lockstep_rate(cpu=ls_cpu) for _ in range(a.lockstep_runs)]
+    lock = {"unpinned_runs": lock_free, "colocated_runs": lock_pinned, "colocated_cpu": ls_cpu,
+            "unpinned_median": percentile(lock_free, 50), "colocated_median": percentile(lock_pinned, 50)}
+    best_ls = max(lock["unpinned_median"], lock["colocated_median"])
+    sep = separate_processes_realtime()
+    off = offline_rates()
+    off_eha = offline_rates(OFFLINE_BATCH_EHA)
+    best_off = off["pypy"] or off["cpython"]
+    nn = [r for r in steps if r["controller"] == "nn_smc"]
+    other = [r for r in steps if r["controller"] != "nn_smc"]
+    checks = {
+        "loop_latency_p50_us": (loop["latency_p50_us"], loop["latency_p50_us"] <= TARGETS["loop_latency_p50_us"]),
+        "loop_latency_p99_us": (loop["latency_p99_us"], loop["latency_p99_us"] <= TARGETS["loop_latency_p99_us"]),
+        "loop_missed_pct": (loop["missed_pct"], loop["missed_pct"] <= TARGETS["loop_missed_pct"]
+                            and loop["missed_pct"] <= 2.0 * max(bare["missed_pct"], 0.05)),
+        "loop_cpu_pct": (loop["cpu_pct"], loop["cpu_pct"] <= TARGETS["loop_cpu_pct"]),
+        "step_us (worst non-NN pair, median)": (max(r["median_us"] for r in other),
+                                                max(r["median_us"] for r in other) <= TARGETS["step_us"]),
+        "nn_step_us (median)": (max((r["median_us"] for r in nn), default=math.nan),
+                                all(r["median_us"] <= TARGETS["nn_step_us"] for r in nn)),
+        "lockstep_steps_per_s (median, best placement)": (best_ls, best_ls >= TARGETS["lockstep_steps_per_s"]),
+        f"offline_steps_per_s (ESO batch, {best_off['interpreter'].split()[0]})": (
+            best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
+            and off["bit_identical"] is not False),
+    }
+    res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge,
+           "step_costs": steps, "lockstep": lock, "separate_processes_realtime": sep,
+           "offline": off, "offline_eha_ch7": off_eha, "targets": TARGETS,
+           "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
+    if a.json:
+        print(jsonio.dumps(res, indent=2, default=str))
+        return 0
+    print(f"\ncomposed loop ({loop['seconds']:.0f} s, {loop['rate_hz']:.1f} Hz): sensor->command p50 "
+          f"{loop['latency_p50_us']:.0f} / p99 {loop['latency_p99_us']:.0f} / max {loop['latency_max_us']:.0f} us; "
+          f"wake-up jitter p50 {loop['jitter_p50_us']:.0f} / p99 {loop['jitter_p99_us']:.0f} / max "
+          f"{loop['jitter_max_us']:.0f} us; missed {loop['missed']} ({loop['missed_pct']:.2f} %), max in a row "
+          f"{loop['max_consecutive_missed']}; CPU {loop['cpu_pct']:.1f} %; telemetry skipped {loop['telemetry_skipped']}"
+          f"\n  stages p50/p99 [us]: " + ", ".join(f"{st} {loop.get(st + '_p50_us', math.nan):.0f}/"
+                                                 f"{loop.get(st + '_p99_us', math.nan):.0f}"
+                                                 for st in ("read", "estimate_control", "write", "telemetry"))
+          + (f"\n  warning: {loop['rt_warning']}" if loop.get("rt_warning") else ""))
+    print(f"bare loop (its own process, {bare['seconds']:.0f} s beside the loop): jitter p50 "
+          f"{bare['jitter_p50_us']:.0f} / p99 {bare['jitter_p99_us']:.0f} / max {bare['jitter_max_us']:.0f} us; "
+          f"missed {bare['missed']} ({bare['missed_pct']:.2f} %), max in a row {bare['max_consecutive_missed']}; "
+          f"CPU {bare['cpu_pct']:.1f} %")
+    if with_reader is not None:
+        w = with_reader
+        print(f"the same loop with a telemetry reader in another process ({w['seconds']:.0f} s; received "
+              f"{', '.join(f'{k.split(chr(47))[-1]} {v}' for k, v in (w.get('telemetry_received') or {}).items())}): "
+              f"sensor->command p50 {w['latency_p50_us']:.0f} / p99 {w['latency_p99_us']:.0f} us; missed "
+              f"{w['missed']} ({w['missed_pct']:.2f} %); CPU {w['cpu_pct']:.1f} %; telemetry p50 "
+              f"{w.get('telemetry_p50_us', math.nan):.0f} / p99 {w.get('telemetry_p99_us', math.nan):.0f} us, "
+              f"skipped {w['telemetry_skipped']}")
+    if bridge is not None:
+        b = bridge.get("bridge", {})
+        print(f"bridge + emulator loop ({bridge['seconds']:.0f} s, {Path(a.bridge_scenario).stem}; the board's "
+              f"samples clock it): sample->command p50 {bridge['latency_p50_us']:.0f} / p99 "
+              f"{bridge['latency_p99_us']:.0f} us (p50 read {bridge.get('read_p50_us', math.nan):.0f}, estimate+control "
+              f"{bridge.get('estimate_control_p50_us', math.nan):.0f}, write {bridge.get('write_p50_us', math.nan):.0f});"
+              f" arrival jitter "
+              f"p50 {bridge['jitter_p50_us']:.0f} / p99 {bridge['jitter_p99_us']:.0f} us; missed {bridge['missed']} "
+              f"({bridge['missed_pct']:.2f} %); CPU: loop thread {bridge['loop_thread_cpu_pct']:.1f} %, process "
+              f"{bridge['cpu_pct']:.1f} % (the emulator thread included); bridge {b.get('state')}"
+              + (f" ({b.get('fault')})" if b.get("fault") else "")
+              + (f", loop latched: {bridge['latched']}" if bridge.get("latched") else "") + ", "
+              f"{b.get('frames_in')} frames in, bad {sum(v for k, v in b.items() if k.startswith('bad_'))}"
+              + (f"; {bridge['error']}" if bridge.get("error") else ""))
+    print("\nper-step cost of observer + controller (ControlStack.step):")
+    for r in steps:
+        print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['median_us']:8.1f} us median "
+              f"{r['mean_us']:8.1f} us mean {r['p99_us']:8.1f} us p99   ({r['scenario']})")
+    print(f"\nlockstep over topics, 2 processes (ch5_slow_pid, 5 s), median of {a.lockstep_runs}: "
+          f"{lock['unpinned_median']:.0f} steps/s unpinned {[int(v) for v in lock_free]}, "
+          f"{lock['colocated_median']:.0f} steps/s both on CPU {ls_cpu} {[int(v) for v in lock_pinned]}")
+    print(f"real time, 2 processes (plant_node + controller_node, 5 s): sample -> command round trip p50 "
+          f"{sep.get('round_trip_p50_us', math.nan):.0f} / p99 {sep.get('round_trip_p99_us', math.nan):.0f} us; "
+          f"{sep['late_pct']:.1f} % of commands later than the next tick, {sep['overruns']} overruns")
+    print(f"\noffline batch: the {len(OFFLINE_BATCH)} ESO-based scenarios of Ch. 3-5 back to back in one process")
+    for key in ("cpython", "pypy"):
+        b = off[key]
+        if b is None:
+            print(f"  PyPy: {off['pypy_error']}")
+            continue
+        print(f"  {b['interpreter']:14s} {b['samples']} samples in {b['seconds']:.2f} s: {b['steps_per_s']:.0f} steps/s "
+              f"(first run {b['first_steps_per_s']:.0f}; runs {min(r['steps_per_s'] for r in b['runs']):.0f}-"
+              f"{max(r['steps_per_s'] for r in b['runs']):.0f})")
+    if off["pypy"] is not None:
+        print(f"  PyPy's command and error columns bit-identical to CPython's: {off['bit_identical']}")
+    print(f"offline batch, Ch. 7 on the EHA ({len(OFFLINE_BATCH_EHA)} DESO/SESO-OFRC scenarios, 8 RK4 sub-steps; "
+          f"reported, not checked):")
+    for key in ("cpython", "pypy"):
+        b = off_eha[key]
+        if b is not None:
+            print(f"  {b['interpreter']:14s} {b['samples']} samples in {b['seconds']:.2f} s: {b['steps_per_s']:.0f} "
+                  f"steps/s")
+    if off_eha["pypy"] is not None:
+        print(f"  bit-identical: {off_eha['bit_identical']}")
+    print("\ntarget checks:")
+    for k, (v, ok) in checks.items():
+        print(f"  {k:40s} {v:12.1f}   {'meets' if ok else 'MISSES'} the target")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

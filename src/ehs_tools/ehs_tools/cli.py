@@ -1,0 +1,40 @@
+"""The Python subcommands of ./ehs (run inside the built environment)."""
+from __future__ import annotations
+
+import sys
+
+COMMANDS = {
+    "demo": ("ehs_tools.demo", "the main job: the Ch. 4 slow comparison over the node graph, bags and report"),
+    "experiment": ("ehs_tools.experiment", "compare controllers: one rosbag per run, then a report with plots"),
+    "compare": ("ehs_tools.compare", "the comparison table and plots from recorded bags (any Jazzy bag with our topics)"),
+    "bench": ("ehs_tools.bench", "timing benchmark: composed 1 kHz loop beside a bare loop, step costs, lockstep, offline"),
+    "batch": ("ehs_tools.batch", "offline batch of scenarios (no ROS); --pypy runs the same source under PyPy"),
+    "convergence": ("ehs_tools.convergence", "integration-step convergence check of a scenario"),
+    "reproduce": ("ehs_tools.reproduce", "the thesis's simulation tables beside the project's numbers"),
+    "feasibility": ("ehs_tools.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
+}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("help-more", "-h", "--help"):
+        print("Python subcommands of ./ehs:")
+        for name, (_mod, doc) in COMMANDS.items():
+            print(f"  {name:12s} {doc}")
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"ehs: unknown subcommand '{name}'; valid: setup, demo, test, run, sh, "
+              f"{', '.join(n for n in COMMANDS if n != 'demo')} (./ehs --help)", file=sys.stderr)
+        return 2
+    import importlib
+    code = importlib.import_module(COMMANDS[name][0]).main(rest)
+    # the work is done and printed: a DDS participant left for exit (experiment, demo) may not
+    # hang the exit (ehs_ros.teardown; a Fast DDS 2.14 teardown deadlock seen here)
+    from ehs_ros.teardown import arm_exit_watchdog
+    arm_exit_watchdog(int(code or 0))
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

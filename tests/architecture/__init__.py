@@ -1,0 +1,1 @@
+"""Tests of the architecture: layering, declared dependencies, plug-ins, generated docs."""

@@ -1,0 +1,1 @@
+"""Tests of ehs_bringup (launch files, rt_loop)."""

@@ -1,0 +1,97 @@
+"""The composed real-time process (ehs_bringup.rt_loop) and the bench, as a user runs them."""
+import time
+
+import pytest
+
+
+def _rt_loop(*args, timeout=60):
+    import subprocess
+
+    from conftest import executable
+    return subprocess.run([executable("ehs_bringup", "rt_loop"), "--ros-args", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_rt_loop_on_the_bridge_and_emulator_runs_and_exits_cleanly():
+    from ehs_core.files import find_config
+    r = _rt_loop("--params-file", str(find_config("scenarios/hw_emulated_rt_ch6a_esmobc.yaml")),
+                 "-p", "ehs_rt:seconds:=0.5")
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out
+    assert "bench emulator on the virtual bus" in out and "loop done: ticks 501" in out
+
+
+@pytest.mark.parametrize("override, message", [
+    ("ehs_rt:source:=plc", "source"),                                      # not a choice
+    ("ehs_rt:source:=bridge", "the bridge drives the pump"),              # a valve scenario
+    ("ehs_rt.seconds:=1", "unknown parameter"),                           # the wrong (global) form
+])
+def test_rt_loop_configuration_errors_exit_2_with_the_reason(override, message):
+    from ehs_core.files import find_config
+    r = _rt_loop("--params-file", str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", override)
+    out = r.stdout + r.stderr
+    assert r.returncode == 2 and "configuration error" in out and message in out, out
+
+
+def test_bench_runs_end_to_end_and_writes_strict_json():
+    """./ehs bench with 1-s runs: every section present, strict JSON, and the telemetry reader got
+    every message the loop published (readers matched -> built and sent; none lost)."""
+    import json
+    import subprocess
+    import sys
+
+    def no_nan(s):
+        raise AssertionError(f"non-JSON constant {s}")
+    r = subprocess.run([sys.executable, "-m", "ehs_tools.bench", "--seconds", "1", "--reader-seconds", "1",
+                        "--bridge-seconds", "1", "--lockstep-runs", "1", "--json"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    d = json.loads(r.stdout, parse_constant=no_nan)
+    assert len(d["checks"]) == 8 and all(isinstance(v["meets_target"], bool) for v in d["checks"].values())
+    w = d["composed_loop_with_reader"]
+    sent = w["ticks"] - w["telemetry_skipped"]
+    got = w["telemetry_received"]
+    assert got["ehs/sensor_state"] == got["ehs/controller_state"] == got["ehs/truth"] == sent
+    assert got["ehs/command"] == sent + 1                    # + the safe command on the way out
+    assert d["composed_loop"]["ticks"] == 1001 and d["bare_loop"]["ticks"] == 1000
+    b = d["bridge_loop"]
+    assert b["ticks"] == 1001 and b["bridge"]["state"] == "inactive" and b["bridge"]["stop_frames_sent"] >= 3
+    assert d["offline"]["bit_identical"] in (True, None) and d["offline_eha_ch7"]["bit_identical"] in (True, None)
+
+
+def test_rt_loop_on_the_bridge_has_estop_and_reset_services(ros, tmp_path):
+    """The composed loop's ehs_bridge node offers ~/estop and ~/reset as bridge_node does: estop
+    latches the bridge's fault (motor stopped), reset clears it and re-enables the output."""
+    import subprocess
+
+    from std_srvs.srv import Trigger
+
+    from conftest import executable
+    from ehs_core.files import find_config
+    from conftest import call_service, wait_for
+    log = tmp_path / "rt.log"
+    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
+                          str(find_config("scenarios/hw_emulated_rt_ch6a_esmobc.yaml")), "-p", "ehs_rt:seconds:=6.0"],
+                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    n = ros.node("rt_estop_client")
+    try:
+        cli = n.create_client(Trigger, "/ehs_bridge/estop")
+        assert wait_for(lambda: cli.service_is_ready(), timeout=20)
+        assert wait_for(lambda: "loop done" not in log.read_text() and "bench emulator" in log.read_text())
+        r = call_service(n, Trigger, "/ehs_bridge/estop", Trigger.Request())
+        assert r.success and "latched" in r.message
+        time.sleep(0.3)
+        r = call_service(n, Trigger, "/ehs_bridge/reset", Trigger.Request())
+        assert r.message.startswith("cleared: e-stop service"), r.message
+        assert p.wait(timeout=30) == 0
+    finally:
+        ros.drop(n)
+        if p.poll() is None:
+            p.kill()
+    out = log.read_text()
+    assert "e-stop service: motor stopped" in out and "reset: cleared: e-stop service" in out
+    # the e-stop latch was cleared: the bridge ends inactive (close() stopped it), or - when a stall of
+    # this VM kept the loop from commanding for longer than the command watchdog after the reset - in
+    # a watchdog fault of its own, never in the e-stop's
+    final = out[out.index("bridge stopped ("):].split("\n")[0]
+    assert "e-stop" not in final and ("(inactive)" in final or "watchdog" in final or "timeout" in final), final

@@ -1,0 +1,350 @@
+"""Issue 5: the CAN protocol, the bridge's safety logic, the bench emulator, and the bridge node."""
+from __future__ import annotations
+
+import math
+import random
+import signal
+import subprocess
+import time
+
+import pytest
+import yaml
+
+from ehs_hw_bridge.core import ACTIVE, FAULT, BridgeCore, BridgeParams, SafetyParams
+from ehs_hw_bridge.protocol import CanParams, Codec, FrameError
+
+CODEC = Codec(CanParams())
+
+
+# ------------------------------------------------------------------ codec, byte-level fixtures
+@pytest.mark.parametrize("name, values, hexbytes", [
+    ("MotorCommand", {"Direction": 1, "Speed": 100, "Acceleration": 0, "Sequence": 7}, "fd640007"),
+    ("MotorCommand", {"Direction": 2, "Speed": 243, "Acceleration": 5, "Sequence": 255}, "fef305ff"),
+    ("MotorCommand", {"Direction": 0, "Speed": 0, "Acceleration": 0, "Sequence": 0}, "fc000000"),
+    ("EncoderCounts", {"Counts": -5, "Sample": 3}, "fbffffff0300"),
+    ("EncoderCounts", {"Counts": 20000, "Sample": 65535}, "204e0000ffff"),
+    ("Pressures", {"P1Current": 12.0, "P2Current": 4.0, "P1": 1.25e7, "P2": 0.0}, "e02ea00fd4300000"),
+    ("HeartbeatPC", {"Counter": 9, "State": 2}, "0902"),
+])
+def test_codec_round_trips_on_byte_fixtures(name, values, hexbytes):
+    arb, data = CODEC.encode(name, values)
+    assert data.hex() == hexbytes
+    got_name, got = CODEC.decode(arb, bytes.fromhex(hexbytes))
+    assert got_name == name
+    assert got == pytest.approx(values)
+
+
+def test_ids_come_from_yaml():
+    c = Codec(CanParams(id_command=0x210, id_encoder=0x211))
+    arb, _ = c.encode("MotorCommand", {"Direction": 0, "Speed": 0, "Acceleration": 0, "Sequence": 0})
+    assert arb == 0x210 and c.decode(0x211, bytes(6))[0] == "EncoderCounts"
+    from ehs_core.params import ConfigError
+    with pytest.raises(ConfigError, match="distinct"):
+        CanParams(id_command=0x180)
+
+
+def test_bad_frames_raise_a_typed_error():
+    with pytest.raises(FrameError) as e:
+        CODEC.decode(0x7FF, b"\x00")
+    assert e.value.kind == "unknown_id"
+    with pytest.raises(FrameError) as e:
+        CODEC.decode(0x180, b"\x00\x00")
+    assert e.value.kind == "wrong_dlc"
+
+
+# ------------------------------------------------------------------ safety logic, simulated time
+def enc(counts, sample):
+    return CODEC.encode("EncoderCounts", {"Counts": counts, "Sample": sample})
+
+
+def pres(mA1, mA2):
+    return CODEC.encode("Pressures", {"P1Current": mA1, "P2Current": mA2, "P1": 0.0, "P2": 0.0})
+
+
+def is_stop(frame):
+    arb, data = frame
+    name, v = CODEC.decode(arb, data)
+    return name == "MotorCommand" and v["Direction"] == 0 and v["Speed"] == 0
+
+
+def running_core(**safety):
+    core = BridgeCore(BridgeParams(safety=SafetyParams(**safety)), CODEC)
+    core.activate(0.0)
+    for k in range(10):                                        # 10 ms of normal traffic at 1 kHz
+        t = k * 1e-3
+        core.on_frame(*enc(1000 + k, k), t)
+        core.on_frame(*pres(8.0, 6.0), t)
+        frame, _ = core.command(50.0, t)
+        assert not is_stop(frame)
+        core.tick(t)
+    return core
+
+
+def first_stop_after(core, t0, feed, horizon=0.1, tick=2e-3):
+    """Advance simulated time in tick steps from t0, calling feed(t); return the time of the first stop frame."""
+    t = t0
+    while t < t0 + horizon:
+        frames = feed(t) + core.tick(t)
+        if any(is_stop(f) for f in frames):
+            return t
+        t += tick
+    return None
+
+
+@pytest.mark.parametrize("fault", ["command", "sensor"])
+def test_silence_stops_the_motor_within_20_ms(fault):
+    core = running_core(command_timeout=0.02, sensor_timeout=0.02)
+    last = 9e-3
+
+    def feed(t):
+        out = []
+        if fault == "sensor":                                  # commands go on, the encoder falls silent
+            frame, _ = core.command(50.0, t)
+            out.append(frame)
+        else:                                                  # the encoder goes on, commands stop
+            _m, fr = core.on_frame(*enc(1000, int(t * 1e3)), t)
+            out += fr
+        return [f for f in out if f is not None]
+    t_stop = first_stop_after(core, last + 1e-3, feed)
+    assert t_stop is not None and t_stop - (last + 0.02) <= 0.02
+    assert core.state == FAULT and ("watchdog" if fault == "command" else "sensor") in core.fault
+    if fault == "sensor":
+        assert core.p_valid == (False, False)
+    frame, _ = core.command(50.0, t_stop + 1e-3)               # latched: commands go out as stop
+    assert is_stop(frame)
+
+
+def test_out_of_range_angle_over_pressure_and_estop_stop_at_once():
+    core = running_core(angle_max=0.5)
+    counts = int(0.6 * core.cpr)
+    _m, frames = core.on_frame(*enc(counts, 10), 0.011)
+    assert frames and is_stop(frames[0]) and "angle limit" in core.fault
+    core = running_core(pressure_max=1.2e7)
+    _m, frames = core.on_frame(*pres(4.0 + 16.0 * 1.3e7 / 2.5e7, 6.0), 0.011)
+    assert frames and is_stop(frames[0]) and "pressure limit" in core.fault
+    core = running_core()
+    frame = core.trip("e-stop service", 0.011)
+    assert is_stop(frame) and core.state == FAULT
+    with pytest.raises(RuntimeError, match="latched"):
+        core.activate(0.02)
+    assert core.reset() == "e-stop service"
+    core.activate(0.03)
+    assert core.state == ACTIVE
+
+
+def test_malformed_frames_are_counted_and_ignored():
+    core = running_core()
+    rng = random.Random(1)
+    core.on_frame(0x180, b"\x00\x01", 0.02)                          # wrong DLC
+    core.on_frame(0x555, b"\x01\x02\x03", 0.02)                      # unknown ID
+    for _ in range(20):                                              # garbage with a plausible DLC
+        core.on_frame(0x181, bytes(rng.randrange(256) for _ in range(8)), 0.02)
+    core.on_frame(*enc(1234, 500), 0.021)                            # a counter that jumps
+    m, _ = core.on_frame(*pres(8.0, 6.0), 0.021)
+    assert core.bad["wrong_dlc"] == 1 and core.bad["unknown_id"] == 1 and core.bad["counter_jump"] == 1
+    assert m.k == 500 and core.state in (ACTIVE, FAULT)
+    # garbage currents read as transmitter faults, never as pressures
+    assert all(isinstance(v, bool) for v in core.p_valid)
+
+
+def test_a_sample_is_published_once_encoder_and_pressures_are_in():
+    core = BridgeCore(BridgeParams(), CODEC)
+    m, _ = core.on_frame(*enc(100, 0), 0.0)
+    assert m is None                                                 # waits for the Pressures frame
+    m, _ = core.on_frame(*pres(12.0, 4.0), 0.0)
+    assert m.k == 0 and m.encoder_counts == 100 and m.p1 == pytest.approx(1.25e7) and m.p1_valid and m.p2_valid
+    assert m.angle == pytest.approx(100 / core.cpr)
+
+
+def test_pump_speed_goes_out_through_the_md03_mapping():
+    core = running_core()
+    frame, sat = core.command(-400.0, 0.02)
+    name, v = CODEC.decode(*frame)
+    assert v["Direction"] == 2 and v["Speed"] == 243 and sat
+    frame, _ = core.command(0.2, 0.021)                             # inside the dead band
+    assert is_stop(frame)
+
+
+# ------------------------------------------------------------------ the emulator alone
+def test_emulator_plays_the_board_on_the_virtual_bus():
+    import threading
+
+    import can
+
+    from ehs_core.files import find_config
+    from ehs_runtime.scenario import load_scenario
+    from ehs_hw_bridge.emulator import EmulatorCore, run_bus
+    scn = load_scenario(str(find_config("scenarios/ch6a_esmobc.yaml")))
+    core = EmulatorCore(scn.plant, CODEC)
+    a = can.Bus(interface="virtual", channel="emu_test")
+    b = can.Bus(interface="virtual", channel="emu_test")
+    stop = threading.Event()
+    th = threading.Thread(target=run_bus, args=(core, a, 3, 1e-3, True, stop), daemon=True)
+    th.start()
+    samples = []
+    t0 = time.monotonic()
+    while len(samples) < 3 and time.monotonic() - t0 < 5:
+        m = b.recv(timeout=0.5)
+        if m is None:
+            continue
+        name, v = CODEC.decode(m.arbitration_id, bytes(m.data))
+        if name == "EncoderCounts" and (not samples or v["Sample"] != samples[-1]):
+            samples.append(v["Sample"])
+            arb, data = CODEC.encode("MotorCommand", {"Direction": 1, "Speed": 100, "Acceleration": 0,
+                                                      "Sequence": v["Sample"] & 0xFF})
+            b.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+    th.join(timeout=5)
+    stop.set()
+    a.shutdown(); b.shutdown()
+    assert samples == [0, 1, 2]
+    assert core.u == pytest.approx(100 / (243.0 / 314.0))          # speed register 100 -> rad/s
+    assert core.sim.k == 3
+
+
+# ------------------------------------------------------------------ the bridge node (real processes)
+def hw_scenario(tmp_path, duration, log=None, edit=None):
+    from conftest import load_doc
+    d = load_doc("hw_emulated_ch6a_esmobc.yaml")
+    d["/**"]["ros__parameters"]["run"].update(duration=duration, window_t0=duration / 2, window_t1=duration)
+    f = tmp_path / "hw.yaml"
+    br = d["ehs_bridge"]["ros__parameters"]
+    br["emulator"]["scenario"] = str(f)
+    if log:
+        br["can"]["log_file"] = str(log)
+    if edit:
+        edit(d)
+    f.write_text(yaml.safe_dump(d, sort_keys=False))
+    return f
+
+
+@pytest.mark.ros
+def test_closed_loop_through_bridge_and_emulator_tracks_like_the_sim_plant(ros, tmp_path):
+    """ESMOBC, Ch. 6 slow trajectory, lockstep over the virtual CAN bus (MD03 speed register and
+    encoder counts in the path): M_e within 20 % of the same scenario on the sim plant."""
+    from conftest import short_scenario, start_node
+    from ehs_runtime.scenario import load_scenario
+    from ehs_core.metrics import RAD2DEG, tracking_metrics
+    from ehs_runtime.runners import run_offline
+    from ehs_msgs.msg import ControllerState
+    from ehs_ros import topics
+    from conftest import wait_for
+    f = hw_scenario(tmp_path, 10.0)
+    got = {}
+    n = ros.node("hw_collector")
+    sub = n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                lambda m: got.__setitem__(m.sample, m.tracking_error), topics.TELEMETRY)
+    try:
+        # the controller first, and our reader matched to it, before the bridge starts the run
+        ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        assert wait_for(lambda: sub.get_publisher_count() >= 1, timeout=20)
+        time.sleep(0.5)
+        br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+        assert ctrl.wait(timeout=120) == 0, (tmp_path / "c.log").read_text()[-2000:]
+        assert br.wait(timeout=20) == 0, (tmp_path / "b.log").read_text()[-2000:]
+    finally:
+        ros.drop(n)
+    assert len(got) >= 10000, len(got)
+    ks = sorted(got)
+    m_hw = tracking_metrics([k * 1e-3 for k in ks], [got[k] for k in ks], 5.0, 10.0).scaled(RAD2DEG)
+    sim = load_scenario(short_scenario(tmp_path, duration=10.0, name="ch6a_esmobc.yaml"))
+    off = run_offline(sim)
+    m_sim = tracking_metrics(off.t, off.e, 5.0, 10.0).scaled(RAD2DEG)
+    print(f"\nM_e through bridge + emulator {m_hw.M_e:.4f} deg, sim plant {m_sim.M_e:.4f} deg")
+    assert abs(m_hw.M_e - m_sim.M_e) <= 0.2 * m_sim.M_e, (m_hw.M_e, m_sim.M_e)
+
+
+@pytest.mark.ros
+def test_sigterm_to_the_bridge_leaves_the_motor_stopped(tmp_path):
+    """Mid-run SIGTERM: the last MotorCommand frames on the bus (raw CAN log) are stop frames."""
+    import can
+
+    from conftest import start_node
+    log = tmp_path / "can.asc"
+    f = hw_scenario(tmp_path, 30.0, log=log,
+                    edit=lambda d: d["ehs_plant"]["ros__parameters"]["plant"].update(initial_angle=0.5))
+    br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+    ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+    try:
+        time.sleep(6.0)                     # start-up, then some seconds of the loop running
+        br.send_signal(signal.SIGTERM)
+        assert br.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "b.log").read_text()[-2000:]
+    finally:
+        ctrl.send_signal(signal.SIGINT)
+        try:
+            ctrl.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            ctrl.kill()
+    cmds = [m for m in can.ASCReader(str(log)) if m.arbitration_id == 0x100]
+    moving = [m for m in cmds if (m.data[0] & 3) != 0 and m.data[1] != 0]
+    assert moving, f"the motor never ran: {len(cmds)} commands, {[bytes(m.data).hex() for m in cmds[:5]]}"
+    last = cmds[-3:]
+    assert all((m.data[0] & 3) == 0 and m.data[1] == 0 for m in last)
+    assert cmds.index(last[0]) > cmds.index(moving[-1])
+
+
+@pytest.mark.ros
+def test_missing_can_hardware_is_a_clear_error(tmp_path):
+    from conftest import start_node
+    f = hw_scenario(tmp_path, 1.0, edit=lambda d: d["ehs_bridge"]["ros__parameters"].update(
+        can={"interface": "socketcan", "channel": "can_nonexistent"}, emulator={"enabled": False}))
+    p = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+    assert p.wait(timeout=30) == 2
+    text = (tmp_path / "b.log").read_text()
+    assert "cannot open CAN socketcan:can_nonexistent" in text and "Traceback" not in text
+
+
+@pytest.mark.ros
+def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
+    """Node level: commands move the motor; ~/estop stops it and latches (later commands go out as
+    stop); ~/reset re-arms; the lifecycle deactivate transition stops it again."""
+    import can
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from std_srvs.srv import Trigger
+
+    from conftest import start_node
+    from ehs_msgs.msg import ActuatorCommand
+    from ehs_ros import topics
+    from conftest import call_service, wait_for
+    log = tmp_path / "can.asc"
+    f = hw_scenario(tmp_path, 30.0, log=log, edit=lambda d: d["ehs_bridge"]["ros__parameters"].update(
+        emulator={"enabled": False}, safety={"command_timeout": 5.0, "sensor_timeout": 5.0}))
+    br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+    n = ros.node("hw_cmd")
+    pub = n.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+    try:
+        assert wait_for(lambda: pub.get_subscription_count() >= 1, timeout=20)
+        # commands before activation go out as stop by design: wait until the lifecycle says active
+        assert wait_for(lambda: call_service(n, GetState, "/ehs_bridge/get_state", GetState.Request())
+                        .current_state.label == "active", timeout=20)
+
+        def send(k, v=100.0):
+            m = ActuatorCommand()
+            m.sample, m.mode, m.value = k, ActuatorCommand.MODE_PUMP_SPEED, v
+            pub.publish(m)
+            time.sleep(0.02)
+        for k in range(5):
+            send(k)
+        assert call_service(n, Trigger, "/ehs_bridge/estop", Trigger.Request()).success
+        for k in range(5, 8):
+            send(k)                                          # latched: these go out as stop
+        assert call_service(n, Trigger, "/ehs_bridge/reset", Trigger.Request()).message.startswith("cleared")
+        for k in range(8, 11):
+            send(k)                                          # moving again
+        req = ChangeState.Request()
+        req.transition.id = Transition.TRANSITION_DEACTIVATE
+        assert call_service(n, ChangeState, "/ehs_bridge/change_state", req).success
+        for k in range(11, 14):
+            send(k)                                          # inactive: stop
+        br.send_signal(signal.SIGINT)
+        assert br.wait(timeout=20) == 128 + signal.SIGINT
+    finally:
+        ros.drop(n)
+        if br.poll() is None:
+            br.kill()
+    seq = ["run" if (m.data[0] & 3) and m.data[1] else "stop"
+           for m in can.ASCReader(str(log)) if m.arbitration_id == 0x100]
+    # collapse repeats: run (commands) -> stop (e-stop + latched) -> run (after reset) -> stop (deactivate, exit)
+    phases = [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
+    assert phases == ["run", "stop", "run", "stop"], phases
+    assert "e-stop service" in (tmp_path / "b.log").read_text()

@@ -1,0 +1,159 @@
+"""The real-time loop core (ehs_runtime.rt, ehs_runtime.timing): loop-timing statistics, the loop
+on the sim plant and on the bridge's bus side, without ROS (behaviour, not speed: the figures are
+./ehs bench's job)."""
+import math
+import time
+
+import pytest
+
+from ehs_runtime.timing import LoopStats, TimingThresholds, percentile
+
+
+def test_percentiles_by_nearest_rank():
+    v = list(range(1, 101))
+    assert percentile(v, 50) == 50 and percentile(v, 99) == 99 and percentile(v, 100) == 100
+    assert math.isnan(percentile([], 50))
+
+
+def test_misses_levels_and_the_consecutive_miss_trip():
+    st = LoopStats(1e-3, TimingThresholds(max_consecutive_misses=3, miss_warn_pct=1.0, miss_error_pct=5.0))
+    for _ in range(97):
+        assert not st.tick(50e-6, {"read": 10e-6, "estimate_control": 30e-6, "write": 20e-6}, 100e-6)
+    assert st.tick(1.5e-3, {}, 0.0)                 # woke more than a period late
+    assert st.tick(10e-6, {}, 2.5e-3)               # its work overran two periods
+    assert not st.tripped and st.consecutive == 2
+    assert st.tick(1.2e-3, {}, 0.0) and st.tripped
+    w = st.window()
+    assert w["ticks"] == 100 and w["missed"] == 3 and w["missed_pct"] == pytest.approx(3.0)
+    assert w["level"] == "error"                    # tripped
+    assert w["latency_p50_us"] == pytest.approx(60.0)
+    assert st.window()["ticks"] == 0                # the window restarts
+
+
+def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_path):
+    from conftest import short_scenario
+    from ehs_runtime.rt import RtLoop, RtParams
+    from ehs_runtime.scenario import load_scenario
+    scn = load_scenario(short_scenario(tmp_path, duration=0.3, name="ch4_slow_desmo_bc.yaml"))
+    loop = RtLoop.offline(scn.plant, scn.controller, RtParams())
+    res = loop.run()
+    assert res["ticks"] == 301 and loop.io.plant.k == 300        # samples 0..300, as run_offline
+    assert not res["latched"] or "consecutive" in res["latched"]
+    # a controller that takes 3 ms per step: misses in a row -> the output is held at its safe value
+    slow = RtLoop.offline(scn.plant, scn.controller, RtParams(thresholds=TimingThresholds(max_consecutive_misses=5)))
+    step = slow.control
+    sent = []
+
+    def slow_step(m):
+        time.sleep(3e-3)
+        return step(m)
+    slow.control = slow_step
+    real_advance = slow.io.plant.advance
+    slow.io.plant.advance = lambda u: (sent.append(u), real_advance(u))
+    slow.n = 40
+    res = slow.run()
+    assert "consecutive missed ticks" in res["latched"] and res["max_consecutive_missed"] >= 5
+    assert sent[-1] == 0.0 and all(u == 0.0 for u in sent[6:])
+
+
+# ------------------------------------------------------------------ the composed loop on the bridge
+def _bridge_loop(tmp_path, seconds, with_board=True, start_timeout=2.0):
+    """RtLoop on BridgeIO over a private virtual CAN channel; the emulator in a thread (real
+    time) and a sniffer bus that sees every frame the PC sends."""
+    import threading
+    import uuid
+
+    import can
+
+    from ehs_hw_bridge.bridge_config import bridge_config
+    from ehs_hw_bridge.bridge_io import BridgeIO
+    from ehs_hw_bridge.emulator import start_emulator
+    from ehs_hw_bridge.protocol import Codec
+    from ehs_runtime.rt import RtLoop, RtParams
+    from ehs_runtime.scenario import load_scenario
+    from ehs_runtime.stack import ControlStack
+    from conftest import load_doc
+    doc = load_doc("hw_emulated_ch6a_esmobc.yaml")
+    scn_file = tmp_path / "hw.yaml"
+    import yaml
+    scn_file.write_text(yaml.safe_dump(doc))
+    scn = load_scenario(str(scn_file))
+    br = dict(doc["ehs_bridge"]["ros__parameters"])
+    br["safety"] = {**br["safety"], "command_timeout": 0.02, "sensor_timeout": 0.02}
+    br["run"] = doc["/**"]["ros__parameters"]["run"]
+    bcfg = bridge_config(br)
+    channel = f"rt_{uuid.uuid4().hex[:8]}"
+    codec = Codec(bcfg.can)
+    sniffer = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    io = BridgeIO(bcfg.bridge, codec, bus, 1e-3)
+    emu = None
+    if with_board:
+        stop = threading.Event()
+        th, core = start_emulator(scn.plant, codec, bcfg.bridge.md03, bcfg.bridge.transmitter, channel,
+                                  int(seconds * 1e3) + 1000, 1e-3, False, stop)
+        emu = (th, stop, core)
+    io.activate()
+    n = int(round(seconds / 1e-3))
+    loop = RtLoop(io, ControlStack(scn.controller).step, RtParams(seconds=seconds, start_timeout=start_timeout),
+                  1e-3, n, scn.controller.output.safe_value)
+    return loop, io, emu, sniffer, codec
+
+
+def _sent(sniffer, codec):
+    out = []
+    while (m := sniffer.recv(timeout=0.0)) is not None:
+        name, v = codec.decode(m.arbitration_id, bytes(m.data))
+        out.append((name, v))
+    return out
+
+
+def _is_stop(v):
+    return v["Speed"] == 0 and v["Direction"] == 0
+
+
+def test_composed_loop_on_the_bridge_follows_the_boards_samples_and_ends_stopped(tmp_path):
+    loop, io, (th, stop, core), sniffer, codec = _bridge_loop(tmp_path, 0.5)
+    try:
+        res = loop.run()
+    finally:
+        io.close()
+        time.sleep(0.02)
+        stop.set()
+        th.join(timeout=2.0)
+    frames = _sent(sniffer, codec)
+    cmds = [v for n, v in frames if n == "MotorCommand"]
+    assert res["ticks"] == 501 and not res["error"]
+    # one command per sample the loop answered (lost ticks send none), all through the MD03 mapping
+    assert len(cmds) >= 0.9 * res["ticks"] - res["missed"]
+    assert any(not _is_stop(v) for v in cmds)                 # the controller drove the pump
+    assert all(_is_stop(v) for v in cmds[-3:])                # close(): stop, three times
+    assert core.u == 0.0                                       # the emulated motor did stop
+    assert any(n == "HeartbeatPC" for n, _ in frames)
+    assert res["loop_thread_cpu_pct"] > 0.0 and math.isfinite(res["latency_p50_us"])
+
+
+def test_composed_loop_on_the_bridge_without_a_board_is_an_error_and_stops(tmp_path):
+    loop, io, _, sniffer, codec = _bridge_loop(tmp_path, 0.5, with_board=False, start_timeout=0.2)
+    res = loop.run()
+    io.close()
+    cmds = [v for n, v in _sent(sniffer, codec) if n == "MotorCommand"]
+    assert "no sample from the board within 0.2 s" in res["error"] and res["ticks"] == 0
+    assert cmds and all(_is_stop(v) for v in cmds)
+
+
+def test_composed_loop_on_the_bridge_goes_safe_when_the_board_falls_silent(tmp_path):
+    import threading
+
+    from ehs_hw_bridge.core import FAULT
+    loop, io, (th, stop, core), sniffer, codec = _bridge_loop(tmp_path, 0.6)
+    threading.Timer(0.25, stop.set).start()                  # the board stops sending
+    try:
+        res = loop.run()
+    finally:
+        io.close()
+    cmds = [v for n, v in _sent(sniffer, codec) if n == "MotorCommand"]
+    assert "consecutive missed ticks" in res["latched"]
+    assert io.core.state == FAULT and "sensor timeout" in io.core.fault
+    assert res["missed"] >= 300 and res["ticks"] == 601     # the loop keeps its schedule without samples
+    assert _is_stop(cmds[-1]) and sum(_is_stop(v) for v in cmds) >= 4

@@ -1,0 +1,184 @@
+"""Issue 6: bags per run, the experiment runner, ./ehs compare, and their error handling."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import short_scenario, start_node
+
+pytestmark = pytest.mark.ros
+
+
+def cli(*args, timeout=300):
+    p = subprocess.run([sys.executable, "-m", "ehs_tools.cli", *map(str, args)], capture_output=True, text=True,
+                       timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+def write_experiment(path: Path, runs, duration=0.4, storage="mcap", windows=((0.2, 0.4),)) -> Path:
+    doc = {"experiment": {"name": "t", "title": "test comparison", "duration": duration, "storage": storage,
+                          "windows": [list(w) for w in windows], "runs": runs}}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """A real (short) experiment: two controllers, lockstep over the node graph, bags and report."""
+    d = tmp_path_factory.mktemp("exp")
+    f = write_experiment(d / "exp.yaml", [{"label": "DESMO-BC", "scenario": "scenarios/ch4_slow_desmo_bc.yaml"},
+                                          {"label": "SESO k1=300", "scenario": "scenarios/ch4_slow_seso_bc.yaml",
+                                           "controller": {"params": {"k1": 300.0}}}])
+    code, out, err = cli("experiment", f, "--out", d / "report", "--json")
+    assert code == 0, err[-3000:]
+    return d / "report", json.loads(out)
+
+
+def test_report_folder_holds_table_csv_json_plots_and_one_bag_per_run(report):
+    out, res = report
+    for name in ("report.md", "metrics.csv", "metrics.json"):
+        assert (out / name).is_file()
+    for png in ("tracking", "errors", "estimates", "input", "pressures"):
+        assert (out / "plots" / f"{png}.png").stat().st_size > 10_000
+    assert sorted(p.name for p in (out / "bags").iterdir()) == ["DESMO-BC", "SESO_k1_300"]
+    md = (out / "report.md").read_text()
+    assert "| DESMO-BC | 0.2-0.4 |" in md and "SESO k1=300" in md
+    assert all(v["identical"] for v in res["lockstep_vs_offline"].values())
+    # the override reached the controller: the SESO run differs from the scenario's gains
+    from ehs_record import bagio
+    meta = bagio.custom_data(out / "bags" / "SESO_k1_300")
+    assert json.loads(meta["ehs.parameters"])["controller"]["controller_params"]["k1"] == 300.0
+    assert "ch4_slow" in meta["ehs.scenario_yaml"]
+
+
+def test_bags_hold_every_topic_of_every_sample_and_open_with_rosbags(report):
+    from rosbags.rosbag2 import Reader
+
+    from ehs_record import bagio
+    out, _ = report
+    bag = out / "bags" / "DESMO-BC"
+    ts = bagio.typestore()
+    counts = {}
+    with Reader(bag) as r:
+        for c, _t, raw in r.messages():
+            ts.deserialize_cdr(raw, c.msgtype)             # every message decodes
+            counts[c.topic] = counts.get(c.topic, 0) + 1
+    for topic in ("/ehs/sensor_state", "/ehs/controller_state", "/ehs/truth", "/ehs/estimate/desmo", "/clock"):
+        assert counts[topic] == 401, (topic, counts)
+    assert counts["/ehs/command"] >= 401 and counts["/diagnostics"] >= 1 and counts["/ehs/run_done"] == 1
+
+
+def test_report_numbers_equal_compare_json_on_the_same_bags(report):
+    out, res = report
+    bags = [out / "bags" / "DESMO-BC", out / "bags" / "SESO_k1_300"]
+    code, stdout, err = cli("compare", *bags, "--window", "0.2:0.4", "--json")
+    assert code == 0, err
+    cmp = json.loads(stdout)
+    assert [r["windows"] for r in cmp["runs"]] == [r["windows"] for r in res["runs"]]
+    saved = json.loads((out / "metrics.json").read_text())
+    assert [r["windows"][0]["M_e"] for r in saved["runs"]] == [r["windows"][0]["M_e"] for r in cmp["runs"]]
+    # and they are the thesis metrics of the true error: DESMO-BC beats SESO-BC
+    me = {r["label"]: r["windows"][0]["M_e"] for r in cmp["runs"]}
+    assert 0 < me["DESMO-BC"] < me["SESO k1=300"]
+
+
+def test_compare_rejects_bad_input_with_a_message(report, tmp_path):
+    out, _ = report
+    code, _, err = cli("compare", tmp_path / "nope")
+    assert code == 2 and "no such bag" in err and "Traceback" not in err
+    code, _, err = cli("compare", out / "bags" / "DESMO-BC", "--window", "0.3:9")
+    assert code == 2 and "outside the run" in err and "Traceback" not in err
+    code, _, err = cli("compare", out / "bags" / "DESMO-BC", "--window", "abc")
+    assert code == 2 and "T0:T1" in err
+    # a valid rosbag2 bag without our topics
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    other = tmp_path / "other"
+    with Writer(other, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        w.write(c, 1, ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"))
+    code, _, err = cli("compare", other)
+    assert code == 2 and "not an ehs run" in err and "/chatter" in err and "Traceback" not in err
+
+
+def test_experiment_with_an_unknown_controller_fails_before_running(tmp_path):
+    f = write_experiment(tmp_path / "bad.yaml", [{"label": "A", "scenario": "scenarios/ch4_slow_desmo_bc.yaml"},
+                                                 {"label": "B", "scenario": "scenarios/ch4_slow_desmo_bc.yaml",
+                                                  "controller": {"type": "backsteping"}}])
+    code, _, err = cli("experiment", f, "--out", tmp_path / "r", timeout=60)
+    assert code == 2 and "run 'B'" in err and "backstepping" in err and "Traceback" not in err
+    assert not (tmp_path / "r" / "bags").exists()        # nothing ran
+    f2 = write_experiment(tmp_path / "bad2.yaml", [{"label": "A", "scenario": "scenarios/ch4_slow_desmo_bc.yaml"}],
+                          storage="zip")
+    code, _, err = cli("experiment", f2, timeout=60)
+    assert code == 2 and "mcap, sqlite3" in err
+
+
+def test_sigterm_during_a_run_leaves_a_readable_bag(ros, tmp_path):
+    """The recorder is stopped with SIGTERM in the middle of a run (sqlite3 storage): the bag
+    is closed and holds every message received until then."""
+    from ehs_record import bagio
+    f = short_scenario(tmp_path, duration=30.0, name="ch4_slow_desmo_bc.yaml")
+    bag = tmp_path / "bag"
+    from ehs_tools.procs import executable
+    rec = subprocess.Popen([executable("ehs_record", "recorder"), "--ros-args", "-p", f"out:={bag}",
+                            "-p", "storage:=sqlite3", "-p", f"scenario:={f}", "-p", "estimates:=[desmo]"],
+                           stdout=open(tmp_path / "rec.log", "w"), stderr=subprocess.STDOUT)
+    plant = start_node("ehs_plant_sim", "plant_node", f, "-p", "lockstep.wait_for_telemetry:=1",
+                       "-p", "lockstep.wait_for_subscribers:=2", log=tmp_path / "p.log")
+    ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 30 and "graph connected" not in (tmp_path / "p.log").read_text():
+            time.sleep(0.1)
+        time.sleep(1.5)
+        rec.send_signal(signal.SIGTERM)
+        assert rec.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "rec.log").read_text()
+    finally:
+        for p in (plant, ctrl):
+            p.send_signal(signal.SIGINT)
+        for p in (plant, ctrl, rec):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    r = bagio.read_run(bag)
+    assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.db3"))
+    n = r.topics["ehs/controller_state"]
+    assert 100 < n < 30001
+    assert r.k == list(range(len(r.k)))                   # no gap up to the stop
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[2] / "config" /
+                                                          "experiments").glob("*.yaml")))
+def test_every_shipped_experiment_validates(name):
+    from ehs_tools.experiment import load_experiment
+    meta, specs = load_experiment(f"experiments/{name}")
+    assert specs and meta["semantics"] == "lockstep"
+    assert len({s.label for s in specs}) == len(specs)
+
+
+def test_an_experiment_can_run_a_configuration_through_the_hardware_path(tmp_path):
+    """plant: hw-emulated runs bridge_node + bench emulator on a virtual CAN bus in place of plant_node."""
+    f = write_experiment(tmp_path / "hw.yaml", [
+        {"label": "sim", "scenario": "scenarios/ch6a_esmobc.yaml"},
+        {"label": "can", "scenario": "scenarios/ch6a_esmobc.yaml", "plant": "hw-emulated"}],
+        duration=2.0, windows=((1.0, 2.0),))
+    code, out, err = cli("experiment", f, "--out", tmp_path / "r", "--json")
+    assert code == 0, err[-3000:]
+    res = json.loads(out)
+    runs = {r["label"]: r for r in res["runs"]}
+    assert runs["sim"]["ground_truth"] and not runs["can"]["ground_truth"]
+    assert runs["can"]["samples"] == 2001
+    me_sim, me_can = runs["sim"]["windows"][0]["M_e"], runs["can"]["windows"][0]["M_e"]
+    assert abs(me_can - me_sim) <= 0.3 * me_sim, (me_sim, me_can)
+    assert list(res["lockstep_vs_offline"]) == ["sim"]
