@@ -6,20 +6,16 @@
   <description>Bringup of ehs_adrc: the launch files and the composed real-time process (rt_loop).</description>
   <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>ehs_core</exec_depend>
-  <exec_depend>ehs_ros</exec_depend>
-  <exec_depend>ehs_msgs</exec_depend>
-  <exec_depend>ehs_plant_sim</exec_depend>
-  <exec_depend>ehs_controllers</exec_depend>
-  <exec_depend>ehs_observers</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags (PyPI): scripts/requirements-bench.txt -->
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ehs_controllers</exec_depend>
+  <exec_depend>ehs_core</exec_depend>
+  <exec_depend>ehs_hw_bridge</exec_depend>
+  <exec_depend>ehs_plant_sim</exec_depend>
+  <exec_depend>ehs_ros</exec_depend>
+  <exec_depend>ehs_runtime</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

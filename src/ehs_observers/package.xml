@@ -7,9 +7,12 @@
   <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>ehs_core</exec_depend>
-  <exec_depend>ehs_ros</exec_depend>
   <exec_depend>ehs_msgs</exec_depend>
+  <exec_depend>ehs_ros</exec_depend>
+  <exec_depend>ehs_runtime</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

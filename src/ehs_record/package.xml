@@ -6,7 +6,17 @@
   <description>Recording of ehs runs: the recorder node (every topic into rosbag2 bags, MCAP or sqlite3) and bag I/O (reading runs back as columns).</description>
   <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>ehs_core</exec_depend>
+  <exec_depend>ehs_msgs</exec_depend>
+  <exec_depend>ehs_ros</exec_depend>
+  <exec_depend>ehs_runtime</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip: rosbags (not in rosdep; scripts/requirements-bench.txt) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -6,7 +6,17 @@
   <description>The command-line tools of ehs_adrc (./ehs demo, experiment, compare, reproduce, batch, convergence, feasibility, bench, docs).</description>
   <maintainer email="maintainers@ehs-adrc.org">ehs_adrc maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ehs_bringup</exec_depend>
+  <exec_depend>ehs_core</exec_depend>
+  <exec_depend>ehs_hw_bridge</exec_depend>
+  <exec_depend>ehs_msgs</exec_depend>
+  <exec_depend>ehs_record</exec_depend>
+  <exec_depend>ehs_ros</exec_depend>
+  <exec_depend>ehs_runtime</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

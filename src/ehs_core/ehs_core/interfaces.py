@@ -109,23 +109,13 @@ PLANT_MEMBERS = ("Params", "kind", "input_kind", "state_names", "default_input_l
                  "f_press", "g_in", "x3_from_pressures")
 
 
-# ------------------------------------------------------------------------------- observers
-class Observer(abc.ABC):
-    """Base of every observer.
-
-    Declared capabilities (class attributes):
-
-    * ``continuous``: the observer is a continuous-time ODE (``initial``, ``rhs``, ``output``),
-      so the continuous semantics integrates it together with the plant;
-    * ``adapted_by_controller``: it learns on the controller's signals (Ch. 5's NN-DOB on
-      sigma): the control stack hands it every command through :meth:`feedback`;
-    * ``uses_pressures``: it reads the pressure term y3 (else y3 is NaN and not checked).
-    """
+# --------------------------------------------------------------------- observers, controllers
+class Algorithm(abc.ABC):
+    """What observers and controllers share: a frozen parameter set ``Params`` (``self.p``) that
+    may change while running, a nominal ``model``, and a state that ``reset`` clears."""
 
     Params: ClassVar[type]
-    name: ClassVar[str] = "observer"
-    continuous: ClassVar[bool] = False
-    adapted_by_controller: ClassVar[bool] = False
+    name: ClassVar[str] = "algorithm"
     uses_pressures: ClassVar[bool] = True
 
     def __init__(self, params, model: PlantModel):
@@ -145,6 +135,23 @@ class Observer(abc.ABC):
 
     def reset(self) -> None:
         """Back to the state before the first sample."""
+
+
+class Observer(Algorithm):
+    """Base of every observer.
+
+    Declared capabilities (class attributes):
+
+    * ``continuous``: the observer is a continuous-time ODE (``initial``, ``rhs``, ``output``),
+      so the continuous semantics integrates it together with the plant;
+    * ``adapted_by_controller``: it learns on the controller's signals (Ch. 5's NN-DOB on
+      sigma): the control stack hands it every command through :meth:`feedback`;
+    * ``uses_pressures``: it reads the pressure term y3 (else y3 is NaN and not checked).
+    """
+
+    name: ClassVar[str] = "observer"
+    continuous: ClassVar[bool] = False
+    adapted_by_controller: ClassVar[bool] = False
 
     @abc.abstractmethod
     def step(self, m: Measurement, u: float, dt: float) -> Estimate:
@@ -229,7 +236,7 @@ OBSERVER_FEEDBACK_MEMBERS = ("feedback",)
 
 
 # ------------------------------------------------------------------------------ controllers
-class Controller(abc.ABC):
+class Controller(Algorithm):
     """Base of every controller.
 
     ``model`` is the nominal model the design uses; ``limits`` the output limits that
@@ -240,34 +247,17 @@ class Controller(abc.ABC):
     * ``uses_pressures``: it reads the measured pressures.
     """
 
-    Params: ClassVar[type]
     name: ClassVar[str] = "controller"
     continuous_form: ClassVar[str] = "none"
     requires_observer: ClassVar[tuple] = ()
-    uses_pressures: ClassVar[bool] = True
 
     def __init__(self, params, model: PlantModel, limits: Limits):
-        self.model = model
         self.limits = limits
-        self.set_params(params)
-        self.reset()
-
-    def set_params(self, params) -> None:
-        """New (validated) gains, applied from the next step on; the internal state is kept."""
-        if not isinstance(params, self.Params):
-            raise TypeError(f"{self.name}: expected {self.Params.__name__}, got {type(params).__name__}")
-        self.p = params
-        self.configure()
-
-    def configure(self) -> None:
-        """(Re)build what is derived from the parameters ``self.p``; called by :meth:`set_params`."""
+        super().__init__(params, model)
 
     def set_limits(self, limits: Limits) -> None:
         """New output limits, applied from the next step on (the anti-windup logic sees them)."""
         self.limits = limits
-
-    def reset(self) -> None:
-        """Back to the state before the first sample."""
 
     @abc.abstractmethod
     def step(self, ref: Reference, m: Measurement, est: Estimate, dt: float) -> Command:
@@ -286,7 +276,7 @@ def _has(cls, member: str) -> bool:
     if any(member in vars(k) for k in cls.__mro__):
         return True
     return any(member in getattr(k, "__annotations__", {}) for k in cls.__mro__
-               if k not in (PlantModel, Observer, Controller))
+               if k not in (PlantModel, Algorithm, Observer, Controller))
 
 
 def _params_ok(cls) -> list:

@@ -78,9 +78,9 @@ def _hints(cls) -> dict:
 
 def _range_text(m: Mapping) -> str:
     lo, hi = m.get("lo"), m.get("hi")
-    left = "(" if m.get("lo_open") else "["
-    right = ")" if m.get("hi_open") else "]"
-    return f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+    left = "(" if m.get("lo_open") or lo is None else "["
+    right = ")" if m.get("hi_open") or hi is None else "]"
+    return f"{left}{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}{right}"
 
 
 def check_ranges(obj, prefix: str = "") -> None:
@@ -218,6 +218,15 @@ class ParamSpec:
     hi: float | None
     choices: tuple | None
     runtime: bool
+    lo_open: bool = False
+    hi_open: bool = False
+
+    @property
+    def range_text(self) -> str:
+        """'(0, inf]', '[1, 1000]', or '' when unbounded."""
+        if self.lo is None and self.hi is None:
+            return ""
+        return _range_text({"lo": self.lo, "hi": self.hi, "lo_open": self.lo_open, "hi_open": self.hi_open})
 
 
 def specs(cls, prefix: str = "", instance: Any = None) -> list[ParamSpec]:
@@ -241,7 +250,8 @@ def specs(cls, prefix: str = "", instance: Any = None) -> list[ParamSpec]:
             continue
         m = f.metadata
         out.append(ParamSpec(name, tp, default, m.get("doc", ""), m.get("unit", ""),
-                             m.get("lo"), m.get("hi"), m.get("choices"), m.get("runtime", True)))
+                             m.get("lo"), m.get("hi"), m.get("choices"), m.get("runtime", True),
+                             m.get("lo_open", False), m.get("hi_open", False)))
     return out
 
 

@@ -68,14 +68,21 @@ def bridge_config(d: Mapping) -> BridgeNodeConfig:
     return BridgeNodeConfig(run=run, can=can, bridge=bridge, emulator=emu, autostart=auto)
 
 
+# the ehs_bridge section's groups: (prefix, what it is, parameter set); docs/parameters.md lists them
+BRIDGE_GROUPS = (("can.", "the CAN interface and frame IDs", CanParams),
+                 ("md03.", "the MD03 motor driver's calibration", MD03Params),
+                 ("encoder.", "the encoder's calibration", EncoderParams),
+                 ("transmitter.", "the 4-20 mA pressure transmitters' calibration", TransmitterParams),
+                 ("safety.", "the bridge's own safety layer", SafetyParams),
+                 ("emulator.", "the in-process bench emulator", EmulatorParams))
+
+
 def bridge_specs(c: BridgeNodeConfig) -> list[ParamSpec]:
+    values = {"can.": c.can, "md03.": c.bridge.md03, "encoder.": c.bridge.encoder,
+              "transmitter.": c.bridge.transmitter, "safety.": c.bridge.safety, "emulator.": c.emulator}
     out = specs(RunParams, "run.", c.run)
-    out += specs(CanParams, "can.", c.can)
-    out += specs(MD03Params, "md03.", c.bridge.md03)
-    out += specs(EncoderParams, "encoder.", c.bridge.encoder)
-    out += specs(TransmitterParams, "transmitter.", c.bridge.transmitter)
-    out += specs(SafetyParams, "safety.", c.bridge.safety)
-    out += specs(EmulatorParams, "emulator.", c.emulator)
+    for prefix, _doc, cls in BRIDGE_GROUPS:
+        out += specs(cls, prefix, values[prefix])
     out.append(ParamSpec("autostart", bool, c.autostart, "configure and activate at start (lifecycle)", "", None,
                          None, None, False))
     return out

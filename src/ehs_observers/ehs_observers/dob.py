@@ -12,31 +12,29 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.interfaces import OdeParams
 from ehs_core.params import pfield
 
-from .levant import WithDifferentiator
+from .levant import DifferentiatorParams, WithDifferentiator
 
 
 @dataclass(frozen=True)
-class DOBParams(OdeParams):
+class DOBParams(DifferentiatorParams):
     l1: float = pfield(450.0, doc="gain of the mismatched-disturbance observer (3.6)", unit="1/s", lo=0.0, lo_open=True)
     l2: float = pfield(450.0, doc="gain of the matched-disturbance observer (3.16)", unit="1/s", lo=0.0, lo_open=True)
-    levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="lambda_1..3 of the differentiator (3.1)")
 
 
 class DualDOB(WithDifferentiator):
     Params = DOBParams
     name = "dob"
 
-    def initial(self, y1, y3):
-        return self.initial_with(y1, 0.0, -self.p.l2 * y3)      # d1_hat = d2_hat = 0 at start
+    def initial_channels(self, y3):
+        return (0.0, -self.p.l2 * y3)
 
-    def parts(self, z, y1, y3, u):
-        m, p = self.model, self.p
-        v, x2h, dx2h, (z1, z2) = self.split(z, y1)
-        d1 = z1 + p.l1 * x2h
-        d2 = z2 + p.l2 * y3
-        dz1 = -p.l1 * d1 - p.l1 * (y3 + m.f_mech(y1, x2h))
-        dz2 = -p.l2 * d2 - p.l2 * (m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3))
-        return v, x2h, dx2h, d1, d2, (dz1, dz2), dz1 + p.l1 * dx2h
+    def channel(self, i, s, x, a, b):
+        """d_hat = z + l x,  z' = -l d_hat - l (a + b)   ((3.6) for i = 1, (3.16) for i = 2)."""
+        l = self.p.l1 if i == 1 else self.p.l2
+        d = s + l * x
+        return d, -l * d - l * (a + b)
+
+    def d1_rate(self, ds1, dx2h):
+        return ds1 + self.p.l1 * dx2h

@@ -18,9 +18,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ehs_core.interfaces import OdeObserver, OdeParams
+from ehs_core.interfaces import OdeParams
 from ehs_core.params import pfield
 from ehs_core.signals import Estimate
+
+from .eso import PositionESO
 
 
 @dataclass(frozen=True)
@@ -33,26 +35,21 @@ class ESMOParams(OdeParams):
                         unit="rad", lo=0.0, lo_open=True)
 
 
-class ESMO(OdeObserver):
+class ESMO(PositionESO):
     Params = ESMOParams
     name = "esmo"
-    uses_pressures = False
     names = ("x1", "x2", "x3", "xe")
-
-    def initial(self, y1, y3):
-        return (y1, 0.0, 0.0, 0.0)
 
     def veq(self, z, y1) -> float:
         return self.p.eta * math.tanh((y1 - z[0]) / self.p.eps)
 
-    def rhs(self, z, y1, y3, u):
-        m, w = self.model, self.p.omega
-        x1, x2, x3, xe = z
+    def model_angle(self, z, y1):
+        return y1                       # (6.2): f1, f2, g2 of the measured angle
+
+    def injection(self, z, y1):
+        w = self.p.omega
         v = self.veq(z, y1)
-        return (x2 + v,
-                x3 + m.f_mech(y1, x2) + 3.0 * w * v,
-                m.f_press(y1, x2, x3) + m.g_in(y1, x3, u) * u + xe + 3.0 * w * w * v,
-                w ** 3 * v)
+        return (v, 3.0 * w * v, 3.0 * w * w * v, w ** 3 * v)
 
     def output(self, z, y1, y3, u):
         r = self.rhs(z, y1, y3, u)

@@ -27,29 +27,55 @@ from ehs_core.params import pfield
 from ehs_core.signals import Estimate
 
 
+def extended_state_rhs(model, x1m: float, z, u: float, c: tuple) -> tuple:
+    """z' of the extended-state structure shared by (3.37)/(4.38), (6.2) and (7.2): the reduced plant
+    model (2.6)/(2.15) on the estimates z = (x1h, x2h, x3h, xeh), the lumped matched disturbance as
+    the fourth state, plus the output injection c = (c1, c2, c3, c4).  ``x1m`` is the angle the model
+    functions see: the estimate x1h in (4.38), the measured angle in (6.2) and (7.2)."""
+    x2, x3 = z[1], z[2]
+    return (x2 + c[0],
+            x3 + model.f_mech(x1m, x2) + c[1],
+            model.f_press(x1m, x2, x3) + model.g_in(x1m, x3, u) * u + z[3] + c[2],
+            c[3])
+
+
 @dataclass(frozen=True)
 class ESOParams(OdeParams):
     omega: float = pfield(450.0, doc="observer bandwidth omega_0 (H = [4w, 6w^2, 4w^3, w^4])", unit="rad/s",
                           lo=0.0, lo_open=True)
 
 
-class SingleESO(OdeObserver):
-    Params = ESOParams
-    name = "eso"
+class PositionESO(OdeObserver):
+    """An extended-state observer on the measured angle only, state z = (x1h, x2h, x3h, xeh) with the
+    matched lumped disturbance xeh: (4.38) and the ESMO (6.2).  A subclass gives the output injection
+    and the angle the model functions see (:func:`extended_state_rhs`)."""
     uses_pressures = False
-    names = ("x1", "x2", "x3", "xe2")
 
     def initial(self, y1, y3):
         return (y1, 0.0, 0.0, 0.0)
 
+    def model_angle(self, z, y1: float) -> float:
+        raise NotImplementedError
+
+    def injection(self, z, y1: float) -> tuple:
+        raise NotImplementedError
+
     def rhs(self, z, y1, y3, u):
-        m, w = self.model, self.p.omega
-        x1, x2, x3, x4 = z
-        e = y1 - x1
-        return (x2 + 4 * w * e,
-                x3 + m.f_mech(x1, x2) + 6 * w * w * e,
-                m.f_press(x1, x2, x3) + m.g_in(x1, x3, u) * u + x4 + 4 * w ** 3 * e,
-                w ** 4 * e)
+        return extended_state_rhs(self.model, self.model_angle(z, y1), z, u, self.injection(z, y1))
+
+
+class SingleESO(PositionESO):
+    Params = ESOParams
+    name = "eso"
+    names = ("x1", "x2", "x3", "xe2")
+
+    def model_angle(self, z, y1):
+        return z[0]                     # (4.38): the model functions of the estimates
+
+    def injection(self, z, y1):
+        w = self.p.omega
+        e = y1 - z[0]
+        return (4 * w * e, 6 * w * w * e, 4 * w ** 3 * e, w ** 4 * e)
 
     def output(self, z, y1, y3, u):
         r = self.rhs(z, y1, y3, u)

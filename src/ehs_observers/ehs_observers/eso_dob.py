@@ -21,6 +21,8 @@ from ehs_core.interfaces import OdeObserver, OdeParams
 from ehs_core.params import pfield
 from ehs_core.signals import Estimate
 
+from .eso import extended_state_rhs
+
 
 @dataclass(frozen=True)
 class EsoDobParams(OdeParams):
@@ -40,17 +42,13 @@ class EsoDob(OdeObserver):
         return (y1, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def rhs(self, z, y1, y3, u):
-        m, w1, w2 = self.model, self.p.omega1, self.p.omega2
-        x1, x2, x3, xe1, z2, xe2 = z
-        e = y1 - x1
-        fm = m.f_mech(y1, x2)
-        out = (x2 + 4 * w1 * e,
-               x3 + fm + 6 * w1 * w1 * e,
-               m.g_in(y1, x3, u) * u + m.f_press(y1, x2, x3) + xe1 + 4 * w1 ** 3 * e,
-               w1 ** 4 * e)
+        w1, w2 = self.p.omega1, self.p.omega2
+        e = y1 - z[0]
+        out = extended_state_rhs(self.model, y1, z, u, (4 * w1 * e, 6 * w1 * w1 * e, 4 * w1 ** 3 * e, w1 ** 4 * e))
         if not self.p.use_dob:
             return out + (0.0, 0.0)
-        return out + (x3 + fm + xe2 + 2 * w2 * (x2 - z2), w2 * w2 * (x2 - z2))
+        x2, x3, z2, xe2 = z[1], z[2], z[4], z[5]
+        return out + (x3 + self.model.f_mech(y1, x2) + xe2 + 2 * w2 * (x2 - z2), w2 * w2 * (x2 - z2))
 
     def output(self, z, y1, y3, u):
         r = self.rhs(z, y1, y3, u)

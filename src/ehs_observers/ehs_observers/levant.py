@@ -83,9 +83,25 @@ class Levant(OdeObserver):
         return Estimate(observer=self.name, states=tuple(z), state_names=names, rates=tuple(v))
 
 
+@dataclass(frozen=True)
+class DifferentiatorParams(OdeParams):
+    """Parameters of an observer built on Levant's differentiator (3.1)."""
+    levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="lambda_1..3 of the differentiator (3.1) "
+                                             "that gives x2_hat")
+
+
 class WithDifferentiator(OdeObserver):
-    """Base of observers whose velocity comes from Levant's differentiator of x1 (DOB, UDE):
-    the state is (differentiator states..., own states...); ``params.levant_gains`` set it."""
+    """Base of the dual disturbance estimators whose velocity comes from Levant's differentiator of
+    x1 (DOB (3.6)/(3.16), UDE (3.39)-(3.40)): the state is (differentiator states..., s1, s2);
+    ``params.levant_gains`` set the differentiator.
+
+    Each estimates the lumped disturbance of one channel of (2.6) from the model's residual:
+
+        channel 1:  x2' = x3 + f1(x2) + d1           (x = x2_hat, a + b = x3 + f1(x2_hat))
+        channel 2:  x3' = g2(x3, u) u + f2 + d2       (x = x3,     a + b = g2 u + f2(x2_hat, x3))
+
+    with its own first-order law in :meth:`channel`.
+    """
 
     def configure(self):
         self.lev = LevantCore(self.p.levant_gains)
@@ -96,13 +112,30 @@ class WithDifferentiator(OdeObserver):
         v = self.lev.v(z[:n + 1], y1)
         return v, z[1], v[1], z[n + 1:]
 
-    def initial_with(self, y1, *own):
-        return (y1,) + (0.0,) * self.lev.n + tuple(own)
+    def initial(self, y1, y3):
+        return (y1,) + (0.0,) * self.lev.n + self.initial_channels(y3)
+
+    def initial_channels(self, y3: float) -> tuple:
+        """(s1, s2) at the first sample: d1_hat = d2_hat = 0."""
+        raise NotImplementedError
 
     names = ("x1", "x2", "x3")
 
     def parts(self, z, y1, y3, u):
-        """(v, x2_hat, x2_hat', d1_hat, d2_hat, own state rates, d1_hat') of the subclass."""
+        """(v, x2_hat, x2_hat', d1_hat, d2_hat, own state rates, d1_hat')."""
+        m = self.model
+        v, x2h, dx2h, (s1, s2) = self.split(z, y1)
+        d1, ds1 = self.channel(1, s1, x2h, y3, m.f_mech(y1, x2h))
+        d2, ds2 = self.channel(2, s2, y3, m.g_in(y1, y3, u) * u, m.f_press(y1, x2h, y3))
+        return v, x2h, dx2h, d1, d2, (ds1, ds2), self.d1_rate(ds1, dx2h)
+
+    def channel(self, i: int, s: float, x: float, a: float, b: float) -> tuple[float, float]:
+        """(d_i hat, s_i') of channel i from its state s_i, the channel's variable x and the model
+        terms a + b of its residual."""
+        raise NotImplementedError
+
+    def d1_rate(self, ds1: float, dx2h: float) -> float:
+        """d1_hat' (what backstepping's analytic alpha_2' needs)."""
         raise NotImplementedError
 
     def rhs(self, z, y1, y3, u):

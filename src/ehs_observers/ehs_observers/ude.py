@@ -11,31 +11,29 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehs_core.interfaces import OdeParams
 from ehs_core.params import pfield
 
-from .levant import WithDifferentiator
+from .levant import DifferentiatorParams, WithDifferentiator
 
 
 @dataclass(frozen=True)
-class UDEParams(OdeParams):
+class UDEParams(DifferentiatorParams):
     T1: float = pfield(0.01, doc="time constant of the low-pass filter q1 (3.40)", unit="s", lo=0.0, lo_open=True)
     T2: float = pfield(0.01, doc="time constant of the low-pass filter q2 (3.40)", unit="s", lo=0.0, lo_open=True)
-    levant_gains: tuple[float, ...] = pfield((5.0, 5.0, 10.0), doc="differentiator gains for x2_hat (3.1)")
 
 
 class UDE(WithDifferentiator):
     Params = UDEParams
     name = "ude"
 
-    def initial(self, y1, y3):
-        return self.initial_with(y1, 0.0, y3 / self.p.T2)       # d1_hat = d2_hat = 0 at start
+    def initial_channels(self, y3):
+        return (0.0, y3 / self.p.T2)
 
-    def parts(self, z, y1, y3, u):
-        m, p = self.model, self.p
-        v, x2h, dx2h, (r1, r2) = self.split(z, y1)
-        d1 = x2h / p.T1 - r1
-        d2 = y3 / p.T2 - r2
-        dr1 = (d1 + y3 + m.f_mech(y1, x2h)) / p.T1
-        dr2 = (d2 + m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3)) / p.T2
-        return v, x2h, dx2h, d1, d2, (dr1, dr2), dx2h / p.T1 - dr1
+    def channel(self, i, s, x, a, b):
+        """d_hat = x / T - r,  r' = (d_hat + a + b) / T   ((3.39)-(3.40) with q = 1/(T s + 1))."""
+        T = self.p.T1 if i == 1 else self.p.T2
+        d = x / T - s
+        return d, (d + a + b) / T
+
+    def d1_rate(self, ds1, dx2h):
+        return dx2h / self.p.T1 - ds1

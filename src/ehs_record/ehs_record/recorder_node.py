@@ -1,6 +1,6 @@
 """Recorder node: every topic of an ehs run into one rosbag2 bag (MCAP or sqlite3).
 
-    ros2 run ehs_bringup recorder --ros-args -p out:=runs/bag1 [-p storage:=sqlite3]
+    ros2 run ehs_record recorder --ros-args -p out:=runs/bag1 [-p storage:=sqlite3]
         [-p scenario:=config/scenarios/ch4_slow_desmo_bc.yaml] [-p label:=DESMO-BC]
         [-p estimates:="[desmo]"] [-p stop_on_run_done:=true]
 
@@ -27,13 +27,37 @@ import subprocess
 import time
 from pathlib import Path
 
+from dataclasses import dataclass
+
 from rclpy.node import Node
 
+from ehs_core.params import ConfigError, ParamSet, from_mapping, pfield, specs
 from ehs_ros import topics
 from ehs_ros.node import EhsNode
+from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
 
 from . import bagio
+
+
+@dataclass(frozen=True)
+class RecorderParams(ParamSet):
+    out: str = pfield("", doc="the bag directory to write (must not exist yet: bags are never overwritten)",
+                      runtime=False)
+    storage: str = pfield("mcap", doc="rosbag2 storage plug-in", choices=("mcap", "sqlite3"), runtime=False)
+    scenario: str = pfield("", doc="scenario file whose text and resolved parameters go into the bag's custom_data",
+                           runtime=False)
+    label: str = pfield("", doc="label of the run in reports (default: the bag's folder name)", runtime=False)
+    estimates: tuple[str, ...] = pfield((), doc="labels of the ehs/estimate/<label> topics to record from the start",
+                                        runtime=False)
+    stop_on_run_done: bool = pfield(True, doc="close the bag once ehs/run_done came and every sample is in",
+                                    runtime=False)
+    discover_estimates: bool = pfield(True, doc="also record every ehs/estimate/* topic that appears later",
+                                      runtime=False)
+
+    def validate(self):
+        if not self.out:
+            raise ConfigError("out", "the bag directory to write (must not exist yet)")
 
 
 class RecorderNode(EhsNode, Node):
@@ -42,25 +66,18 @@ class RecorderNode(EhsNode, Node):
 
     def __init__(self, name: str = "ehs_recorder"):
         super().__init__(name)
-        from ehs_core.params import ConfigError
-        d = self.declare_parameter
-        out = d("out", "").value
-        storage = d("storage", "mcap").value
-        self.scenario = d("scenario", "").value
-        self.label = d("label", "").value
-        self.estimates = list(d("estimates", [""]).value or [])
-        self.estimates = [e for e in self.estimates if e]
-        self.stop_on_done = d("stop_on_run_done", True).value
-        self.discover = d("discover_estimates", True).value
-        if not out:
-            raise ConfigError("out", "the bag directory to write (must not exist yet)")
-        self.path = Path(out)
+        self.binder = ParamBinder(self, lambda d: from_mapping(RecorderParams, d, ""),
+                                  lambda c: specs(RecorderParams, "", c))
+        cfg = self.cfg = self.binder.config
+        self.scenario = cfg.scenario
+        self.label = cfg.label
+        self.estimates = [e for e in cfg.estimates if e]
+        self.stop_on_done = cfg.stop_on_run_done
+        self.discover = cfg.discover_estimates
+        self.path = Path(cfg.out)
         if self.path.exists():
             raise ConfigError("out", f"{self.path} exists already; rosbag2 bags are never overwritten")
-        try:
-            plugin = bagio.storage_plugin(storage)
-        except bagio.BagError as e:
-            raise ConfigError("storage", str(e)) from e
+        plugin = bagio.storage_plugin(cfg.storage)
         self.ts = bagio.typestore()
         from rosbags.rosbag2 import Writer
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -91,7 +108,7 @@ class RecorderNode(EhsNode, Node):
         self._last_progress = -1
         self._matched_at = None
         self._timer = self.create_timer(0.05, self._tick)
-        self.get_logger().info(f"recording to {self.path} ({storage})")
+        self.get_logger().info(f"recording to {self.path} ({cfg.storage})")
 
     # --- set-up -----------------------------------------------------------------------------
     def _metadata(self):

@@ -31,6 +31,10 @@ def stamp_to_s(s: Time) -> float:
     return s.sec + s.nanosec * 1e-9
 
 
+# the fields SensorState and Measurement share by name (besides sample/k and the stamp/t)
+SENSOR_FIELDS = ("angle", "p1", "p2", "encoder_counts", "angle_valid", "p1_valid", "p2_valid")
+
+
 def sensor_msg(m: Measurement, frame: str = "actuator", msg: SensorState | None = None) -> SensorState:
     """``msg`` given: filled in place, every field written (a loop's preallocated message: ~1 us
     instead of ~7 us for a new one)."""
@@ -39,21 +43,15 @@ def sensor_msg(m: Measurement, frame: str = "actuator", msg: SensorState | None 
     msg.header.frame_id = frame
     set_stamp(msg.header.stamp, m.t)
     msg.sample = m.k
-    msg.angle = m.angle
-    msg.p1 = m.p1
-    msg.p2 = m.p2
-    msg.encoder_counts = m.encoder_counts
-    msg.angle_valid = m.angle_valid
-    msg.p1_valid = m.p1_valid
-    msg.p2_valid = m.p2_valid
+    for f in SENSOR_FIELDS:
+        setattr(msg, f, getattr(m, f))
     return msg
 
 
 def measurement(msg: SensorState, t: float | None = None) -> Measurement:
     """``t`` overrides the stamp (the lockstep plant sends t = k dt exactly in ``t``)."""
     return Measurement(k=msg.sample, t=stamp_to_s(msg.header.stamp) if t is None else t,
-                       angle=msg.angle, p1=msg.p1, p2=msg.p2, encoder_counts=msg.encoder_counts,
-                       angle_valid=msg.angle_valid, p1_valid=msg.p1_valid, p2_valid=msg.p2_valid)
+                       **{f: getattr(msg, f) for f in SENSOR_FIELDS})
 
 
 def command_msg(c: Command, k: int, t: float, mode: str, msg: ActuatorCommand | None = None) -> ActuatorCommand:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import threading
+import typing
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
@@ -27,12 +28,15 @@ from .rclpy_compat import parameter_overrides
 
 _TYPES = {float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER, bool: Parameter.Type.BOOL,
           str: Parameter.Type.STRING}
+_ARRAYS = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY, bool: Parameter.Type.BOOL_ARRAY,
+           str: Parameter.Type.STRING_ARRAY}
 
 
 def _ros_type(spec: ParamSpec):
     if spec.type in _TYPES:
         return _TYPES[spec.type]
-    return Parameter.Type.DOUBLE_ARRAY    # tuple[float, ...]
+    args = typing.get_args(spec.type)                # tuple[float, ...], tuple[str, ...]
+    return _ARRAYS[args[0] if args else float]
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -72,11 +76,17 @@ class ParamBinder:
         self.specs = {s.name: s for s in make_specs(self.config)}
         for s in self.specs.values():
             value = list(s.default) if isinstance(s.default, tuple) else s.default
+            if value == []:
+                value = _ros_type(s)       # an empty list has no type of its own in rclpy (BYTE_ARRAY)
             node.declare_parameter(s.name, value, descriptor(s), ignore_override=True)
         node.add_on_set_parameters_callback(self._on_set)
 
     def _current_flat(self) -> dict:
-        return {name: self.node.get_parameter(name).value for name in self.specs}
+        out = {}
+        for name, s in self.specs.items():
+            v = self.node.get_parameter(name).value
+            out[name] = [] if v is None and isinstance(s.default, tuple) else v   # a declared, empty list
+        return out
 
     def _on_set(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params if p.name in self.specs}

@@ -100,40 +100,47 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     return res
 
 
-READER = r'''
-import json, signal, sys, time
-import rclpy
-from rclpy.signals import SignalHandlerOptions
-from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState
-from ehs_ros import topics
-rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-node = rclpy.create_node("ehs_bench_reader")
-counts = {}
-def sub(t, name):
-    counts[name] = 0
-    node.create_subscription(t, name, lambda m: counts.__setitem__(name, counts[name] + 1), topics.TELEMETRY)
-for t, name in ((SensorState, topics.SENSOR_STATE), (ActuatorCommand, topics.COMMAND),
-                (ControllerState, topics.CONTROLLER_STATE), (PlantTruth, topics.TRUTH)):
-    sub(t, name)
-stop = []
-signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-from rclpy.experimental import EventsExecutor
-ex = EventsExecutor(); ex.add_node(node)
-print("ready", flush=True)
-while not stop:
-    ex.spin_once(timeout_sec=0.05)
-t_end = time.monotonic() + 1.0
-while time.monotonic() < t_end:          # drain what is still in flight
-    ex.spin_once(timeout_sec=0.05)
-print(json.dumps(counts), flush=True)
-'''
+def telemetry_reader() -> None:
+    """A process that subscribes to the loop's four telemetry topics and, on SIGINT, prints how many
+    messages each got (what a bag recorder does, without the disk); ``ready`` once subscribed."""
+    import json
+    import signal
+
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState
+    from ehs_ros import topics
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("ehs_bench_reader")
+    counts = {}
+
+    def sub(t, name):
+        counts[name] = 0
+        node.create_subscription(t, name, lambda m: counts.__setitem__(name, counts[name] + 1), topics.TELEMETRY)
+    for t, name in ((SensorState, topics.SENSOR_STATE), (ActuatorCommand, topics.COMMAND),
+                    (ControllerState, topics.CONTROLLER_STATE), (PlantTruth, topics.TRUTH)):
+        sub(t, name)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    ex = EventsExecutor()
+    ex.add_node(node)
+    print("ready", flush=True)
+    while not stop:
+        ex.spin_once(timeout_sec=0.05)
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:          # drain what is still in flight
+        ex.spin_once(timeout_sec=0.05)
+    print(json.dumps(counts), flush=True)
 
 
 def start_reader(loop_cpu: int):
     """A subscriber to the loop's telemetry in its own process (what a bag recorder does), off the
     loop's CPU when it is pinned; returns the process once its readers exist."""
     import subprocess
-    p = subprocess.Popen([sys.executable, "-c", READER], stdout=subprocess.PIPE, text=True,
+    p = subprocess.Popen([sys.executable, "-c", "from ehs_tools.bench import telemetry_reader; telemetry_reader()"],
+                         stdout=subprocess.PIPE, text=True,
                          preexec_fn=_off_loop_cpu(loop_cpu))
     if p.stdout.readline().strip() != "ready":
         raise RuntimeError("the telemetry reader did not start")

@@ -1,0 +1,1 @@
+"""An example plug-in package for ehs_adrc (see ../README.md)."""
