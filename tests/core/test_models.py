@@ -42,6 +42,16 @@ def test_valve_disturbances_enter_as_in_2_6(valve):
     assert b[2] - a[2] == pytest.approx(1e6)
 
 
+def test_an_external_torque_enters_the_valve_model_as_minus_tau_over_j(valve):
+    """V-8: one disturbance interface for both plants; tau = 0 leaves (2.6) unchanged to the bit."""
+    x = (0.0, 0.5, 1000.0)
+    a = valve.derivatives(0.0, x, 2.0, 10.0, 20.0)
+    assert valve.derivatives(0.0, x, 2.0, 10.0, 20.0, 0.0) == a
+    b = valve.derivatives(0.0, x, 2.0, 10.0, 20.0, 3.0)
+    assert b[0] == a[0] and b[2] == a[2]
+    assert b[1] - a[1] == pytest.approx(-3.0 / valve.params.J)
+
+
 def test_valve_ch5_friction_hand_computed():
     m = ValveModel(load_param_set("table_5_1", "valve"))
     # tau_f(0.01) = 90*0.01 + (35 + 40 e^{-1}) tanh(1) = 0.9 + 49.715... * 0.76159... ; f1 = -tau_f / 0.2

@@ -7,8 +7,8 @@ The thesis injects lumped disturbances directly into (2.6):
 * Ch4 fast and open-loop tests, (5.49): d(t) = A sin(w t).
 
 One shape covers all: ``A sin(w (t - t_start) + phase)`` for ``t >= t_start``, else 0.
-``d1`` is in rad/s^2 (added to x2'), ``d2`` in rad/s^3 (added to x3').  For the EHA a
-third channel ``tau`` [N m] adds an external torque.
+``d1`` is in rad/s^2 (added to x2'), ``d2`` in rad/s^3 (added to x3').  A third channel
+``tau`` [N m] adds an external torque opposing positive rotation (both plants; V-8).
 """
 from __future__ import annotations
 
@@ -31,7 +31,8 @@ class DisturbanceParams(ParamSet):
     """``disturbance.*`` in a scenario."""
     d1: SineParams = pfield(SineParams(), doc="mismatched disturbance d1 [rad/s^2]")
     d2: SineParams = pfield(SineParams(), doc="matched disturbance d2 [rad/s^3]")
-    tau: SineParams = pfield(SineParams(), doc="external torque [N m] (EHA only)")
+    tau: SineParams = pfield(SineParams(), doc="external torque [N m] opposing positive rotation (on the valve "
+                             "plant: -tau/J on x2', V-8)")
 
 
 def _zero(t: float) -> float:

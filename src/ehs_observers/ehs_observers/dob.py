@@ -24,6 +24,7 @@ class DOBParams(DifferentiatorParams):
 
 
 class DualDOB(WithDifferentiator):
+    """The dual DOBs (3.6) and (3.16) on Levant's differentiator (3.1): DOB-BC, the proposed method of Ch. 3."""
     Params = DOBParams
     name = "dob"
 

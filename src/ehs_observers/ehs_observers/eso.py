@@ -65,6 +65,7 @@ class PositionESO(OdeObserver):
 
 
 class SingleESO(PositionESO):
+    """The single ESO (3.37)/(4.38) on the angle only: ESOBC (Ch. 3), SESO-BC (Ch. 4), ESO-BC (Ch. 5)."""
     Params = ESOParams
     name = "eso"
     names = ("x1", "x2", "x3", "xe2")
@@ -90,6 +91,7 @@ class DESOParams(OdeParams):
 
 
 class DualESO(OdeObserver):
+    """The dual ESOs (3.38)/(4.36)-(4.37) on the angle and the pressures: 2-ESOBC (Ch. 3), DESO-BC (Ch. 4)."""
     Params = DESOParams
     name = "deso"
     names = ("x1", "x2", "xe1", "x3", "xe2")

@@ -33,6 +33,7 @@ class EsoDobParams(OdeParams):
 
 
 class EsoDob(OdeObserver):
+    """The ESO (7.2) with the mismatched DOB (7.17): DESO-OFRC (Ch. 7, proposed); SESO-OFRC without the DOB."""
     Params = EsoDobParams
     name = "eso_dob"
     uses_pressures = False

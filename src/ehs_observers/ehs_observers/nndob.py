@@ -105,6 +105,8 @@ class NNDOBParams(OdeParams):
 
 
 class NNDOB(OdeObserver):
+    """Levant's differentiators, RBF approximators and the NN-DOBs (5.15)-(5.35) as one ODE: the
+    estimator of NN-DOB SMC (Ch. 5, proposed) and, without the DOBs, of RBF-SMC."""
     Params = NNDOBParams
     name = "nndob"
     names = ("x1", "x2", "x3")

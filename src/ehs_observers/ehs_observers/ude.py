@@ -23,6 +23,7 @@ class UDEParams(DifferentiatorParams):
 
 
 class UDE(WithDifferentiator):
+    """The UDE (3.39)-(3.40) with first-order filters, on Levant's differentiator: UDEBC (Ch. 3)."""
     Params = UDEParams
     name = "ude"
 

@@ -275,6 +275,78 @@ def offline_rates(names=OFFLINE_BATCH) -> dict:
     return out
 
 
+def _f(v, fmt="{:.1f}") -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+
+
+def report(res: dict) -> str:
+    """The figures of one ``./ehs bench --json`` result as a markdown table (docs/performance.md)."""
+    loop, bare, rd, br = res["composed_loop"], res["bare_loop"], res.get("composed_loop_with_reader"), \
+        res.get("bridge_loop")
+    ck = {k.split(" ")[0]: v for k, v in res["checks"].items()}
+
+    def met(key):
+        c = ck.get(key)
+        return "" if c is None else ("meets" if c["meets_target"] else "**misses**")
+    t = res["targets"]
+    steps = res["step_costs"]
+    other = [r for r in steps if r["controller"] != "nn_smc"]
+    nn = [r for r in steps if r["controller"] == "nn_smc"]
+    worst = max(other, key=lambda r: r["median_us"])
+    lock, sep, off, off7 = res["lockstep"], res["separate_processes_realtime"], res["offline"], res["offline_eha_ch7"]
+    best = off["pypy"] or off["cpython"]
+    rows = [
+        ("composed loop (sim plant), sensor -> command p50 / p99 / max [us]",
+         f"{_f(loop['latency_p50_us'], '{:.0f}')} / {_f(loop['latency_p99_us'], '{:.0f}')} / "
+         f"{_f(loop['latency_max_us'], '{:,.0f}')}",
+         f"<= {t['loop_latency_p50_us']:.0f} / {t['loop_latency_p99_us']:.0f}",
+         " / ".join(x for x in (met("loop_latency_p50_us"), met("loop_latency_p99_us")) if x)),
+        ("composed loop, wake-up jitter p50 / p99 / max [us]",
+         f"{_f(loop['jitter_p50_us'], '{:.0f}')} / {_f(loop['jitter_p99_us'], '{:.0f}')} / "
+         f"{_f(loop['jitter_max_us'], '{:,.0f}')}", "", ""),
+        ("composed loop, missed deadlines (max in a row)",
+         f"{loop['missed_pct']:.2f} % ({loop['max_consecutive_missed']})",
+         f"<= {t['loop_missed_pct']:g} % and <= 2x the bare loop", met("loop_missed_pct")),
+        ("bare sleeping loop beside it, same seconds: missed (max in a row), jitter max [us]",
+         f"{bare['missed_pct']:.2f} % ({bare['max_consecutive_missed']}), {_f(bare['jitter_max_us'], '{:,.0f}')}",
+         "the machine's noise", ""),
+        ("composed loop, CPU of one core", f"{loop['cpu_pct']:.1f} %", f"<= {t['loop_cpu_pct']:g} %",
+         met("loop_cpu_pct")),
+    ]
+    if rd is not None:
+        got = rd.get("telemetry_received") or {}
+        rows.append(("the same loop with a reader of its 4 telemetry topics: CPU; missed; messages received",
+                     f"{rd['cpu_pct']:.1f} %; {rd['missed_pct']:.2f} %; {min(got.values()) if got else '-'}-"
+                     f"{max(got.values()) if got else '-'} of {rd['ticks'] - rd['telemetry_skipped']} per topic",
+                     "shown", ""))
+    if br is not None:
+        rows.append(("bridge + emulator loop: sample -> command p50 / p99 [us]; missed; CPU loop thread / process",
+                     f"{_f(br['latency_p50_us'], '{:.0f}')} / {_f(br['latency_p99_us'], '{:.0f}')}; "
+                     f"{br['missed_pct']:.2f} %; {br['loop_thread_cpu_pct']:.0f} / {br['cpu_pct']:.0f} %", "shown", ""))
+    rows += [
+        (f"observer + controller step, worst non-NN pair ({worst['controller']} + {worst['observer']}), median",
+         f"{worst['median_us']:.1f} us", f"<= {t['step_us']:g} us", met("step_us")),
+        ("NN-DOB SMC step, median (mean, p99)",
+         ", ".join(f"{r['median_us']:.0f} us ({r['mean_us']:.0f}, {r['p99_us']:.0f})" for r in nn) or "-",
+         f"<= {t['nn_step_us']:g} us", met("nn_step_us")),
+        ("lockstep over topics, 2 processes (ch5_slow_pid): unpinned / both on one CPU at SCHED_BATCH, median",
+         f"{lock['unpinned_median']:,.0f} / {lock['colocated_median']:,.0f} steps/s",
+         f">= {t['lockstep_steps_per_s']:,.0f} steps/s (best placement)", met("lockstep_steps_per_s")),
+        ("real time, 2 processes: round trip p50 / p99; commands later than the next tick",
+         f"{_f(sep.get('round_trip_p50_us'), '{:.0f}')} / {_f(sep.get('round_trip_p99_us'), '{:.0f}')} us; "
+         f"{_f(sep.get('late_pct'), '{:.1f}')} %", "shown", ""),
+        (f"offline batch, 8 ESO scenarios of Ch. 3-5, {best['interpreter']} (CPython)",
+         f"{best['steps_per_s']:,.0f} ({off['cpython']['steps_per_s']:,.0f}) steps/s",
+         f">= {t['offline_steps_per_s']:,.0f} steps/s", met("offline_steps_per_s")),
+        ("offline batch, 4 ESO scenarios of Ch. 7 (EHA, 8 RK4 sub-steps), PyPy (CPython)",
+         f"{_f((off7['pypy'] or {}).get('steps_per_s'), '{:,.0f}')} ({off7['cpython']['steps_per_s']:,.0f}) steps/s",
+         "shown", ""),
+    ]
+    out = ["| figure | value | target | |", "|---|---|---|---|"]
+    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    return "\n".join(out) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0)
@@ -290,7 +362,13 @@ def main(argv=None) -> int:
                     help="length of the bridge + emulator loop run (0 = skip it)")
     ap.add_argument("--bridge-scenario", default=BRIDGE, help="scenario of that run (default: %(default)s)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--report", metavar="RESULT.json", default=None,
+                    help="print the markdown table of a saved --json result and exit (docs/performance.md)")
     a = ap.parse_args(argv)
+    if a.report:
+        import json
+        print(report(json.loads(Path(a.report).read_text())), end="")
+        return 0
     ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
     print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}) with a bare loop beside it, "

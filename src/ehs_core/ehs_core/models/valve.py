@@ -138,7 +138,7 @@ class ValveModel(PlantModel):
 
         def derivatives(t: float, x, u: float, d1: float = 0.0, d2: float = 0.0, tau: float = 0.0):
             """(2.6) with injected lumped disturbances d1 [rad/s^2], d2 [rad/s^3] and an external
-            torque tau [N m] opposing positive rotation, which enters (2.1) as -tau/J (V-7)."""
+            torque tau [N m] opposing positive rotation, which enters (2.1) as -tau/J (V-8)."""
             x2 = x[1]
             x3 = x[2]
             if tau:
