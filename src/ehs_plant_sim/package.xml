@@ -10,6 +10,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>ehs_core</exec_depend>
   <exec_depend>ehs_msgs</exec_depend>
   <exec_depend>ehs_ros</exec_depend>

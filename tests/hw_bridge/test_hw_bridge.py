@@ -68,6 +68,9 @@ def is_stop(frame):
 
 
 def running_core(**safety):
+    """An active core after 10 ms of normal traffic (no re-arm ramp: these tests are about other rules;
+    tests/safety has the ramp's)."""
+    safety.setdefault("rearm_ramp", 0.0)
     core = BridgeCore(BridgeParams(safety=SafetyParams(**safety)), CODEC)
     core.activate(0.0)
     for k in range(10):                                        # 10 ms of normal traffic at 1 kHz
@@ -128,6 +131,8 @@ def test_out_of_range_angle_over_pressure_and_estop_stop_at_once():
     with pytest.raises(RuntimeError, match="latched"):
         core.activate(0.02)
     assert core.reset() == "e-stop service"
+    core.on_frame(*enc(1000, 11), 0.03)                    # the board still streams (activation checks it)
+    core.on_frame(*pres(8.0, 6.0), 0.03)
     core.activate(0.03)
     assert core.state == ACTIVE
 

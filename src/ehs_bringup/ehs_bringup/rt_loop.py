@@ -90,6 +90,11 @@ class Composed:
 
     def spin(self) -> None:
         self.ex.spin_once(timeout_sec=0.0)
+        pending = self.rt_binder.take_pending()
+        if pending is not None and self.loop is not None:
+            self.loop.apply(pending)
+            self.rt = pending
+            self.rt_node.get_logger().info("parameters updated")
 
     def publish_diag(self, w: dict) -> None:
         diag = self._diag
@@ -100,6 +105,11 @@ class Composed:
 
     def on_trip(self, reason: str) -> None:
         self.rt_node.get_logger().error(f"loop latched: {reason} (~/reset of the I/O node clears it)")
+        self.ctrl.set_actuator_state(False, f"loop: {reason}")
+
+    def clear_trip(self) -> str:
+        """The loop's latch, cleared by the bridge's ~/reset: the controller resumes with the bridge."""
+        return self.loop.clear_latch()
 
     def telemetry_publishers(self) -> list:
         return self.io.telemetry_publishers() + [self.ctrl.pub_cmd, self.ctrl.pub_state]
@@ -125,7 +135,8 @@ class Composed:
         self.loop = loop = RtLoop(io, self.ctrl.step, self.rt, self.dt, self.n, self.ctrl.stack.safe_value,
                                   self.publish, self.spin, self.publish_diag, self.on_trip)
         if self.rt.source == "bridge":
-            io.reset_hooks.append(loop.clear_latch)
+            io.reset_hooks.append(self.clear_trip)
+            io.state_hooks.append(self.ctrl.set_actuator_state)     # the controller holds while it is stopped
         old = {}
         try:
             for sig in (signal.SIGINT, signal.SIGTERM):

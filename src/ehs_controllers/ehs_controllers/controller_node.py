@@ -20,14 +20,17 @@ latched fault.  A ``ros2 param set`` that validates is applied at the next sampl
 """
 from __future__ import annotations
 
+import math
+import time
+
 from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
 from ehs_core.schema import controller_config, controller_specs
-from ehs_core.signals import safe_command
-from ehs_msgs.msg import ActuatorCommand, ControllerState, SensorState, StateEstimate
+from ehs_core.signals import Reference, safe_command
+from ehs_msgs.msg import ActuatorCommand, ActuatorStatus, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, diag, topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
@@ -37,8 +40,8 @@ from ehs_runtime.stack import ControlStack, StackOutput
 
 
 class ControllerNode(EhsNode, Node):
-    def __init__(self, name: str = CONTROLLER_NODE, composed: bool = False):
-        super().__init__(name)
+    def __init__(self, name: str = CONTROLLER_NODE, composed: bool = False, **node_options):
+        super().__init__(name, **node_options)
         self.binder = ParamBinder(self, controller_config, controller_specs)
         self.cfg = cfg = self.binder.config
         self.stack = ControlStack(cfg)
@@ -52,6 +55,8 @@ class ControllerNode(EhsNode, Node):
         self.last_reason = ""
         self.t0_stamp = None
         self.faults_logged = 0
+        self.last_arrival = None        # monotonic time of the last sample (real time: the sensor timeout)
+        self.silent = False
         self._cmd_msg = ActuatorCommand()
         self._state_msg = ControllerState()      # telemetry, refilled too
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB)
@@ -66,8 +71,12 @@ class ControllerNode(EhsNode, Node):
             self.sub_sensor = self.create_loop_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor,
                                                             topics.LOOP)
             self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
+            # the actuator's own state (bridge, real-time sim): hold and freeze while it is stopped
+            self.create_subscription(ActuatorStatus, topics.ACTUATOR_STATUS, self.on_actuator_status, topics.LATCHED)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
+        if not self.lockstep:
+            self.create_timer(0.01, self.check_sensor_stream)
         self.get_logger().info(f"{cfg.controller_type} on {cfg.nominal.type} ({cfg.nominal.param_set}), "
                                f"observer {cfg.observer_type}, output {self.mode} |u| <= {cfg.output_limit:g}")
 
@@ -79,9 +88,11 @@ class ControllerNode(EhsNode, Node):
             self.cfg = pending
             self.stack.apply(pending)
             self.get_logger().info("parameters updated")
+        was_latched = self.stack.guard.latched
         out = self.stack.step(m, age)
-        self.last_k = m.k
-        self.samples += 1
+        self._sample_arrived(m)
+        if self.stack.guard.latched and not was_latched:
+            self.get_logger().error(f"latched: {self.stack.guard.latched} (~/reset clears it)")
         c = out.command
         if c.safe:
             self.faults += 1
@@ -109,9 +120,28 @@ class ControllerNode(EhsNode, Node):
             self.pub_est.publish(convert.estimate_msg(out.estimates[0], m.k, m.t))
 
     # --- the standalone node ---------------------------------------------------------------------
+    def _sample_arrived(self, m) -> None:
+        self.last_k = m.k
+        self.samples += 1
+        self.last_arrival = time.monotonic()
+        if self.silent:
+            self.silent = False
+            self.get_logger().warn(f"sensor samples again (sample {m.k})")
+
     def on_sensor(self, msg: SensorState):
         if self.last_k is not None and msg.sample == self.last_k and self.last_cmd_msg is not None:
-            self.pub_cmd.publish(self.last_cmd_msg)     # a lockstep resend: answer again, do not step
+            # a lockstep resend: answer it again without stepping - once the guard has checked it
+            m = convert.measurement(msg, t=msg.sample * self.dt if self.lockstep else 0.0)
+            reason = self.stack.guard.check_resend(m)
+            if reason:
+                out = StackOutput(safe_command(self.stack.safe_value, math.nan, reason), Reference(m.t, math.nan),
+                                  ())
+                self.last_cmd_msg = self.publish_command(out, m)
+                if not self.last_reason:
+                    self.get_logger().error(f"safe state: {reason}")
+                self.last_reason = reason
+                return
+            self.pub_cmd.publish(self.last_cmd_msg)
             return
         if self.lockstep:
             m = convert.measurement(msg, t=msg.sample * self.dt)   # canonical sample time t_k = k dt
@@ -126,6 +156,30 @@ class ControllerNode(EhsNode, Node):
         out = self.step(m, age)
         self.last_cmd_msg = self.publish_command(out, m)
         self.publish_telemetry(out, m)
+
+    def check_sensor_stream(self):
+        """Real time: a sensor stream that stops is reported at once (the actuator's watchdog stops it)."""
+        if self.last_arrival is None or self.silent or self.done:
+            return
+        gap = time.monotonic() - self.last_arrival
+        if gap > self.stack.guard.p.sensor_timeout:
+            self.silent = True
+            self.get_logger().error(f"no sensor sample for {1e3 * gap:.0f} ms (last: sample {self.last_k}; "
+                                    f"timeout {1e3 * self.stack.guard.p.sensor_timeout:.0f} ms)")
+            self.publish_diagnostics()
+
+    def on_actuator_status(self, msg: ActuatorStatus):
+        with self.loop_lock:
+            self.set_actuator_state(msg.state == ActuatorStatus.ACTIVE, f"{msg.source}: {msg.fault or 'inactive'}")
+
+    def set_actuator_state(self, running: bool, reason: str = "") -> None:
+        """The actuator runs (release) or has stopped (hold: safe output, integrators frozen)."""
+        if running and self.stack.held:
+            self.get_logger().info(f"actuator running again (was: {self.stack.held}): control resumes")
+            self.stack.release()
+        elif not running and self.stack.held != reason:
+            self.get_logger().warn(f"actuator stopped ({reason}): safe output, integrators and observers frozen")
+            self.stack.hold(reason)
 
     def on_done(self, msg: UInt64):
         self.get_logger().info(f"plant reports end of run at sample {msg.data}")
@@ -151,10 +205,15 @@ class ControllerNode(EhsNode, Node):
                                     f"second; last: {self.last_reason}")
             self.faults_logged = self.faults
         latched = self.stack.guard.latched
-        level = diag.ERROR if latched else (diag.WARN if self.last_reason else diag.OK)
-        st = diag.status(f"{self.get_name()}: controller", self.cfg.controller_type, level,
-                         latched or (self.last_reason or "ok"),
-                         {"samples": self.samples, "safe_state_samples": self.faults})
+        if latched or self.silent:
+            level = diag.ERROR
+        else:
+            level = diag.WARN if (self.last_reason or self.stack.held) else diag.OK
+        message = latched or ("no sensor samples" if self.silent else "") or self.last_reason or \
+            (f"actuator stopped: {self.stack.held}" if self.stack.held else "ok")
+        st = diag.status(f"{self.get_name()}: controller", self.cfg.controller_type, level, message,
+                         {"samples": self.samples, "safe_state_samples": self.faults, "last_sample": self.last_k,
+                          "actuator": self.stack.held or "running"})
         self.pub_diag.publish(diag.array(self.get_clock().now().to_msg(), st))
 
     def on_exit(self, reason: str = "controller stopped"):

@@ -57,6 +57,9 @@ class PlantModel(abc.ABC):
     kind: ClassVar[str]                    # the model's name (as registered)
     input_kind: ClassVar[str]              # valve_voltage [V] or pump_speed [rad/s]
     state_names: ClassVar[tuple]           # names of the physical integration state
+    # the parameters the reduced form reads (the nominal model of observers and controllers); the
+    # others act only in the physical plant.  Empty: all of them.
+    nominal_params: ClassVar[tuple] = ()
 
     # Members a model may provide as instance attributes (closures built per parameter set,
     # for speed) declare them here as annotations; the interface check accepts either form.
@@ -70,6 +73,12 @@ class PlantModel(abc.ABC):
     def default_input_limit(self) -> float:
         """|u| of the actuator when the scenario gives none (10 V on the servo valve, the pump
         speed limit on the EHA)."""
+
+    @property
+    def angle_range(self) -> tuple:
+        """(lo, hi) [rad]: the angles the actuator can physically reach (its stroke); unbounded when
+        the model has none.  Angle limits of the guard and the bridge must lie inside it."""
+        return (-math.inf, math.inf)
 
     @abc.abstractmethod
     def outputs(self, x) -> tuple:

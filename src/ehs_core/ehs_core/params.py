@@ -84,7 +84,7 @@ def _range_text(m: Mapping) -> str:
 
 
 def check_ranges(obj, prefix: str = "") -> None:
-    """Check every numeric field of ``obj`` against its declared range.
+    """Check every numeric field of ``obj``: finite, and inside its declared range.
 
     Raises :class:`ConfigError` naming the field.  Called from ``__post_init__``.
     """
@@ -104,6 +104,11 @@ def check_ranges(obj, prefix: str = "") -> None:
             continue
         if isinstance(v, float) and math.isnan(v):
             raise ConfigError(path, "must be a number, got NaN")
+        if isinstance(v, float) and math.isinf(v):
+            # no parameter of a hydraulic bench is infinite: an infinite gain, limit or timeout is a typo
+            unit = f" {m['unit']}" if m.get("unit") else ""
+            raise ConfigError(path, f"must be finite{f' and in {_range_text(m)}{unit}' if lo_hi(m) else ''}; "
+                                    f"got {v!r}")
         lo, hi = m.get("lo"), m.get("hi")
         bad = False
         if lo is not None and (v < lo or (m.get("lo_open") and v == lo)):
@@ -113,6 +118,10 @@ def check_ranges(obj, prefix: str = "") -> None:
         if bad:
             unit = f" {m['unit']}" if m.get("unit") else ""
             raise ConfigError(path, f"must be in {_range_text(m)}{unit}; got {v!r}")
+
+
+def lo_hi(m: Mapping) -> bool:
+    return m.get("lo") is not None or m.get("hi") is not None
 
 
 def _coerce(path: str, tp: Any, value: Any):

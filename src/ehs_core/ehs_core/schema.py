@@ -20,6 +20,7 @@ a file is the runtime's business (ehs_runtime.scenario), not the kernel's.
 """
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -30,7 +31,7 @@ from .params import ConfigError, ParamSet, ParamSpec, from_mapping, pfield, spec
 from .registry import CONTROLLERS, OBSERVERS, PLANTS
 from .safety import GuardParams
 from .sensors import SensorParams
-from .trajectories import TrajectoryParams
+from .trajectories import PRESETS, TrajectoryParams
 
 
 @dataclass(frozen=True)
@@ -44,8 +45,8 @@ class RunParams(ParamSet):
     semantics: str = pfield("sampled", doc="offline runs: sampled (ZOH controller at dt, as the ROS graph) or "
                             "continuous (plant, observer and controller as one ODE, as the thesis's Simulink)",
                             choices=("sampled", "continuous"), runtime=False)
-    window_t0: float = pfield(0.0, doc="start of the steady-state metrics window", unit="s", lo=0.0)
-    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run", unit="s", lo=0.0)
+    window_t0: float = pfield(0.0, doc="start of the steady-state metrics window", unit="s", lo=0.0, runtime=False)
+    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run", unit="s", lo=0.0, runtime=False)
 
     def validate(self):
         if self.window_t1 and self.window_t1 <= self.window_t0:
@@ -66,31 +67,40 @@ class RunParams(ParamSet):
 class PlantSection(ParamSet):
     param_set: str = pfield(doc="named TRUE parameter set of the simulated plant (config/plants)", runtime=False)
     substeps: int = pfield(1, doc="RK4 sub-steps per sample (chosen by a convergence check)", lo=1, hi=10000)
-    initial_angle: float = pfield(0.0, doc="initial angle", unit="rad")
-    initial_p_mean: float = pfield(2.0e6, doc="initial mean chamber pressure (EHA)", unit="Pa", lo=0.0)
-    input_limit: float = pfield(0.0, doc="actuator input saturation |u| (0 = model default)", unit="V or rad/s",
-                                lo=0.0)
+    initial_angle: float = pfield(0.0, doc="initial angle (inside the actuator's stroke)", unit="rad",
+                                  runtime=False)
+    initial_p_mean: float = pfield(2.0e6, doc="initial mean chamber pressure (EHA)", unit="Pa", lo=0.0, hi=1.0e8,
+                                   runtime=False)
+    input_limit: float = pfield(0.0, doc="actuator input saturation |u| (0 = model default; at most the model "
+                                "default)", unit="V or rad/s", lo=0.0)
 
 
 @dataclass(frozen=True)
 class LockstepParams(ParamSet):
     wait_for_subscribers: int = pfield(1, doc="sensor_state subscribers (controller + shadow observers) to wait "
-                                          "for before sample 0; a command publisher is always awaited", lo=0)
+                                          "for before sample 0; a command publisher is always awaited", lo=0,
+                                       hi=100, runtime=False)
     wait_for_telemetry: int = pfield(0, doc="ground-truth subscribers (recorders) to wait for before sample 0",
-                                     lo=0)
-    start_timeout: float = pfield(60.0, doc="give up if nobody answers before this", unit="s", lo=0.0, lo_open=True)
+                                     lo=0, hi=100, runtime=False)
+    start_timeout: float = pfield(60.0, doc="give up if nobody answers before this", unit="s", lo=0.0, lo_open=True,
+                                  hi=3600.0, runtime=False)
     resend_timeout: float = pfield(0.5, doc="re-publish a sample not answered within this", unit="s",
-                                   lo=0.0, lo_open=True)
-    max_resends: int = pfield(20, doc="resends of one sample before the run aborts", lo=0)
-    truth_every: int = pfield(1, doc="publish ground truth every N samples (0 = never)", lo=0)
-    joint_state_every: int = pfield(1, doc="publish sensor_msgs/JointState every N samples (0 = never)", lo=0)
+                                   lo=0.0, lo_open=True, hi=60.0)
+    max_resends: int = pfield(20, doc="resends of one sample before the run aborts", lo=0, hi=100000)
+    truth_every: int = pfield(1, doc="publish ground truth every N samples (0 = never)", lo=0, hi=1000000)
+    joint_state_every: int = pfield(1, doc="publish sensor_msgs/JointState every N samples (0 = never)", lo=0,
+                                    hi=1000000)
     clock: bool = pfield(True, doc="publish /clock (sim time) in lockstep")
     max_recorder_lag: int = pfield(500, doc="lockstep: hold the next sample while a recorder "
                                    "(ehs/recorder/progress) is more than this many samples behind, so that a "
-                                   "slow recorder loses nothing and no writer queue grows (0 = never hold)", lo=0)
+                                   "slow recorder loses nothing and no writer queue grows (0 = never hold)", lo=0,
+                                   hi=1000000)
     settle_time: float = pfield(0.5, doc="real time: wait this long after the graph connects before sample 0 "
                                          "(the first DDS samples after matching can take ~100 ms)",
-                                unit="s", lo=0.0)
+                                unit="s", lo=0.0, hi=10.0, runtime=False)
+    command_timeout: float = pfield(0.02, doc="real time: no command for this long holds the input at 0 and "
+                                    "latches until ~/reset, as the bridge's command watchdog does", unit="s",
+                                    lo=0.0, lo_open=True, hi=5.0)
 
 
 @dataclass(frozen=True)
@@ -101,7 +111,7 @@ class OutputParams(ParamSet):
 
     def validate(self):
         if self.limit and abs(self.safe_value) > self.limit:
-            raise ConfigError("safe_value", f"must lie within +/-limit ({self.limit})")
+            raise ConfigError("safe_value", f"must lie within +/-limit ({self.limit:g})")
 
 
 @dataclass(frozen=True)
@@ -129,6 +139,13 @@ def _section(d: Mapping, key: str, path: str = "") -> dict:
     if not isinstance(v, Mapping):
         raise ConfigError(f"{path}{key}", f"expected a mapping, got {type(v).__name__} {v!r}")
     return dict(v)
+
+
+def model_choice(d: Mapping, path: str = "model") -> ModelChoice:
+    """The ``model`` section ({type, param_set, params}) of a node's parameters, validated."""
+    choice, rest = _model_choice(_section(d, path), path, "type")
+    _check_unknown(rest, (), f"{path}.")
+    return choice
 
 
 def _model_choice(sec: dict, path: str, type_key: str, model_type: str | None = None) -> ModelChoice:
@@ -224,6 +241,14 @@ def plant_config(d: Mapping) -> PlantConfig:
     true_over = psec.pop("params", {}) or {}
     plant = from_mapping(PlantSection, psec, "plant")
     true, _ = _model_choice({"param_set": plant.param_set, "params": true_over}, "plant", "type", nominal.type)
+    model = true.model
+    if plant.input_limit > model.default_input_limit:
+        raise ConfigError("plant.input_limit", f"must lie within the actuator's range {model.default_input_limit:g} "
+                                               f"({model.input_kind}); got {plant.input_limit:g}")
+    lo, hi = model.angle_range
+    if not lo < plant.initial_angle < hi:
+        raise ConfigError("plant.initial_angle", f"must lie inside the actuator's stroke ({lo:.4g}, {hi:.4g}) rad; "
+                                                 f"got {plant.initial_angle:g}")
     return PlantConfig(
         run=run, nominal=nominal, plant=plant, true=true,
         disturbance=from_mapping(DisturbanceParams, _section(d, "disturbance"), "disturbance"),
@@ -246,12 +271,25 @@ def controller_config(d: Mapping) -> ControllerConfig:
     need = ccls.requires_observer
     if need and otype not in need:
         raise ConfigError("observer.type", f"controller '{ctype}' needs observer {' or '.join(need)}; got '{otype}'")
+    guard = from_mapping(GuardParams, _section(d, "guard"), "guard")
+    output = from_mapping(OutputParams, _section(d, "output"), "output")
+    model = nominal.model
+    full = model.default_input_limit
+    if output.limit > full:
+        raise ConfigError("output.limit", f"must lie within the actuator's range {full:g} ({model.input_kind}; "
+                                          f"0 = all of it); got {output.limit:g}")
+    limit = output.limit or full
+    if abs(output.safe_value) > limit:
+        raise ConfigError("output.safe_value", f"must lie within the output limit +/-{limit:g}; "
+                                               f"got {output.safe_value:g}")
+    lo, hi = model.angle_range
+    if guard.angle_min >= hi or guard.angle_max <= lo:
+        raise ConfigError("guard.angle_min", f"[{guard.angle_min:g}, {guard.angle_max:g}] rad lies outside the "
+                                             f"actuator's stroke ({lo:.4g}, {hi:.4g}) rad")
     return ControllerConfig(
         run=run, nominal=nominal, trajectory=traj,
         controller_type=ctype, controller_params=cparams,
-        observer_type=otype, observer_params=oparams,
-        guard=from_mapping(GuardParams, _section(d, "guard"), "guard"),
-        output=from_mapping(OutputParams, _section(d, "output"), "output"),
+        observer_type=otype, observer_params=oparams, guard=guard, output=output,
     )
 
 
@@ -295,13 +333,29 @@ def _selector(name: str, value: str, doc: str, choices) -> ParamSpec:
     return ParamSpec(name, str, value, doc, "", None, None, tuple(choices), False)
 
 
+def fixed(rows: list, names=None, why: str = "") -> list[ParamSpec]:
+    """``rows`` with the parameters ``names`` (all when None) read-only: where they would be accepted
+    and have no effect, they are refused with the reason instead."""
+    out = []
+    for s in rows:
+        if s.runtime and (names is None or s.name.rsplit(".", 1)[-1] in names):
+            s = dataclasses.replace(s, runtime=False, doc=f"{s.doc} (read-only here: {why})" if why else s.doc)
+        out.append(s)
+    return out
+
+
 def _model_specs(prefix: str, choice: ModelChoice, with_type: bool) -> list[ParamSpec]:
+    """The nominal model's parameters: those its reduced form (2.6)/(2.15) does not read are read-only."""
     out = []
     if with_type:
         out.append(_selector(f"{prefix}.type", choice.type, "model of the plant (2.6) or (2.15)", PLANTS.names()))
     out.append(ParamSpec(f"{prefix}.param_set", str, choice.param_set, "named parameter set (config/plants)",
                          "", None, None, None, False))
-    out.extend(specs(type(choice.params), f"{prefix}.params.", choice.params))
+    cls = PLANTS.resolve(choice.type)
+    rows = specs(type(choice.params), f"{prefix}.params.", choice.params)
+    unused = {f.name for f in dataclasses.fields(cls.Params)} - set(cls.nominal_params or
+                                                                    [f.name for f in dataclasses.fields(cls.Params)])
+    out.extend(fixed(rows, unused, "the nominal model's reduced form does not read it"))
     return out
 
 
@@ -312,7 +366,11 @@ def plant_specs(c: PlantConfig) -> list[ParamSpec]:
     out += [s for s in specs(PlantSection, "plant.", c.plant)]
     out += specs(type(c.true.params), "plant.params.", c.true.params)
     out += specs(DisturbanceParams, "disturbance.", c.disturbance)
-    out += specs(SensorParams, "sensors.", c.sensors)
+    sensors = specs(SensorParams, "sensors.", c.sensors)
+    if not c.sensors.pressure.enabled:
+        sensors = [x for x in sensors if not x.name.startswith("sensors.pressure.")] + fixed(
+            [x for x in sensors if x.name.startswith("sensors.pressure.")], None, "the pressure sensor model is off")
+    out += sensors
     out += specs(LockstepParams, "lockstep.", c.lockstep)
     return out
 
@@ -320,7 +378,10 @@ def plant_specs(c: PlantConfig) -> list[ParamSpec]:
 def controller_specs(c: ControllerConfig) -> list[ParamSpec]:
     out = specs(RunParams, "run.", c.run)
     out += _model_specs("model", c.nominal, True)
-    out += specs(TrajectoryParams, "trajectory.", c.trajectory)
+    traj = specs(TrajectoryParams, "trajectory.", c.trajectory)
+    if c.trajectory.type in PRESETS:
+        traj = fixed(traj, None, f"the preset '{c.trajectory.type}' fixes the shape")
+    out += traj
     out.append(_selector("controller.type", c.controller_type, "controller algorithm", CONTROLLERS.names()))
     out += specs(type(c.controller_params), "controller.params.", c.controller_params)
     out.append(_selector("observer.type", c.observer_type, "observer algorithm", OBSERVERS.names()))

@@ -25,8 +25,10 @@ class EncoderParams(ParamSet):
     enabled: bool = pfield(False, doc="quantize the angle like the incremental encoder", runtime=False)
     ppr: int = pfield(5000, doc="pulses per revolution", lo=1, runtime=False)
     quadrature: int = pfield(4, doc="decoding factor", choices=(1, 2, 4), runtime=False)
-    zero_offset: float = pfield(0.0, doc="angle at which the count is zero", unit="rad")
-    direction: float = pfield(1.0, doc="count direction", choices=(1.0, -1.0))
+    zero_offset: float = pfield(0.0, doc="angle at which the count is zero (a calibration)", unit="rad",
+                                lo=-100.0, hi=100.0, runtime=False)
+    direction: float = pfield(1.0, doc="count direction (a calibration: a live change would reverse the loop)",
+                              choices=(1.0, -1.0), runtime=False)
 
     @property
     def counts_per_rad(self) -> float:
@@ -36,9 +38,9 @@ class EncoderParams(ParamSet):
 @dataclass(frozen=True)
 class PressureSensorParams(ParamSet):
     enabled: bool = pfield(False, doc="apply noise, range and quantization", runtime=False)
-    noise_std: float = pfield(0.0, doc="standard deviation of additive Gaussian noise", unit="Pa", lo=0.0)
-    range_min: float = pfield(0.0, doc="lower end of the measuring range (4 mA)", unit="Pa")
-    range_max: float = pfield(2.5e7, doc="upper end of the measuring range (20 mA)", unit="Pa")
+    noise_std: float = pfield(0.0, doc="standard deviation of additive Gaussian noise", unit="Pa", lo=0.0, hi=1.0e8)
+    range_min: float = pfield(0.0, doc="lower end of the measuring range (4 mA)", unit="Pa", lo=-1.0e7, hi=1.0e9)
+    range_max: float = pfield(2.5e7, doc="upper end of the measuring range (20 mA)", unit="Pa", lo=-1.0e7, hi=1.0e9)
     bits: int = pfield(12, doc="ADC resolution over the range; 0 = none", lo=0, hi=32)
 
     def validate(self):

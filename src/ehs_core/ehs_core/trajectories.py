@@ -14,6 +14,7 @@ The presets below are the thesis's trajectories by name (``trajectory.type``).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -26,18 +27,26 @@ DEG = math.pi / 180.0
 @dataclass(frozen=True)
 class TrajectoryParams(ParamSet):
     """``trajectory.*`` in a scenario.  ``type`` is a shape or a thesis preset name."""
-    type: str = pfield(doc="shape (ramped_cosine, sine, constant) or thesis preset (see PRESETS)", runtime=False)
-    amplitude: float = pfield(0.0, doc="amplitude A", unit="unit")
-    omega: float = pfield(0.0, doc="angular frequency w", unit="rad/s", lo=0.0)
-    phase: float = pfield(0.0, doc="phase", unit="rad")
-    offset: float = pfield(0.0, doc="offset", unit="unit")
-    ramp_rate: float = pfield(1.0, doc="lam of the (1 - exp(-lam t)) start-up factor; 0 = none", unit="1/s", lo=0.0)
-    unit: str = pfield("deg", doc="unit of amplitude and offset", choices=("deg", "rad"))
+    type: str = pfield(doc="shape (ramped_cosine, sine, constant) or thesis preset (see PRESETS), whose shape "
+                       "parameters are its own", runtime=False)
+    amplitude: float = pfield(0.0, doc="amplitude A (shapes only)", unit="unit", lo=-1000.0, hi=1000.0)
+    omega: float = pfield(0.0, doc="angular frequency w (shapes only)", unit="rad/s", lo=0.0, hi=1000.0)
+    phase: float = pfield(0.0, doc="phase (shapes only)", unit="rad", lo=-100.0, hi=100.0)
+    offset: float = pfield(0.0, doc="offset (shapes only)", unit="unit", lo=-1000.0, hi=1000.0)
+    ramp_rate: float = pfield(1.0, doc="lam of the (1 - exp(-lam t)) start-up factor; 0 = none (shapes only)",
+                              unit="1/s", lo=0.0, hi=1000.0)
+    unit: str = pfield("deg", doc="unit of amplitude and offset (shapes only)", choices=("deg", "rad"))
 
     def validate(self):
         if self.type not in SHAPES and self.type not in PRESETS:
             raise ConfigError("type", f"unknown trajectory '{self.type}'; valid: "
                                       f"{', '.join(sorted(SHAPES) + sorted(PRESETS))}")
+        if self.type in PRESETS:
+            # a preset's shape is the thesis's: a shape parameter beside it would be accepted and ignored
+            for f in dataclasses.fields(self):
+                if f.name != "type" and getattr(self, f.name) != f.default:
+                    raise ConfigError(f.name, f"the preset '{self.type}' fixes the shape ({PRESETS[self.type][3]}); "
+                                              f"choose a shape ({', '.join(sorted(SHAPES))}) to set {f.name}")
 
 
 class RampedCosine:

@@ -12,10 +12,11 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Mapping
 
-from ehs_core.schema import RunParams
+from ehs_core.schema import RunParams, model_choice
 from ehs_core.params import ConfigError, ParamSpec, from_mapping, pfield, specs
 from ehs_core.sensors import EncoderParams
 
@@ -45,6 +46,25 @@ class BridgeNodeConfig:
 KEYS = ("run", "model", "can", "md03", "encoder", "transmitter", "safety", "emulator", "autostart")
 
 
+ENCODER_COUNTS_MAX = 2 ** 31 - 1       # EncoderCounts.Counts is a signed 32-bit signal (config/can/ehs_bench.dbc)
+
+
+def _check_limits(b: BridgeParams, stroke: tuple) -> None:
+    """The safety limits must be able to trip: inside what the encoder can count, inside the
+    actuator's stroke (when the scenario names the model) and inside the transmitters' range."""
+    s, e, tx = b.safety, b.encoder, b.transmitter
+    reach = ENCODER_COUNTS_MAX / e.counts_per_rad
+    lo, hi = max(e.zero_offset - reach, stroke[0]), min(e.zero_offset + reach, stroke[1])
+    for name in ("angle_min", "angle_max"):
+        v = getattr(s, name)
+        if not lo < v < hi:
+            raise ConfigError(f"safety.{name}", f"must lie inside ({lo:.4g}, {hi:.4g}) rad (the encoder's range and "
+                                                f"the actuator's stroke); got {v:g}")
+    if not tx.range_min < s.pressure_max <= tx.range_max:
+        raise ConfigError("safety.pressure_max", f"must lie inside the transmitters' range ({tx.range_min:.4g}, "
+                                                 f"{tx.range_max:.4g}] Pa, or it can never trip; got {s.pressure_max:g}")
+
+
 def bridge_config(d: Mapping) -> BridgeNodeConfig:
     d = dict(d)
     for k in d:
@@ -56,6 +76,7 @@ def bridge_config(d: Mapping) -> BridgeNodeConfig:
                           encoder=from_mapping(EncoderParams, d.get("encoder"), "encoder"),
                           transmitter=from_mapping(TransmitterParams, d.get("transmitter"), "transmitter"),
                           safety=from_mapping(SafetyParams, d.get("safety"), "safety"))
+    _check_limits(bridge, model_choice(d).model.angle_range if d.get("model") else (-math.inf, math.inf))
     emu = from_mapping(EmulatorParams, d.get("emulator"), "emulator")
     if emu.enabled and can.interface != "virtual":
         raise ConfigError("emulator.enabled", f"the in-process emulator needs can.interface virtual; got "

@@ -61,13 +61,21 @@ class BridgeIO:
         with self.lock:
             self._trip(reason)
 
-    def reset(self, activate: bool = True) -> str:
-        """Clear a latched fault (and enable the output again); returns the fault that was cleared."""
+    def reset(self, activate: bool = True) -> tuple[str, list]:
+        """Clear a latched fault and, unless a fault condition is still present, enable the output
+        again (with the re-arm ramp).  Returns (the fault cleared, the conditions still present)."""
         with self.lock:
             was = self.core.reset()
-            if activate:
-                self.core.activate(time.monotonic())
-        return was
+            now = time.monotonic()
+            still = self.core.problems(now)
+            if activate and not still:
+                self.core.activate(now)
+        return was, still
+
+    def apply(self, bridge: BridgeParams) -> None:
+        """New (validated) parameters from the next frame on."""
+        with self.lock:
+            self.core.apply(bridge)
 
     def close(self) -> None:
         """Safe state: stop, said three times (a lost frame must not leave the motor running)."""
@@ -90,7 +98,11 @@ class BridgeIO:
     def _trip(self, reason: str) -> None:
         was = self.core.state
         self._send(self.core.trip(reason, time.monotonic()))
-        if was != FAULT and self.on_fault is not None:
+        self._latched(was)
+
+    def _latched(self, was: str) -> None:
+        """Tell ``on_fault`` when the core has just latched a fault (every path that can trip calls this)."""
+        if was != FAULT and self.core.state == FAULT and self.on_fault is not None:
             self.on_fault(self.core.fault)
 
     def _send(self, frame) -> None:
@@ -121,8 +133,7 @@ class BridgeIO:
                 was = core.state
                 for f in core.tick(now):
                     self._send(f)
-                if was != FAULT and core.state == FAULT and self.on_fault is not None:
-                    self.on_fault(core.fault)
+                self._latched(was)
             rem = deadline - now
             if rem <= 0.0:
                 return None
@@ -145,8 +156,7 @@ class BridgeIO:
                 m, frames = core.on_frame(msg.arbitration_id, bytes(msg.data), t)
                 for f in frames:
                     self._send(f)
-                if was != FAULT and core.state == FAULT and self.on_fault is not None:
-                    self.on_fault(core.fault)
+                self._latched(was)
             if m is not None:
                 self.arrival = t
                 return dataclasses.replace(m, t=m.k * self.dt)
@@ -168,16 +178,19 @@ class BridgeIO:
                 self.core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
             n += 1
 
-    def write(self, u: float, m, sequence: int | None = None) -> bool:
+    def write(self, u: float, m, sequence: int | None = None, pump_speed: bool = True) -> bool:
         """Pump speed [rad/s] -> MotorCommand (stop unless active); ``sequence`` the command's sample
-        counter (lockstep), else the core's own.  Returns saturated."""
+        counter (lockstep), else the core's own; ``pump_speed`` false (a command of another mode)
+        trips.  Returns saturated."""
         with self.lock:
-            frame, sat = self.core.command(u, time.monotonic(), sequence)
+            was = self.core.state
+            frame, sat = self.core.command(u, time.monotonic(), sequence, pump_speed)
             self._send(frame)
+            self._latched(was)
         return sat
 
     def status(self) -> dict:
         c = self.core
         return {"state": c.state, "fault": c.fault, "sample": max(c.k, 0), "frames_in": c.frames_in,
                 "frames_sent": self.frames_sent, "stop_frames_sent": self.stop_frames, "bus_errors": self.errors,
-                **{f"bad_{k}": v for k, v in c.bad.items()}}
+                "stale_pressures": c.stale_pressures, **{f"bad_{k}": v for k, v in c.bad.items()}}

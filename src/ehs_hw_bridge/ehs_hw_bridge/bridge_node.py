@@ -33,16 +33,19 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
-from ehs_msgs.msg import ActuatorCommand, SensorState
+from ehs_msgs.msg import ActuatorCommand, ActuatorStatus, SensorState
 from ehs_ros import convert, diag, topics
 from ehs_ros.node import EhsNode
+from ehs_ros.rclpy_compat import lifecycle_state
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
 from ehs_runtime.scenario import BRIDGE_NODE, load_scenario
 
 from .bridge_config import bridge_config, bridge_specs
 from .bridge_io import BridgeIO
-from .core import ACTIVE, FAULT
+from .core import ACTIVE, FAULT, INACTIVE
+
+STATUS = {INACTIVE: ActuatorStatus.INACTIVE, ACTIVE: ActuatorStatus.ACTIVE, FAULT: ActuatorStatus.FAULT}
 from .emulator import start_emulator
 from .protocol import Codec, open_bus
 
@@ -50,8 +53,9 @@ from .protocol import Codec, open_bus
 class BridgeNode(EhsNode, LifecycleNode):
     clocked = False           # as a LoopIO: the board's samples clock the composed loop
 
-    def __init__(self, name: str = BRIDGE_NODE, composed: bool = False, n_samples: int | None = None):
-        super().__init__(name)
+    def __init__(self, name: str = BRIDGE_NODE, composed: bool = False, n_samples: int | None = None,
+                 **node_options):
+        super().__init__(name, **node_options)
         self.binder = ParamBinder(self, bridge_config, bridge_specs)
         self.cfg = cfg = self.binder.config
         self.codec = Codec(cfg.can)
@@ -64,15 +68,19 @@ class BridgeNode(EhsNode, LifecycleNode):
         self._reader_thread = None
         self.emu_thread = None
         self.reset_hooks = []                # more latches the ~/reset service clears (the composed loop's)
+        self.state_hooks = []                # called with (running, reason) when the actuator starts/stops
         self._sensor_msg = SensorState()
         self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.pub_status = self.create_publisher(ActuatorStatus, topics.ACTUATOR_STATUS, topics.LATCHED)
+        self._status_sent = None
         if not composed:
             self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.create_service(Trigger, "~/estop", self.on_estop)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
+        self.create_timer(0.02, self.supervise)
         self.active = False
 
     # --- lifecycle ----------------------------------------------------------------------------
@@ -114,9 +122,10 @@ class BridgeNode(EhsNode, LifecycleNode):
         return super().on_activate(state)
 
     def on_deactivate(self, state):
-        self.active = False
+        faulted = self.io.core.state == FAULT
+        self.active = self.active and faulted    # a fault's deactivation is re-activated by ~/reset
         self.io.deactivate()
-        self.get_logger().info("output disabled: motor stopped")
+        self.get_logger().info(f"output disabled: motor stopped{' (latched fault: ' + self.io.core.fault + ')' if faulted else ''}")
         return super().on_deactivate(state)
 
     def on_cleanup(self, state):
@@ -158,6 +167,7 @@ class BridgeNode(EhsNode, LifecycleNode):
         return self.io.arrival
 
     def read(self, deadline: float):
+        self._apply_pending()
         return self.io.read(deadline)
 
     def write(self, u: float, m) -> None:
@@ -179,9 +189,17 @@ class BridgeNode(EhsNode, LifecycleNode):
             self.pub_sensor.publish(convert.sensor_msg(m, msg=self._sensor_msg))
 
     # --- the standalone node ---------------------------------------------------------------------
+    def _apply_pending(self) -> None:
+        pending = self.binder.take_pending()
+        if pending is not None:                  # validated; the safety limits apply from the next frame
+            self.cfg = pending
+            self.io.apply(pending.bridge)
+            self.get_logger().info("parameters updated")
+
     def _reader(self):
         io = self.io
         while not self._stop.is_set() and not io.closed:
+            self._apply_pending()
             m = io.read(time.monotonic() + 0.05)
             if m is None:
                 continue
@@ -192,7 +210,38 @@ class BridgeNode(EhsNode, LifecycleNode):
 
     def on_command(self, msg: ActuatorCommand):
         if self.io is not None:
-            self.io.write(msg.value, None, msg.sample if self.lockstep else None)
+            self.io.write(msg.value, None, msg.sample if self.lockstep else None,
+                          pump_speed=msg.mode == ActuatorCommand.MODE_PUMP_SPEED)
+
+    def supervise(self):
+        """50 Hz, on the executor's thread: the lifecycle follows the core (a latched fault leaves
+        'active'), ehs/actuator_status says so, and a second command publisher stops the pump."""
+        io = self.io
+        if io is None or io.closed:
+            return
+        state = io.core.state
+        if state == FAULT and lifecycle_state(self) == "active":
+            self.trigger_deactivate()            # `ros2 lifecycle get /ehs_bridge` says inactive during a latch
+        if not self.composed and state == ACTIVE:
+            pubs = self.get_publishers_info_by_topic(topics.COMMAND)
+            if len(pubs) > 1:
+                names = ", ".join(sorted(f"{p.node_namespace.rstrip('/')}/{p.node_name}" for p in pubs))
+                io.estop(f"{len(pubs)} nodes publish on {topics.COMMAND} ({names}): one controller per pump")
+        self.publish_status()
+
+    def publish_status(self, force: bool = False) -> None:
+        io = self.io
+        key = (io.core.state, io.core.fault)
+        if key == self._status_sent and not force:
+            return
+        running = io.core.state == ACTIVE
+        for hook in self.state_hooks:
+            hook(running, f"bridge: {io.core.fault or io.core.state}")
+        self._status_sent = key
+        msg = ActuatorStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.state, msg.source, msg.fault, msg.sample = STATUS[io.core.state], "bridge", io.core.fault, max(io.core.k, 0)
+        self.pub_status.publish(msg)
 
     def on_estop(self, _req, resp):
         self.io.estop("e-stop service")
@@ -202,11 +251,18 @@ class BridgeNode(EhsNode, LifecycleNode):
         return resp
 
     def on_reset(self, _req, resp):
-        cleared = [self.io.reset(activate=self.active)] + [hook() for hook in self.reset_hooks]
-        cleared = "; ".join(c for c in cleared if c)
-        resp.success = True
-        resp.message = f"cleared: {cleared}" if cleared else "no latched fault"
+        was, still = self.io.reset(activate=False)
+        cleared = "; ".join(c for c in [was] + [hook() for hook in self.reset_hooks] if c)
+        if not still and self.active:
+            if lifecycle_state(self) == "active":
+                self.io.activate()               # the fault was cleared before the lifecycle left active
+            else:
+                self.trigger_activate()          # on_activate enables the output (with the re-arm ramp)
+        resp.success = not still
+        resp.message = (f"cleared: {cleared}" if cleared else "no latched fault") + \
+            (f"; still present: {'; '.join(still)} (the output stays stopped)" if still else "")
         self.get_logger().info(f"reset: {resp.message}")
+        self.publish_status(force=True)
         return resp
 
     def publish_diagnostics(self):

@@ -21,13 +21,18 @@ STOP, FORWARD, REVERSE = 0, 1, 2
 
 @dataclass(frozen=True)
 class MD03Params(ParamSet):
-    speed_max_byte: int = pfield(243, doc="largest speed register value", lo=1, hi=255)
+    """The MD03's calibration: read-only while running (a live change of gain or direction would
+    change the loop's sign or gain under the controller)."""
+    speed_max_byte: int = pfield(243, doc="largest speed register value", lo=1, hi=255, runtime=False)
     gain: float = pfield(243.0 / 314.0, doc="speed register counts per rad/s of pump speed", unit="1/(rad/s)",
-                         lo=0.0, lo_open=True)
-    offset: float = pfield(0.0, doc="speed register value that just starts the motor (friction)", lo=0.0)
-    dead_band: float = pfield(0.5, doc="|pump speed| below which the motor is stopped", unit="rad/s", lo=0.0)
-    direction: float = pfield(1.0, doc="+1: positive pump speed is MD03 'forward'", choices=(1.0, -1.0))
-    acceleration: int = pfield(0, doc="MD03 acceleration register (0 = fastest)", lo=0, hi=255)
+                         lo=0.0, lo_open=True, hi=255.0, runtime=False)
+    offset: float = pfield(0.0, doc="speed register value that just starts the motor (friction)", lo=0.0, hi=255.0,
+                           runtime=False)
+    dead_band: float = pfield(0.5, doc="|pump speed| below which the motor is stopped", unit="rad/s", lo=0.0,
+                              hi=1000.0, runtime=False)
+    direction: float = pfield(1.0, doc="+1: positive pump speed is MD03 'forward'", choices=(1.0, -1.0),
+                              runtime=False)
+    acceleration: int = pfield(0, doc="MD03 acceleration register (0 = fastest)", lo=0, hi=255, runtime=False)
 
     def validate(self):
         if self.offset >= self.speed_max_byte:
@@ -57,10 +62,13 @@ def md03_speed(command: int, byte: int, p: MD03Params) -> float:
 
 @dataclass(frozen=True)
 class TransmitterParams(ParamSet):
-    range_min: float = pfield(0.0, doc="pressure at 4 mA", unit="Pa")
-    range_max: float = pfield(2.5e7, doc="pressure at 20 mA", unit="Pa")
-    fault_low: float = pfield(3.6, doc="below this current the loop is broken (NE 43)", unit="mA", lo=0.0)
-    fault_high: float = pfield(21.0, doc="above this current the transmitter is faulty (NE 43)", unit="mA")
+    """The transmitters' calibration (read-only while running)."""
+    range_min: float = pfield(0.0, doc="pressure at 4 mA", unit="Pa", lo=-1.0e7, hi=1.0e9, runtime=False)
+    range_max: float = pfield(2.5e7, doc="pressure at 20 mA", unit="Pa", lo=-1.0e7, hi=1.0e9, runtime=False)
+    fault_low: float = pfield(3.6, doc="below this current the loop is broken (NE 43)", unit="mA", lo=0.0, hi=4.0,
+                              runtime=False)
+    fault_high: float = pfield(21.0, doc="above this current the transmitter is faulty (NE 43)", unit="mA", lo=20.0,
+                               hi=30.0, runtime=False)
 
     def validate(self):
         if self.range_max <= self.range_min:

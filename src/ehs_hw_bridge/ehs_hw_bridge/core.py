@@ -1,18 +1,26 @@
 """The bridge's logic, ROS-free and clock-free (every call gets the time ``t`` [s]).
 
 Frames in -> :class:`~ehs_core.signals.Measurement`; pump-speed commands -> MotorCommand
-frames; and the safety layer the MD03 lacks (it has no communication watchdog):
+frames; and the safety layer the MD03 lacks (it has no communication watchdog).  Whatever the
+controller does, the bridge alone stops the pump (stop frame, latched fault) on:
 
-* command watchdog: once commands flow, none for ``command_timeout`` -> stop, fault;
-* sensor timeout: once encoder frames flow, none for ``sensor_timeout`` -> stop, sensors
-  invalid, fault;
-* software angle limits and a pressure limit -> stop, fault;
-* e-stop -> stop, fault.
+* command watchdog: once commands flow, none for ``command_timeout``;
+* sensor timeouts: once frames flow, no EncoderCounts, or no Pressures, for ``sensor_timeout``
+  (the pressures of a sample whose Pressures frame was lost are flagged invalid at once);
+* an invalid transmitter reading: a current outside the NAMUR NE 43 band (3.6-21 mA: a broken
+  wire reads 0 mA, a short > 21 mA);
+* the board's own faults: BoardStatus over-temperature or current limit, HeartbeatBoard state 3
+  (fault), and a board heartbeat that stops for ``board_timeout``;
+* software angle limits and a pressure limit;
+* a command in another mode than the pump's (a valve voltage is never sent as rad/s);
+* e-stop.
 
-A fault latches (output stays stopped) until :meth:`reset`.  The state machine follows
-ros2_control's lifecycle: ``inactive`` (configured: bus open, output disabled, every
-command sent as stop), ``active`` (commands go out), ``fault``.  Bad frames are counted
-by kind and ignored.
+A fault latches (output stays stopped) until :meth:`reset`, which says what it cleared and what
+is still present; while a fault condition is present the output is not enabled again.  After
+(re)activation the output limit ramps from 0 to full over ``rearm_ramp``, so a reset never steps
+the pump to full speed.  The state machine follows ros2_control's lifecycle: ``inactive``
+(configured: bus open, output disabled, every command sent as stop), ``active`` (commands go
+out), ``fault``.  Bad frames are counted by kind and ignored.
 """
 from __future__ import annotations
 
@@ -32,14 +40,23 @@ HB_STATE = {INACTIVE: 1, ACTIVE: 2, FAULT: 3}
 
 @dataclass(frozen=True)
 class SafetyParams(ParamSet):
+    """The bridge's own safety layer (live: a change applies from the next frame on)."""
     command_timeout: float = pfield(0.02, doc="stop when no command for this long (once commands flow)", unit="s",
-                                    lo=0.0, lo_open=True)
-    sensor_timeout: float = pfield(0.02, doc="stop when no encoder frame for this long (once frames flow)",
-                                   unit="s", lo=0.0, lo_open=True)
-    angle_min: float = pfield(-0.2, doc="software angle limit, low", unit="rad")
-    angle_max: float = pfield(1.6, doc="software angle limit, high", unit="rad")
-    pressure_max: float = pfield(1.2e7, doc="stop when P1 or P2 exceeds this", unit="Pa", lo=0.0, lo_open=True)
-    heartbeat_period: float = pfield(0.1, doc="HeartbeatPC period", unit="s", lo=0.0, lo_open=True)
+                                    lo=0.0, lo_open=True, hi=5.0)
+    sensor_timeout: float = pfield(0.02, doc="stop when no EncoderCounts, or no Pressures, frame for this long "
+                                   "(once frames flow)", unit="s", lo=0.0, lo_open=True, hi=5.0)
+    board_timeout: float = pfield(0.35, doc="stop when no HeartbeatBoard for this long (the board sends one every "
+                                  "100 ms)", unit="s", lo=0.0, lo_open=True, hi=5.0)
+    angle_min: float = pfield(-0.2, doc="software angle limit, low (inside the encoder's range and the stroke)",
+                              unit="rad", lo=-100.0, hi=100.0)
+    angle_max: float = pfield(1.6, doc="software angle limit, high (inside the encoder's range and the stroke)",
+                              unit="rad", lo=-100.0, hi=100.0)
+    pressure_max: float = pfield(1.2e7, doc="stop when P1 or P2 exceeds this (inside the transmitters' range)",
+                                 unit="Pa", lo=0.0, lo_open=True, hi=1.0e9)
+    heartbeat_period: float = pfield(0.1, doc="HeartbeatPC period (the board stops the motor after 200 ms without)",
+                                     unit="s", lo=0.01, hi=0.15)
+    rearm_ramp: float = pfield(0.5, doc="after (re)activation the output limit ramps from 0 to full over this "
+                               "long, so a reset never steps the pump (0 = no ramp)", unit="s", lo=0.0, hi=10.0)
 
     def validate(self):
         if self.angle_max <= self.angle_min:
@@ -68,18 +85,54 @@ class BridgeCore:
         self.t_hb = -math.inf
         self.t_cmd = None        # last command time (watchdog armed once set)
         self.t_enc = None        # last encoder frame time
+        self.t_press = None      # last Pressures frame time
+        self.t_board = None      # last HeartbeatBoard time (the board watchdog is armed by the first)
+        self.t_armed = None      # when the output was (re)enabled: the re-arm ramp starts there
+        self.board_state = 1
         self.k = -1              # unwrapped sample counter
         self.raw_sample = None
         self.p1 = math.nan
         self.p2 = math.nan
+        self.currents = (math.nan, math.nan)
         self.p_valid = (False, False)
         self.status = {}
         self.pending = None      # (k, t, angle, counts) of an encoder frame awaiting its Pressures
+        self.stale_pressures = 0
+
+    def apply(self, p: BridgeParams) -> None:
+        """New (validated) parameters from the next frame on (the live ones are the safety limits)."""
+        self.p = p
 
     # --- lifecycle ------------------------------------------------------------------------------
+    def problems(self, t: float) -> list[str]:
+        """The fault conditions present now (what would trip again at once)."""
+        out = []
+        s, tx = self.p.safety, self.p.transmitter
+        for name, ok, mA in (("P1", self.p_valid[0], self.currents[0]), ("P2", self.p_valid[1], self.currents[1])):
+            if self.t_press is not None and not ok and math.isfinite(mA):
+                out.append(f"pressure transmitter {name}: {mA:.2f} mA outside [{tx.fault_low:g}, {tx.fault_high:g}] mA")
+        for bit, what in (("OverTemperature", "MD03 over-temperature"), ("CurrentLimit", "MD03 current limit")):
+            if self.status.get(bit):
+                out.append(f"board: {what}")
+        if self.board_state == 3:
+            out.append("board: HeartbeatBoard reports its fault state (3)")
+        if self.t_board is not None and t - self.t_board > s.board_timeout:
+            out.append(f"board heartbeat: none for {1e3 * (t - self.t_board):.0f} ms")
+        if self.t_enc is not None and t - self.t_enc > s.sensor_timeout:
+            out.append(f"sensor timeout: no EncoderCounts frame for {1e3 * (t - self.t_enc):.0f} ms")
+        if self.t_press is not None and self.t_enc is not None and self.t_enc - self.t_press > s.sensor_timeout:
+            out.append(f"sensor timeout: no Pressures frame for {1e3 * (self.t_enc - self.t_press):.0f} ms "
+                       "while EncoderCounts go on")
+        return out
+
     def activate(self, t: float) -> None:
         if self.state == FAULT:
             raise RuntimeError(f"cannot activate with a latched fault: {self.fault} (reset first)")
+        present = self.problems(t)
+        if present:
+            raise RuntimeError(f"cannot activate: {'; '.join(present)}")
+        if self.state != ACTIVE:
+            self.t_armed = t
         self.state = ACTIVE
         self.t_cmd = None
 
@@ -113,11 +166,27 @@ class BridgeCore:
         arb_id, data = frame
         return arb_id == self.codec.id_of["MotorCommand"] and data[1] == 0 and (data[0] & 0x3) == 0
 
-    def command(self, omega: float, t: float, sample: int | None = None) -> tuple[tuple[int, bytes], bool]:
-        """Pump speed [rad/s] -> (MotorCommand frame, saturated).  Stop unless active."""
+    def full_speed(self) -> float:
+        """The pump speed [rad/s] of the MD03's largest speed register value."""
+        m = self.p.md03
+        return (m.speed_max_byte - m.offset) / m.gain
+
+    def command(self, omega: float, t: float, sample: int | None = None,
+                pump_speed: bool = True) -> tuple[tuple[int, bytes], bool]:
+        """Pump speed [rad/s] -> (MotorCommand frame, saturated).  Stop unless active; a command
+        of another mode (``pump_speed`` false) trips."""
         self.t_cmd = t
+        if not pump_speed:
+            if self.state == ACTIVE:
+                return self.trip("a command in another mode than pump speed (a valve voltage?) reached the "
+                                 "pump bridge", t), False
+            return self.stop_frame(), False
         if self.state != ACTIVE:
             return self.stop_frame(), False
+        ramp = self.p.safety.rearm_ramp
+        if ramp > 0.0 and self.t_armed is not None and t - self.t_armed < ramp and math.isfinite(omega):
+            cap = self.full_speed() * max(t - self.t_armed, 0.0) / ramp
+            omega = min(max(omega, -cap), cap)            # no step to full speed after a reset
         d, byte, sat = md03_command(omega, self.p.md03)
         self.seq = (sample & 0xFF) if sample is not None else (self.seq + 1) & 0xFF
         frame = self.codec.encode("MotorCommand", {"Direction": d, "Speed": byte,
@@ -131,9 +200,13 @@ class BridgeCore:
         if self.state == ACTIVE:
             if self.t_cmd is not None and t - self.t_cmd > s.command_timeout:
                 out.append(self.trip(f"command watchdog: no command for {1e3 * (t - self.t_cmd):.0f} ms", t))
-            elif self.t_enc is not None and t - self.t_enc > s.sensor_timeout:
-                self.p_valid = (False, False)
-                out.append(self.trip(f"sensor timeout: no encoder frame for {1e3 * (t - self.t_enc):.0f} ms", t))
+            else:
+                for problem in self.problems(t):          # sensor timeouts, the board's heartbeat
+                    if problem.startswith("sensor timeout"):
+                        self.p_valid = (False, False)
+                    if problem.startswith(("sensor timeout", "board heartbeat")):
+                        out.append(self.trip(problem, t))
+                        break
         if t - self.t_hb >= s.heartbeat_period:
             self.t_hb = t
             self.hb = (self.hb + 1) & 0xFF
@@ -150,22 +223,24 @@ class BridgeCore:
             return None, []
         self.frames_in += 1
         if name == "Pressures":
-            p = self.p.transmitter
-            self.p1, ok1 = pressure_from_current(v["P1Current"], p)
-            self.p2, ok2 = pressure_from_current(v["P2Current"], p)
-            self.p_valid = (ok1, ok2)
-            frames = []
-            if self.state == ACTIVE and max(self.p1 if ok1 else 0.0, self.p2 if ok2 else 0.0) > self.p.safety.pressure_max:
-                frames = [self.trip(f"pressure limit: P1 {self.p1:.3g} Pa, P2 {self.p2:.3g} Pa "
-                                    f"> {self.p.safety.pressure_max:.3g} Pa", t)]
-            # the sample is complete: the board sends Pressures right after EncoderCounts of a sample
-            return self._complete(), frames
-        if name == "BoardStatus":
-            self.status = v
+            return self._on_pressures(v, t)
+        if name in ("BoardStatus", "HeartbeatBoard"):
+            if name == "BoardStatus":
+                self.status = v
+            else:
+                self.t_board = t
+                self.board_state = int(v["State"])
+            problems = [p for p in self.problems(t) if p.startswith("board:")]
+            if self.state == ACTIVE and problems:
+                return None, [self.trip(problems[0], t)]
             return None, []
         if name != "EncoderCounts":
             return None, []
-        stale = self._complete() if self.pending is not None else None   # Pressures lost: last ones kept
+        stale = None
+        if self.pending is not None:                       # its Pressures frame was lost
+            self.p_valid = (False, False)                  # the last pressures are not this sample's
+            self.stale_pressures += 1
+            stale = self._complete()
         raw = int(v["Sample"])
         if self.raw_sample is None:
             self.k = 0
@@ -184,6 +259,24 @@ class BridgeCore:
         if self.state == ACTIVE and not (s.angle_min <= angle <= s.angle_max):
             return stale, [self.trip(f"angle limit: {angle:.4f} rad outside [{s.angle_min}, {s.angle_max}]", t)]
         return stale, []
+
+    def _on_pressures(self, v: dict, t: float):
+        p = self.p.transmitter
+        self.t_press = t
+        self.currents = (float(v["P1Current"]), float(v["P2Current"]))
+        self.p1, ok1 = pressure_from_current(v["P1Current"], p)
+        self.p2, ok2 = pressure_from_current(v["P2Current"], p)
+        self.p_valid = (ok1, ok2)
+        frames = []
+        if self.state == ACTIVE:
+            bad = [x for x in self.problems(t) if x.startswith("pressure transmitter")]
+            if bad:                          # an invalid reading is a fault, never a pressure of 0 Pa
+                frames = [self.trip(bad[0], t)]
+            elif max(self.p1, self.p2) > self.p.safety.pressure_max:
+                frames = [self.trip(f"pressure limit: P1 {self.p1:.3g} Pa, P2 {self.p2:.3g} Pa "
+                                    f"> {self.p.safety.pressure_max:.3g} Pa", t)]
+        # the sample is complete: the board sends Pressures right after EncoderCounts of a sample
+        return self._complete(), frames
 
     def _complete(self):
         """The pending encoder sample with the latest pressures, as a Measurement (None if none pending)."""

@@ -34,8 +34,8 @@ from ehs_runtime.scenario import OBSERVER_NODE
 class ObserverNode(EhsNode, Node):
     SETTLE = 0.5   # s
 
-    def __init__(self, name: str = OBSERVER_NODE):
-        super().__init__(name)
+    def __init__(self, name: str = OBSERVER_NODE, **node_options):
+        super().__init__(name, **node_options)
         self.binder = ParamBinder(self, observer_config, observer_specs)
         cfg = self.cfg = self.binder.config
         self.obs = OBSERVERS.resolve(cfg.observer_type)(cfg.observer_params, cfg.nominal.model)

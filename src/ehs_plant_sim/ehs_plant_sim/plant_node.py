@@ -27,9 +27,10 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
+from std_srvs.srv import Trigger
 
 from ehs_core.schema import plant_config, plant_specs
-from ehs_msgs.msg import ActuatorCommand, PlantTruth, SensorState
+from ehs_msgs.msg import ActuatorCommand, ActuatorStatus, PlantTruth, SensorState
 from ehs_ros import convert, diag, topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
@@ -44,8 +45,8 @@ class PlantNode(EhsNode, Node):
     clocked = True            # as a LoopIO: the composed loop's deadlines clock the sim
     arrival = math.nan
 
-    def __init__(self, name: str = PLANT_NODE, composed: bool = False):
-        super().__init__(name)
+    def __init__(self, name: str = PLANT_NODE, composed: bool = False, **node_options):
+        super().__init__(name, **node_options)
         self.binder = ParamBinder(self, plant_config, plant_specs)
         self.cfg = cfg = self.binder.config
         self.sim = PlantSimulator(cfg)
@@ -59,6 +60,9 @@ class PlantNode(EhsNode, Node):
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.pub_status = self.create_publisher(ActuatorStatus, topics.ACTUATOR_STATUS, topics.LATCHED)
+        self.latched = ""           # real time: the command watchdog's latch (the bridge's reflex)
+        self.t_command = None       # real time: when the last command arrived
         self._sensor_msg = SensorState()      # refilled by convert.sensor_msg every sample
         self._clock_msg = Clock()
         self._truth_msg = PlantTruth()
@@ -87,6 +91,8 @@ class PlantNode(EhsNode, Node):
         self.lock = threading.Lock()
         self._thread = None
         self.create_timer(1.0, self.publish_diagnostics)
+        if not composed:
+            self.create_service(Trigger, "~/reset", self.on_reset)
         self.get_logger().info(
             f"{cfg.run.name}: {cfg.true.type} plant ({cfg.true.param_set}), {self.mode}, "
             f"{self.n} samples of {cfg.run.dt * 1e3:g} ms, {cfg.plant.substeps} RK4 sub-steps")
@@ -97,6 +103,7 @@ class PlantNode(EhsNode, Node):
         pending = self.binder.take_pending()
         if pending is not None:
             self.cfg = pending
+            self.ls = pending.lockstep
             self.sim.apply(pending)
             self.get_logger().info("parameters updated")
         return self.sim.measure()
@@ -160,6 +167,7 @@ class PlantNode(EhsNode, Node):
                 self.started = True
                 self.t_first = time.monotonic()
                 self.get_logger().info("graph connected: sample 0")
+                self.publish_status()
                 if self.mode == "lockstep":
                     self.publish_sample()
                 else:
@@ -196,6 +204,7 @@ class PlantNode(EhsNode, Node):
             with self.lock:
                 self.u_hold = msg.value
                 self.answered = msg.sample
+                self.t_command = now
                 k_sent, t_sent = self.sent
                 if msg.sample == k_sent:              # the answer to the sample last published
                     self.round_trips.append(now - t_sent)
@@ -248,12 +257,40 @@ class PlantNode(EhsNode, Node):
             elif deadline > now:
                 time.sleep(deadline - now)
             with self.lock:
-                u, answered = self.u_hold, self.answered
+                u, answered, t_cmd = self.u_hold, self.answered, self.t_command
             if answered != self.sim.k:
                 self.missed += 1          # no answer to this sample: the last command is held
+            gap = time.monotonic() - t_cmd if t_cmd is not None else 0.0
+            if gap > self.ls.command_timeout and not self.latched:
+                self.latch(f"command watchdog: no command for {1e3 * gap:.0f} ms")
+            if self.latched:
+                u = 0.0                   # as the bridge: stop, and stay stopped until ~/reset
             self.write(u, self.sim.measure())
             self.publish_sample()
         self.finish(0)
+
+    def latch(self, reason: str) -> None:
+        """Real time: hold the input at 0 until ~/reset (the bridge's command watchdog, simulated)."""
+        self.latched = reason
+        self.get_logger().error(f"input held at 0: {reason} (latched; ~/reset clears it)")
+        self.publish_status()
+
+    def on_reset(self, _req, resp):
+        with self.lock:
+            was, self.latched = self.latched, ""
+            self.t_command = None                 # re-armed by the next command
+        resp.success = True
+        resp.message = f"cleared: {was}" if was else "no latched fault"
+        self.get_logger().info(f"reset: {resp.message}")
+        self.publish_status()
+        return resp
+
+    def publish_status(self) -> None:
+        msg = ActuatorStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.state = ActuatorStatus.FAULT if self.latched else ActuatorStatus.ACTIVE
+        msg.source, msg.fault, msg.sample = "sim", self.latched, self.sim.k
+        self.pub_status.publish(msg)
 
     def finish(self, code: int):
         if self.done:
@@ -277,8 +314,9 @@ class PlantNode(EhsNode, Node):
         self.done = True
 
     def publish_diagnostics(self):
-        level = diag.OK if self.exit_code == 0 else diag.ERROR
-        msg = "running" if self.started and not self.done else ("done" if self.done else "waiting for controller")
+        level = diag.OK if self.exit_code == 0 and not self.latched else diag.ERROR
+        msg = self.latched or ("running" if self.started and not self.done else
+                               ("done" if self.done else "waiting for controller"))
         st = diag.status(f"{self.get_name()}: plant", "sim", level, msg, {
             "sample": self.sim.k, "missed_commands": self.missed, "overruns": self.overruns,
             "stale_commands": self.stale_commands,

@@ -38,6 +38,7 @@ from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
 
 from . import bagio
+from .bagwriter import BagFull, BagWriter
 
 
 @dataclass(frozen=True)
@@ -77,13 +78,14 @@ class RecorderNode(EhsNode, Node):
         self.path = Path(cfg.out)
         if self.path.exists():
             raise ConfigError("out", f"{self.path} exists already; rosbag2 bags are never overwritten")
-        plugin = bagio.storage_plugin(cfg.storage)
         self.ts = bagio.typestore()
-        from rosbags.rosbag2 import Writer
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = Writer(self.path, version=bagio.BAG_VERSION, storage_plugin=plugin)
+        self.writer = BagWriter(self.path, cfg.storage)
         self._metadata()
-        self.writer.open()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.writer.open()
+        except OSError as e:
+            raise ConfigError("out", f"cannot create the bag {self.path}: {e.strerror or e}") from None
         self.conns: dict = {}
         self.subs: dict = {}
         self.counts: dict = {}
@@ -114,7 +116,7 @@ class RecorderNode(EhsNode, Node):
     def _metadata(self):
         w = self.writer
         w.set_custom_data("ehs.label", self.label or self.path.name)
-        w.set_custom_data("ehs.recorded_by", "ehs_bringup/recorder_node (rosbags)")
+        w.set_custom_data("ehs.recorded_by", "ehs_record/recorder_node (rosbags, checkpointed)")
         w.set_custom_data("ehs.created", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         try:
             rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
@@ -154,7 +156,11 @@ class RecorderNode(EhsNode, Node):
         progress = topic == topics.CONTROLLER_STATE
 
         def cb(raw: bytes, conn=conn, topic=topic):
-            write(conn, time.time_ns(), raw)
+            try:
+                write(conn, time.time_ns(), raw)
+            except BagFull as e:
+                self._failed(e)
+                return
             counts[topic] += 1
             self.count += 1
             self.last_rx = time.monotonic()
@@ -184,8 +190,22 @@ class RecorderNode(EhsNode, Node):
             self._progress_msg.data = max(done, 0)
             self.pub_progress.publish(self._progress_msg)
 
+    def _failed(self, e: BagFull) -> None:
+        """The disk is full (or the file too large): stop recording, keep the last checkpoint, exit 1."""
+        if not self.done:
+            self.get_logger().error(f"{e}: recording stopped; the bag holds everything up to its last "
+                                    f"checkpoint ({self.writer.period:g} s before) and stays readable")
+            self.exit_code = 1
+            self.done = True
+
     def _tick(self):
         now = time.monotonic()
+        if self.writer.due(now):
+            try:
+                self.writer.checkpoint()          # the bag is complete and readable up to here
+            except BagFull as e:
+                self._failed(e)
+                return
         if topics.TRUTH not in self.subs:
             needed = [topics.COMMAND, topics.CONTROLLER_STATE] + [f"{topics.ESTIMATE}/{e}" for e in self.estimates]
             if all(self.subs[t].get_publisher_count() > 0 for t in needed):
@@ -217,8 +237,12 @@ class RecorderNode(EhsNode, Node):
         self.final_sample = int(msg.data)
 
     def on_exit(self):
-        self.writer.close()
-        self.get_logger().info(f"bag closed: {self.path} ({self.count} messages)")
+        try:
+            self.writer.close()
+        except BagFull as e:
+            self._failed(e)
+        self.get_logger().info(f"bag closed: {self.path} ({self.count} messages)"
+                               + (f"; {self.writer.failed}" if self.writer.failed else ""))
 
 
 def main(args=None):

@@ -15,6 +15,7 @@ and the node applies it between two ticks (``take_pending``).
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import typing
 
@@ -62,16 +63,50 @@ def overrides(node) -> dict:
     return {name: p.value for name, p in parameter_overrides(node).items()}
 
 
+def cli_overrides(node_name: str, argv: list) -> dict:
+    """``{name: value}`` of the ``-p``/``--param`` rules after ``--ros-args`` that reach the node
+    ``node_name``: global rules, and node-targeted ones (``-p node:name:=value``), which win."""
+    from ehs_core.yamlio import YAMLError, safe_load
+    glob, targeted, in_ros, i = {}, {}, False, 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a in ("-p", "--param") and i + 1 < len(argv):
+            i += 1
+            name, sep, text = argv[i].partition(":=")
+            if sep:
+                try:
+                    value = safe_load(text)          # rcl reads -p values as YAML too
+                except YAMLError:
+                    value = text
+                node, colon, pname = name.rpartition(":")
+                if not colon:
+                    glob[name] = value
+                elif node.lstrip("/") == node_name:
+                    targeted[pname] = value
+        i += 1
+    return {**glob, **targeted}
+
+
 class ParamBinder:
     """Holds a node's configuration and keeps it in sync with its ROS parameters."""
 
-    def __init__(self, node, build, make_specs):
+    def __init__(self, node, build, make_specs, argv: list | None = None):
         self.node = node
         self._build = build            # nested dict -> config (ehs_core, strict)
         self._specs = make_specs       # config -> [ParamSpec]
         self._lock = threading.Lock()
         self._pending = None
         flat = strip_ros_builtins(overrides(node))
+        # rcl lets a node-specific value of a parameter file beat a global `-p NAME:=VALUE` (and a
+        # `/**` value of a file given after the -p): the command line wins here, and says so
+        for name, v in cli_overrides(node.get_name(), sys.argv if argv is None else argv).items():
+            if name in flat and flat[name] != v:
+                node.get_logger().info(f"-p {name}:={v!r} overrides the parameter file's {flat[name]!r}")
+            flat[name] = v
         self.config = build(unflatten(flat))
         self.specs = {s.name: s for s in make_specs(self.config)}
         for s in self.specs.values():

@@ -6,12 +6,14 @@ rclpy 7.1 (Jazzy) offers no public way to
    declares its parameters (``Node._parameter_overrides``): the ParamBinder needs them to
    build and validate the whole configuration first, then declare every parameter with its
    validated value and descriptor;
+3. read a lifecycle node's current state from the node itself (``LifecycleNode._state_machine``;
+   rclpy offers it only through the node's own get_state service);
 2. create a subscription that no executor sees and wait on it on one thread
    (``rclpy.impl.implementation_singleton.rclpy_implementation``: ``Subscription``,
    ``WaitSet``), which the loop subscriptions (ehs_ros.loopsub) use to take the lockstep
    sample directly.
 
-Both are used through the functions below only.  If a future rclpy changes them, this
+All are used through the functions below only.  If a future rclpy changes them, this
 module fails at import with a message naming the API, and tests/ros/test_rclpy_compat.py
 fails, instead of a node misbehaving: the fall-back for (2) is ``EHS_LOOP_TAKE=executor``.
 """
@@ -20,7 +22,8 @@ from __future__ import annotations
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-RCLPY_API = ("Node._parameter_overrides", "rclpy_implementation.Subscription", "rclpy_implementation.WaitSet")
+RCLPY_API = ("Node._parameter_overrides", "rclpy_implementation.Subscription", "rclpy_implementation.WaitSet",
+             "LifecycleNode._state_machine")
 
 for _name in ("Subscription", "WaitSet"):
     if not hasattr(_rclpy, _name):
@@ -48,3 +51,12 @@ def wait_set(context, n_subscriptions: int):
     """An rcl wait set for ``n_subscriptions`` subscriptions in ``context``."""
     with context.handle:
         return _rclpy.WaitSet(n_subscriptions, 0, 0, 0, 0, 0, context.handle)
+
+
+def lifecycle_state(node) -> str:
+    """The current state label of an rclpy LifecycleNode ('unconfigured', 'inactive', 'active', ...)."""
+    try:
+        return node._state_machine.current_state[1]        # noqa: SLF001 - the private API this shim isolates
+    except AttributeError:
+        raise RuntimeError("ehs_ros.rclpy_compat: this rclpy's LifecycleNode has no _state_machine; "
+                           "this rclpy version is not supported (Jazzy's rclpy 7.x is)") from None

@@ -9,6 +9,7 @@ CONTROLLER_STATE = "ehs/controller_state"
 ESTIMATE = "ehs/estimate"
 RUN_DONE = "ehs/run_done"
 RECORDER_PROGRESS = "ehs/recorder/progress"   # UInt64: samples a recorder holds completely
+ACTUATOR_STATUS = "ehs/actuator_status"       # ActuatorStatus: the bridge's (or the real-time sim's) state
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 

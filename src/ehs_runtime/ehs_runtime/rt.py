@@ -210,6 +210,12 @@ class RtLoop:
                    telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error)
         return tot
 
+    def apply(self, rt: RtParams) -> None:
+        """New (validated) loop parameters from the next tick on: the telemetry budget, how often the
+        executor is served and the diagnostic thresholds (the rest are read-only)."""
+        self.rt = rt
+        self.stats.th = rt.thresholds
+
     def clear_latch(self) -> str:
         """Clear the consecutive-miss latch (a reset service); returns what was latched."""
         was, self.latched = self.latched, ""
@@ -296,6 +302,8 @@ class RtLoop:
                 lateness = mono() - expected
                 expected += dt
                 self._account(k, lateness, {}, 0.0)
+                if self.spin is not None and k % self.rt.spin_every == 0:
+                    self.spin()                                  # services and diagnostics go on without samples
             k += 1
             m = io.read(expected + dt)
 

@@ -34,7 +34,6 @@ class ControlStack:
         self.cfg = cfg
         self.model = cfg.nominal.model
         self.trajectory = make_trajectory(cfg.trajectory)
-        self.guard = SensorGuard(cfg.guard)
         lim = cfg.output_limit
         self.limits = Limits(-lim, lim)
         self.safe_value = cfg.output.safe_value
@@ -42,8 +41,12 @@ class ControlStack:
         self.controller = CONTROLLERS.resolve(cfg.controller_type)(cfg.controller_params, self.model, self.limits)
         ocls = OBSERVERS.resolve(cfg.observer_type)
         self.observers = [ocls(cfg.observer_params, self.model)] + list(shadow_observers)
+        # every field an algorithm reads is checked: the pressures whenever one of them uses them
+        needs = self.controller.uses_pressures or self.observers[0].uses_pressures
+        self.guard = SensorGuard(cfg.guard, self.model.angle_range, needs)
         # observers adapted by the controller's signals (Ch. 5 NN-DOB) get every command back
         self.adapted = [o for o in self.observers if o.adapted_by_controller]
+        self.held = ""            # why the actuator is stopped ('' while it runs); reset() keeps it
         self.reset()
 
     def reset(self):
@@ -54,6 +57,20 @@ class ControlStack:
         self.u_prev = self.safe_value
         self.t_prev: float | None = None
         self.last: StackOutput | None = None
+
+    def hold(self, reason: str) -> None:
+        """The actuator has stopped (its node says why): output the safe value and step neither the
+        observers nor the controller - their integrators and adaptation freeze instead of winding up
+        against an actuator that does not move.  The guard still checks every sample."""
+        self.held = reason
+
+    def release(self) -> None:
+        """The actuator runs again: observers and controller continue from their frozen states, the
+        first interval counted as one period."""
+        if self.held:
+            self.held = ""
+            self.t_prev = None
+            self.u_prev = self.safe_value
 
     def apply(self, cfg: ControllerConfig) -> None:
         """A new (validated) configuration, applied between two samples: gains of the controller
@@ -68,7 +85,8 @@ class ControlStack:
         self.limits = Limits(-lim, lim)
         self.safe_value = cfg.output.safe_value
         self.trajectory = make_trajectory(cfg.trajectory)
-        self.guard.p = cfg.guard
+        self.guard.stroke = model.angle_range
+        self.guard.configure(cfg.guard)
         c = self.controller
         c.model = model
         c.set_limits(self.limits)
@@ -95,6 +113,11 @@ class ControlStack:
             return out
         ref = self.trajectory(m.t)
         e1 = m.angle - ref.r
+        if self.held:
+            cmd = safe_command(self.safe_value, e1, f"actuator stopped: {self.held}")
+            self.u_prev = cmd.u
+            self.last = StackOutput(cmd, ref, tuple(NO_ESTIMATE for _ in self.observers))
+            return self.last
         dt = self.dt if self.t_prev is None else (m.t - self.t_prev)
         self.t_prev = m.t
         estimates = tuple(o.step(m, self.u_prev, dt) for o in self.observers)

@@ -12,6 +12,7 @@ COMMANDS = {
     "convergence": ("ehs_tools.convergence", "integration-step convergence check of a scenario"),
     "reproduce": ("ehs_tools.reproduce", "the thesis's simulation tables beside the project's numbers"),
     "feasibility": ("ehs_tools.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
+    "bag-repair": ("ehs_record.repair", "make a bag whose recorder died readable again (as ros2 bag reindex)"),
     "docs": ("ehs_tools.docs", "regenerate docs/parameters.md, docs/equations.md and the dependency graph (--check)"),
 }
 

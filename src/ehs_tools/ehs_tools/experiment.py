@@ -43,11 +43,10 @@ from pathlib import Path
 
 import yaml
 
-from ehs_core.files import find_config
-from ehs_runtime.scenario import load_scenario
 from ehs_core import jsonio
-from ehs_core.params import ConfigError
-from ehs_core.yamlio import safe_load
+from ehs_core.files import find_config, load_yaml
+from ehs_core.params import ConfigError, ParamSet, from_mapping, pfield
+from ehs_runtime.scenario import load_scenario
 
 from ehs_record import bagio
 
@@ -71,35 +70,77 @@ def _slug(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", label).strip("_") or "run"
 
 
-def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
-    """Parse and validate an experiment file (every run's scenario included)."""
-    p = find_config(path)
+@dataclass(frozen=True)
+class ExperimentParams(ParamSet):
+    """The scalar keys of an ``experiment:`` mapping (``windows`` and ``runs`` are checked apart)."""
+    title: str = pfield("", doc="the report's title (default: the file's name)")
+    name: str = pfield("", doc="the report folder's name (default: the file's name)")
+    scenario: str = pfield("", doc="base scenario of every run that names none")
+    semantics: str = pfield("lockstep", doc="lockstep (the ROS graph in simulation) or realtime (wall clock)",
+                            choices=SEMANTICS)
+    duration: float = pfield(0.0, doc="overrides run.duration of every run (0 = each scenario's)", unit="s",
+                             lo=0.0, hi=86400.0)
+    storage: str = pfield("mcap", doc="bag storage", choices=("mcap", "sqlite3"))
+
+
+def _windows(value, duration: float) -> list | None:
+    """``windows`` as [(t0, t1), ...]: pairs of finite numbers with 0 <= t0 < t1 (<= duration if given)."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or not value:
+        raise ConfigError("experiment.windows", f"a non-empty list of [t0, t1] pairs in seconds; got {value!r}")
+    out = []
+    for i, w in enumerate(value):
+        where = f"experiment.windows[{i}]"
+        if not (isinstance(w, list) and len(w) == 2):
+            raise ConfigError(where, f"a pair [t0, t1] in seconds; got {w!r}")
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w):
+            raise ConfigError(where, f"two finite numbers [t0, t1] in seconds; got {w!r}")
+        t0, t1 = float(w[0]), float(w[1])
+        if not 0.0 <= t0 < t1:
+            raise ConfigError(where, f"needs 0 <= t0 < t1; got [{t0:g}, {t1:g}]")
+        if duration and t1 > duration:
+            raise ConfigError(where, f"ends after the run (duration {duration:g} s); got [{t0:g}, {t1:g}]")
+        out.append((t0, t1))
+    return out
+
+
+def _scenario_doc(src, where: str) -> tuple[Path, dict]:
+    """The scenario file ``src`` of a run as a mapping, or a ConfigError naming the run."""
+    if not isinstance(src, str) or not src:
+        raise ConfigError(f"{where}.scenario", f"a scenario file name; got {src!r}")
     try:
-        with open(p) as f:
-            doc = safe_load(f)
-    except yaml.YAMLError as e:
-        raise ConfigError("", f"{p}: not valid YAML: {e}") from None
+        sp = find_config(src)
+        sdoc = load_yaml(sp)
+    except ConfigError as e:
+        raise ConfigError(f"{where}.scenario", e.message) from None
+    if not isinstance(sdoc, dict) or not sdoc:
+        raise ConfigError(f"{where}.scenario", f"{sp} is empty or not a scenario (a ROS parameters file with "
+                                               "'/**', 'ehs_plant' and 'ehs_controller' sections)")
+    for key, sec in sdoc.items():
+        if not isinstance(sec, dict) or not isinstance(sec.get("ros__parameters", {}), dict):
+            raise ConfigError(f"{where}.scenario", f"{sp}: section '{key}' needs a 'ros__parameters' mapping")
+    return sp, copy.deepcopy(sdoc)
+
+
+def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
+    """Parse and validate an experiment file (every run's scenario included): any fault is a
+    ConfigError naming the key."""
+    p = find_config(path)
+    doc = load_yaml(p)
     if not isinstance(doc, dict) or not isinstance(doc.get("experiment"), dict):
         raise ConfigError("experiment", f"{p}: needs a top-level 'experiment:' mapping")
-    ex = doc["experiment"]
+    ex = dict(doc["experiment"])
     unknown = set(ex) - KEYS
     if unknown:
         raise ConfigError(f"experiment.{sorted(unknown)[0]}", f"unknown key; valid: {', '.join(sorted(KEYS))}")
-    sem = ex.get("semantics", "lockstep")
-    if sem not in SEMANTICS:
-        raise ConfigError("experiment.semantics", f"unknown semantics '{sem}'; valid: {', '.join(SEMANTICS)}")
-    storage = ex.get("storage", "mcap")
-    try:
-        bagio.storage_plugin(storage)
-    except bagio.BagError as e:
-        raise ConfigError("experiment.storage", str(e)) from None
-    runs = ex.get("runs")
+    runs = ex.pop("runs", None)
+    windows_doc = ex.pop("windows", None)
+    e = from_mapping(ExperimentParams, ex, "experiment")
+    sem, storage = e.semantics, e.storage
+    windows = _windows(windows_doc, e.duration)
     if not isinstance(runs, list) or not runs:
         raise ConfigError("experiment.runs", "needs a list of runs (label, scenario/controller/observer)")
-    windows = ex.get("windows")
-    if windows is not None:
-        if not (isinstance(windows, list) and all(isinstance(w, list) and len(w) == 2 for w in windows)):
-            raise ConfigError("experiment.windows", "a list of [t0, t1] pairs in seconds")
     specs, labels = [], set()
     for i, r in enumerate(runs):
         where = f"experiment.runs[{i}]"
@@ -108,26 +149,25 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
         bad = set(r) - RUN_KEYS
         if bad:
             raise ConfigError(f"{where}.{sorted(bad)[0]}", f"unknown key; valid: {', '.join(sorted(RUN_KEYS))}")
-        label = str(r["label"])
+        label = r["label"]
+        if not isinstance(label, (str, int, float)) or isinstance(label, bool) or not str(label).strip():
+            raise ConfigError(f"{where}.label", f"a name for the run; got {label!r}")
+        label = str(label)
         if _slug(label) in labels:
             raise ConfigError(f"{where}.label", f"'{label}' used twice")
         labels.add(_slug(label))
         plant = r.get("plant", "sim")
         if plant not in PLANTS:
-            raise ConfigError(f"{where}.plant", f"unknown plant '{plant}'; valid: {', '.join(PLANTS)}")
-        src = r.get("scenario", ex.get("scenario"))
-        if not src:
-            raise ConfigError(f"{where}.scenario", "no scenario for this run (and no experiment.scenario)")
-        sp = find_config(src)
-        with open(sp) as f:
-            sdoc = copy.deepcopy(safe_load(f))
-        ctrl = sdoc.setdefault("ehs_controller", {}).setdefault("ros__parameters", {})
+            raise ConfigError(f"{where}.plant", f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
+        sp, sdoc = _scenario_doc(r.get("scenario", e.scenario) or None, where)
+        ctrl = sdoc.setdefault("ehs_controller", {}).setdefault("ros__parameters", {}) or {}
+        sdoc["ehs_controller"]["ros__parameters"] = ctrl
         for key in ("controller", "observer"):
             if key in r:
-                if not isinstance(r[key], dict):
+                over = r[key]
+                if not isinstance(over, dict) or not isinstance(over.get("params", {}) or {}, dict):
                     raise ConfigError(f"{where}.{key}", "a mapping: {type: NAME, params: {...}}")
                 base = ctrl.get(key) or {}
-                over = r[key]
                 if over.get("type", base.get("type")) == base.get("type"):
                     # same algorithm: the run's params update the scenario's
                     merged = {**copy.deepcopy(base), **{k: v for k, v in over.items() if k != "params"}}
@@ -135,22 +175,25 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
                 else:
                     merged = copy.deepcopy(over)        # another algorithm: its own params only
                 ctrl[key] = merged
-        runp = sdoc.setdefault("/**", {}).setdefault("ros__parameters", {}).setdefault("run", {})
+        shared = sdoc.setdefault("/**", {}).setdefault("ros__parameters", {})
+        runp = shared.setdefault("run", {})
+        if not isinstance(runp, dict):
+            raise ConfigError(f"{where}.scenario", f"{sp}: run is not a mapping")
         runp["mode"] = "lockstep" if sem == "lockstep" else "realtime"
         runp["name"] = _slug(label)
-        if "duration" in ex:
-            runp["duration"] = float(ex["duration"])
+        if e.duration:
+            runp["duration"] = e.duration
         if windows:
-            runp["window_t0"], runp["window_t1"] = float(windows[0][0]), float(windows[0][1])
-        elif "duration" in ex and runp.get("window_t0", 0.0) >= runp["duration"]:
+            runp["window_t0"], runp["window_t1"] = windows[0]
+        elif e.duration and runp.get("window_t0", 0.0) >= runp["duration"]:
             runp["window_t0"], runp["window_t1"] = runp["duration"] / 2, runp["duration"]
         # validate now, with the run named in the error
         tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"ehs_exp_{os.getpid()}_{_slug(label)}.yaml"
         tmp.write_text(yaml.safe_dump(sdoc, sort_keys=False))
         try:
             load_scenario(str(tmp))
-        except ConfigError as e:
-            raise ConfigError(e.path, f"run '{label}': {e.message}") from None
+        except ConfigError as err:
+            raise ConfigError(err.path, f"run '{label}': {err.message}") from None
         finally:
             tmp.unlink(missing_ok=True)
         if plant == "hw-emulated":
@@ -158,13 +201,27 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
                 raise ConfigError(f"{where}.plant", "hw-emulated runs in lockstep here (the emulator steps on commands)")
             br = sdoc.setdefault("ehs_bridge", {}).setdefault("ros__parameters", {})
             br.setdefault("can", {"interface": "virtual", "channel": f"ehs_{_slug(label)}"})
-            br.setdefault("safety", {"command_timeout": 1.0, "sensor_timeout": 2.0})
+            # lockstep is paced by the recorder: the real-time watchdogs are relaxed to seconds
+            br.setdefault("safety", {"command_timeout": 1.0, "sensor_timeout": 2.0, "board_timeout": 2.0})
             br["emulator"] = {"enabled": True, "scenario": "<this file>", "wait_for_subscribers": 2}
         specs.append(RunSpec(label, sdoc, str(sp), plant))
-    meta = {"title": ex.get("title", Path(p).stem), "semantics": sem, "storage": storage,
-            "windows": [tuple(map(float, w)) for w in windows] if windows else None, "file": str(p),
-            "name": ex.get("name", Path(p).stem)}
+    meta = {"title": e.title or Path(p).stem, "semantics": sem, "storage": storage, "windows": windows,
+            "file": str(p), "name": e.name or Path(p).stem}
     return meta, specs
+
+
+def prepare_out(out: Path) -> None:
+    """Create the report folder, or a ConfigError saying why it cannot be (exists with bags,
+    not writable, not a folder)."""
+    if (out / "bags").exists() and any((out / "bags").iterdir()):
+        raise ConfigError("--out", f"{out} already holds bags; choose a new folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".ehs_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError("--out", f"cannot write the report folder {out}: {err.strerror or err}") from None
 
 
 class Progress:
@@ -345,9 +402,7 @@ def run_experiment(path: str, out: Path | None = None, rt: bool = False, check_o
         isolate_graph(lambda s: print(s, file=sys.stderr))
     root = Path(os.environ.get("EHS_ROOT", "."))
     out = out or root / "runs" / f"{meta['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if (out / "bags").exists() and any((out / "bags").iterdir()):
-        raise ConfigError("--out", f"{out} already holds bags; choose a new folder")
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     print(f"experiment: {meta['title']} ({len(specs)} runs, {meta['semantics']}) -> {out}", file=sys.stderr)
     progress = Progress()
     runs = []

@@ -85,6 +85,10 @@ class EHAModel(PlantModel):
     kind = "eha"
     input_kind = INPUT_KIND
     state_names = ("phi", "phi_dot", "P1", "P2", "omega_m")
+    # f2, f3, g3 of (2.16) and the stroke; omega_max is the default output limit.  The load, the
+    # valves, the motor lag and the tank act in the physical plant only.
+    nominal_params = ("B", "A_f", "J_A", "D_A", "D_P", "beta_e", "C_t", "V01", "V02", "tau1", "tau2", "omega_max",
+                      "V_min_frac")
 
     def __init__(self, params: EHAParams):
         super().__init__(params)
@@ -132,6 +136,12 @@ class EHAModel(PlantModel):
     def default_input_limit(self) -> float:
         """The pump speed limit omega_max."""
         return self.params.omega_max
+
+    @property
+    def angle_range(self) -> tuple:
+        """The stroke: where a chamber volume V01 + D_A phi or V02 - D_A phi reaches zero."""
+        p = self.params
+        return (-p.V01 / p.D_A, p.V02 / p.D_A)
 
     # --- common interface used by observers / controllers ------------------------
     def f_mech(self, x1: float, x2: float) -> float:
