@@ -164,3 +164,27 @@ def run_linear(obs, d1, d2, T=3.0, u=lambda t: 20.0 * math.sin(3 * t)):
 
 def python() -> str:
     return sys.executable
+
+
+@pytest.fixture
+def in_process():
+    """Build real node classes in this process on a private rclpy context with their parameters from a
+    file: ``make(NodeClass, params_file, *ros_args, **kwargs)``.  Everything is destroyed afterwards."""
+    import rclpy
+    made = []
+
+    def make(cls, params_file, *ros_args, **kwargs):
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(params_file), *ros_args])
+        node = cls(context=ctx, **kwargs)
+        made.append((node, ctx))
+        return node
+    yield make
+    for node, ctx in made:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def scenario_copy(tmp_path: Path, name: str, edit=None, duration: float = 1.0) -> Path:
+    """``short_scenario`` with a callable that edits the document (sections by node name)."""
+    return short_scenario(tmp_path, duration=duration, name=name, edit=edit, tag=str(len(list(tmp_path.iterdir()))))

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from ehs_controllers.pid import PID, PIDVFF, PIDParams
+from ehs_controllers.pid import PID, PIDVFF, PIDParams, PIDVFFParams
 from ehs_core.params import ConfigError
 from ehs_core.signals import NO_ESTIMATE, Limits, Measurement, Reference
 
@@ -69,7 +69,7 @@ def test_back_calculation_bounds_the_integral():
 
 
 def test_pidvff_adds_kv_times_reference_velocity():
-    c = PIDVFF(PIDParams(kp=0.0, kv=115.0), None, Limits(-1e3, 1e3))
+    c = PIDVFF(PIDVFFParams(kp=0.0, kv=115.0), None, Limits(-1e3, 1e3))
     assert step(c, 0.0, 0.0, 0, rd=0.2).u == pytest.approx(23.0)
 
 

@@ -25,6 +25,7 @@ class OpenLoopParams(ParamSet):
 class OpenLoop(Controller):
     Params = OpenLoopParams
     name = "openloop"
+    uses_model = False          # the measurement and the reference only
     uses_pressures = False
     continuous_form = "static"      # a pure function of its inputs: usable at every RK4 stage
 

@@ -31,13 +31,19 @@ class PIDParams(ParamSet):
     kd: float = pfield(0.0, doc="derivative gain K_D", unit="u s/rad", lo=0.0)
     derivative_tc: float = pfield(0.0, doc="derivative filter time constant T_f (0 = unfiltered)", unit="s", lo=0.0)
     antiwindup: str = pfield("clamp", doc="integrator anti-windup", choices=("clamp", "back_calculation", "none"))
-    kt: float = pfield(0.0, doc="back-calculation tracking gain K_t", unit="1/s", lo=0.0)
-    kv: float = pfield(0.0, doc="velocity feed-forward gain K_V (PIDVFF only)", unit="u s/rad", lo=0.0)
+    kt: float = pfield(0.0, doc="back-calculation tracking gain K_t (antiwindup: back_calculation)", unit="1/s",
+                       lo=0.0)
+
+
+@dataclass(frozen=True)
+class PIDVFFParams(PIDParams):
+    kv: float = pfield(0.0, doc="velocity feed-forward gain K_V (7.47)", unit="u s/rad", lo=0.0)
 
 
 class PID(Controller):
     Params = PIDParams
     name = "pid"
+    uses_model = False          # the measurement and the reference only
     uses_pressures = False
     continuous_form = "ode"         # own states integrated with the plant: c_initial, c_output, c_rhs
     _names = ("P", "I", "D", "FF")
@@ -112,6 +118,7 @@ class PID(Controller):
 
 class PIDVFF(PID):
     """PID plus velocity feed-forward K_V x1d' (PIDVFF of Ch. 6, VF-PID (7.47) of Ch. 7)."""
+    Params = PIDVFFParams
     name = "pidvff"
 
     def feedforward(self, ref: Reference) -> float:

@@ -46,6 +46,7 @@ def _sgn(e: float) -> float:
 class SuperTwisting(Controller):
     Params = STWParams
     name = "stw"
+    uses_model = False          # the measurement and the reference only
     uses_pressures = False
     continuous_form = "ode"         # own states integrated with the plant: c_initial, c_output, c_rhs
     _names = ("u_state", "v")

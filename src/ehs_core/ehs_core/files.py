@@ -47,7 +47,10 @@ def load_yaml(path) -> Any:
         with open(path) as f:
             return safe_load(f)
     except YAMLError as e:
-        raise ConfigError("", f"{path}: not valid YAML: {e}") from None
+        where = getattr(e, "problem_mark", None)
+        at = f" (line {where.line + 1}, column {where.column + 1})" if where is not None else ""
+        what = getattr(e, "problem", None) or " ".join(str(e).split())
+        raise ConfigError("", f"{path}: not valid YAML{at}: {what}") from None
 
 
 def load_param_set(name: str, model: str):

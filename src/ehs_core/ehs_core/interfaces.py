@@ -60,6 +60,8 @@ class PlantModel(abc.ABC):
     # the parameters the reduced form reads (the nominal model of observers and controllers); the
     # others act only in the physical plant.  Empty: all of them.
     nominal_params: ClassVar[tuple] = ()
+    # the parameters the default input limit reads (the EHA's omega_max)
+    limit_params: ClassVar[tuple] = ()
 
     # Members a model may provide as instance attributes (closures built per parameter set,
     # for speed) declare them here as annotations; the interface check accepts either form.
@@ -126,6 +128,7 @@ class Algorithm(abc.ABC):
     Params: ClassVar[type]
     name: ClassVar[str] = "algorithm"
     uses_pressures: ClassVar[bool] = True
+    uses_model: ClassVar[bool] = True          # evaluates the nominal model (its parameters are live then)
 
     def __init__(self, params, model: PlantModel):
         self.model = model
@@ -233,6 +236,7 @@ class NullObserver(Observer):
     """No observer: for controllers that use only the measurement (PID, PIDVFF)."""
     Params = NoParams
     name = "none"
+    uses_model = False
 
     def step(self, m: Measurement, u: float, dt: float) -> Estimate:
         return Estimate(observer="none")

@@ -362,7 +362,8 @@ def _model_specs(prefix: str, choice: ModelChoice, with_type: bool) -> list[Para
 def plant_specs(c: PlantConfig) -> list[ParamSpec]:
     """Every parameter of the plant node, with its current value as default."""
     out = specs(RunParams, "run.", c.run)
-    out += _model_specs("model", c.nominal, True)
+    out += fixed(_model_specs("model", c.nominal, True), set(PLANTS.resolve(c.nominal.type).limit_params),
+                 "the plant's nominal model gives the ground-truth d1, d2 only; the output limit is the controller's")
     out += [s for s in specs(PlantSection, "plant.", c.plant)]
     out += specs(type(c.true.params), "plant.params.", c.true.params)
     out += specs(DisturbanceParams, "disturbance.", c.disturbance)
@@ -377,7 +378,13 @@ def plant_specs(c: PlantConfig) -> list[ParamSpec]:
 
 def controller_specs(c: ControllerConfig) -> list[ParamSpec]:
     out = specs(RunParams, "run.", c.run)
-    out += _model_specs("model", c.nominal, True)
+    model = _model_specs("model", c.nominal, True)
+    if not (CONTROLLERS.resolve(c.controller_type).uses_model or OBSERVERS.resolve(c.observer_type).uses_model):
+        keep = set(PLANTS.resolve(c.nominal.type).limit_params) if c.output.limit == 0 else set()
+        names = {s.name.rsplit(".", 1)[-1] for s in model if s.name.startswith("model.params.")} - keep
+        model = fixed(model, names, f"neither '{c.controller_type}' nor observer '{c.observer_type}' uses the "
+                                    "nominal model")
+    out += model
     traj = specs(TrajectoryParams, "trajectory.", c.trajectory)
     if c.trajectory.type in PRESETS:
         traj = fixed(traj, None, f"the preset '{c.trajectory.type}' fixes the shape")

@@ -74,6 +74,8 @@ class SensorModel:
         if not ps.enabled:
             return value, True
         v = value + (self._rng.gauss(0.0, ps.noise_std) if ps.noise_std > 0.0 else 0.0)
+        if not math.isfinite(v):
+            return math.nan, False
         valid = ps.range_min <= v <= ps.range_max
         v = min(max(v, ps.range_min), ps.range_max)
         if ps.bits > 0:
@@ -82,9 +84,12 @@ class SensorModel:
         return v, valid
 
     def measure(self, k: int, t: float, angle: float, p1: float, p2: float) -> Measurement:
-        counts = self.counts(angle)
-        a = self.angle_from_counts(counts) if self.p.encoder.enabled else angle
+        """The sample of the true outputs.  A plant driven unstable (a non-finite angle or pressure) is
+        reported as such - invalid, NaN - for the guard to reject, never as a crash of the plant."""
+        ok = math.isfinite(angle)
+        counts = self.counts(angle) if ok else 0
+        a = (self.angle_from_counts(counts) if self.p.encoder.enabled else angle) if ok else math.nan
         q1, v1 = self._pressure(p1)
         q2, v2 = self._pressure(p2)
         return Measurement(k=k, t=t, angle=a, p1=q1, p2=q2, encoder_counts=counts,
-                           angle_valid=True, p1_valid=v1, p2_valid=v2)
+                           angle_valid=ok, p1_valid=v1 and math.isfinite(q1), p2_valid=v2 and math.isfinite(q2))

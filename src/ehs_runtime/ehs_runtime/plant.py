@@ -40,7 +40,7 @@ class PlantSimulator:
         p = self.cfg.plant
         self.k = 0
         self.t = 0.0
-        self.x = tuple(self.model.initial_state(p.initial_angle, p_mean=p.initial_p_mean))
+        self.x = self.x0 = tuple(self.model.initial_state(p.initial_angle, p_mean=p.initial_p_mean))
         self.u = 0.0
         self.sensors = SensorModel(self.cfg.sensors)
         self._measured = None

@@ -170,6 +170,7 @@ class RtLoop:
         self.windows = []
         self.error = ""
         self.last_k = None
+        self._last_spin = 0
 
     @classmethod
     def offline(cls, plant_cfg, ctrl_cfg, rt: RtParams = RtParams()) -> "RtLoop":
@@ -223,7 +224,7 @@ class RtLoop:
         return was
 
     # one tick after the read: estimate + control -> write -> telemetry -> stats -> services
-    def _tick(self, k: int, m, t_wake: float, t1: float, lateness: float, budget: float, mono) -> None:
+    def _tick(self, k: int, m, t_wake: float, t1: float, lateness: float, mono) -> None:
         self.last_k = m.k
         out = self.control(m)                                    # estimate + control
         u = out.command.u
@@ -234,14 +235,23 @@ class RtLoop:
         t3 = mono()
         tel = 0.0
         if self.publish is not None:
-            if t3 - t_wake < budget:
+            if t3 - t_wake < self.rt.telemetry_budget_us * 1e-6:          # read each tick: a live parameter
                 self.publish(m, out, u)
                 tel = mono() - t3
             else:
                 self.telemetry_skipped += 1
         self._account(k, lateness, {"read": t1 - t_wake, "estimate_control": t2 - t1, "write": t3 - t2,
                                     "telemetry": tel}, mono() - t_wake)
-        if self.spin is not None and k % self.rt.spin_every == 0 and mono() - t_wake < budget:
+        self._maybe_spin(k, mono() - t_wake)
+
+    def _maybe_spin(self, k: int, busy: float) -> None:
+        """Serve the executor (parameters, services: the e-stop among them) every ``spin_every`` ticks
+        when the tick has time left in its period, and at the latest every 10 x ``spin_every`` ticks
+        whatever the load, so that no setting (a zero telemetry budget) can starve the services."""
+        if self.spin is None or k % self.rt.spin_every:
+            return
+        if busy < self.dt or k - self._last_spin >= 10 * self.rt.spin_every:
+            self._last_spin = k
             self.spin()
 
     def _account(self, k: int, lateness: float, stages: dict, busy: float) -> None:
@@ -264,7 +274,6 @@ class RtLoop:
     def _run_clocked(self) -> None:
         sleeper = Sleeper()
         period = int(round(self.dt * 1e9))
-        budget = self.rt.telemetry_budget_us * 1e-6
         start = time.monotonic_ns() + 2 * period
         self._next_diag = 1.0
         mono = time.monotonic
@@ -277,11 +286,10 @@ class RtLoop:
             t_wake = mono()
             lateness = t_wake - deadline * 1e-9
             m = read(t_wake)                                     # read
-            self._tick(k, m, t_wake, mono(), lateness, budget, mono)
+            self._tick(k, m, t_wake, mono(), lateness, mono)
 
     def _run_sampled(self) -> None:
         io, dt = self.io, self.dt
-        budget = self.rt.telemetry_budget_us * 1e-6
         self._next_diag = 1.0
         mono = time.monotonic
         io.flush()
@@ -297,13 +305,12 @@ class RtLoop:
                 t_wake = io.arrival
                 lateness = 0.0 if expected is None else t_wake - expected
                 expected = t_wake + dt
-                self._tick(k, m, t_wake, mono(), lateness, budget, mono)
+                self._tick(k, m, t_wake, mono(), lateness, mono)
             else:                                                # no sample within two periods
                 lateness = mono() - expected
                 expected += dt
                 self._account(k, lateness, {}, 0.0)
-                if self.spin is not None and k % self.rt.spin_every == 0:
-                    self.spin()                                  # services and diagnostics go on without samples
+                self._maybe_spin(k, 0.0)                         # services and diagnostics go on without samples
             k += 1
             m = io.read(expected + dt)
 

@@ -89,6 +89,7 @@ class EHAModel(PlantModel):
     # valves, the motor lag and the tank act in the physical plant only.
     nominal_params = ("B", "A_f", "J_A", "D_A", "D_P", "beta_e", "C_t", "V01", "V02", "tau1", "tau2", "omega_max",
                       "V_min_frac")
+    limit_params = ("omega_max",)
 
     def __init__(self, params: EHAParams):
         super().__init__(params)
