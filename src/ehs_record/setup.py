@@ -17,5 +17,6 @@ setup(
     description="Recording of ehs runs: the recorder node (every topic into rosbag2 bags, MCAP or sqlite3) and "
                 "bag I/O (reading runs back as columns).",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["recorder = ehs_record.recorder_node:main"]},
+    entry_points={"console_scripts": ["recorder = ehs_record.recorder_node:main",
+                                      "bag_repair = ehs_record.repair:main"]},
 )

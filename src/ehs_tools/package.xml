@@ -8,15 +8,20 @@
   <license>Apache-2.0</license>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>ehs_bringup</exec_depend>
+  <exec_depend>ehs_controllers</exec_depend>
   <exec_depend>ehs_core</exec_depend>
   <exec_depend>ehs_hw_bridge</exec_depend>
   <exec_depend>ehs_msgs</exec_depend>
+  <exec_depend>ehs_plant_sim</exec_depend>
   <exec_depend>ehs_record</exec_depend>
   <exec_depend>ehs_ros</exec_depend>
   <exec_depend>ehs_runtime</exec_depend>
+  <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip: rosbags (not in rosdep; scripts/requirements-bench.txt) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -22,6 +22,9 @@ INERT = {
     "guard.max_age": "real time only (the age of a sample; tests/safety/test_guard.py)",
     "guard.sensor_timeout": "acts on /diagnostics (tests/safety/test_guard.py)",
     "guard.use_pressures": "the pressures are checked anyway: the controller or the observer reads them",
+    # PID (ch5_slow_pid) reads no pressures and the scenario has use_pressures: false
+    "guard.pressure_min": "pressures unchecked: nothing reads them and use_pressures is false (a live change too)",
+    "guard.pressure_max": "pressures unchecked: nothing reads them and use_pressures is false (a live change too)",
     # live, and acting as soon as the friction they shape is there (tau_c or tau_s > 0, a live change too)
     "model.params.omega_s": "the Stribeck velocity, in a set without Stribeck friction (tau_s = 0)",
     "model.params.c_f": "the tanh slope of the friction sign, in a set without Coulomb friction (tau_c = 0)",

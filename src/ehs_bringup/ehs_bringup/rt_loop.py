@@ -87,6 +87,7 @@ class Composed:
         if self.ctrl.pub_cmd.get_subscription_count():
             self.ctrl.publish_command(out, m)
         self.ctrl.publish_telemetry(out, m)
+        self.ctrl.flush_log()              # the controller's log lines, after the command went out
 
     def spin(self) -> None:
         self.ex.spin_once(timeout_sec=0.0)

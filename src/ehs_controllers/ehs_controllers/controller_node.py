@@ -57,6 +57,7 @@ class ControllerNode(EhsNode, Node):
         self.faults_logged = 0
         self.last_arrival = None        # monotonic time of the last sample (real time: the sensor timeout)
         self.silent = False
+        self._log = []                  # (level, text) of this sample, written after its command
         self._cmd_msg = ActuatorCommand()
         self._state_msg = ControllerState()      # telemetry, refilled too
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB)
@@ -83,28 +84,47 @@ class ControllerNode(EhsNode, Node):
     # --- the loop's step (the standalone node and the composed loop) ---------------------------
     def step(self, m, age: float | None = None) -> StackOutput:
         """One sample through the stack, after applying an accepted parameter change."""
+        self.flush_log()                                 # the previous sample's, if its caller did not
         pending = self.binder.take_pending()
         if pending is not None:                          # validated; applied between two samples
             self.cfg = pending
             self.stack.apply(pending)
-            self.get_logger().info("parameters updated")
+            self._say("info", "parameters updated")
         was_latched = self.stack.guard.latched
         out = self.stack.step(m, age)
         self._sample_arrived(m)
         if self.stack.guard.latched and not was_latched:
-            self.get_logger().error(f"latched: {self.stack.guard.latched} (~/reset clears it)")
+            self._say("error", f"latched: {self.stack.guard.latched} (~/reset clears it)")
         c = out.command
         if c.safe:
             self.faults += 1
             if not self.last_reason:        # first fault of a series: say why at once
-                self.get_logger().error(f"safe state: {c.reason}")
+                self._say("error", f"safe state: {c.reason}")
             self.last_reason = c.reason     # the rest: counted, summarised at 1 Hz (logging every
         elif self.last_reason:              # sample would slow the loop and bury the cause)
-            self.get_logger().warn(f"fresh data again after {self.faults - self.faults_logged} safe-state "
-                                   f"samples; last: {self.last_reason}")
+            self._say("warn", f"fresh data again after {self.faults - self.faults_logged} safe-state "
+                              f"samples; last: {self.last_reason}")
             self.faults_logged = self.faults
             self.last_reason = ""
         return out
+
+    def _say(self, level: str, text: str) -> None:
+        """Log after the command is out: a log line costs ~0.5 ms (stderr and /rosout), which the
+        safe command of a faulty sample must not wait for.  :meth:`flush_log` writes them."""
+        self._log.append((level, text))
+
+    def flush_log(self) -> None:
+        """Write the log lines of the last sample (called once its command has gone out)."""
+        if self._log:
+            lines, self._log = self._log, []
+            logger = self.get_logger()
+            for level, text in lines:           # one call site per severity (rclpy requires it)
+                if level == "error":
+                    logger.error(text)
+                elif level == "warn":
+                    logger.warning(text)
+                else:
+                    logger.info(text)
 
     def publish_command(self, out: StackOutput, m) -> ActuatorCommand:
         cmd = convert.command_msg(out.command, m.k, m.t, self.mode, self._cmd_msg)   # refilled every sample
@@ -126,7 +146,7 @@ class ControllerNode(EhsNode, Node):
         self.last_arrival = time.monotonic()
         if self.silent:
             self.silent = False
-            self.get_logger().warn(f"sensor samples again (sample {m.k})")
+            self._say("warn", f"sensor samples again (sample {m.k})")
 
     def on_sensor(self, msg: SensorState):
         if self.last_k is not None and msg.sample == self.last_k and self.last_cmd_msg is not None:
@@ -140,6 +160,7 @@ class ControllerNode(EhsNode, Node):
                 if not self.last_reason:
                     self.get_logger().error(f"safe state: {reason}")
                 self.last_reason = reason
+                self.flush_log()
                 return
             self.pub_cmd.publish(self.last_cmd_msg)
             return
@@ -156,6 +177,7 @@ class ControllerNode(EhsNode, Node):
         out = self.step(m, age)
         self.last_cmd_msg = self.publish_command(out, m)
         self.publish_telemetry(out, m)
+        self.flush_log()
 
     def check_sensor_stream(self):
         """Real time: a sensor stream that stops is reported at once (the actuator's watchdog stops it)."""

@@ -237,6 +237,7 @@ class NullObserver(Observer):
     Params = NoParams
     name = "none"
     uses_model = False
+    uses_pressures = False
 
     def step(self, m: Measurement, u: float, dt: float) -> Estimate:
         return Estimate(observer="none")

@@ -46,6 +46,8 @@ class BridgeIO:
         self.errors = 0
         self.closed = False
         self.on_fault = None       # called with the reason when a fault latches (the node logs it)
+        self._t_iter = -1.0        # the last pass of read()'s loop
+        self._busy_since = None    # frames back to back since then (the queue not empty)
 
     # --- lifecycle ---------------------------------------------------------------------------
     def activate(self) -> None:
@@ -129,22 +131,35 @@ class BridgeIO:
         core, bus = self.core, self.bus
         while not self.closed:
             now = time.monotonic()
-            with self.lock:
-                was = core.state
-                for f in core.tick(now):
-                    self._send(f)
-                self._latched(was)
-            rem = deadline - now
-            if rem <= 0.0:
-                return None
+            stalled = now - self._t_iter > 0.001       # this loop did not run (a stall of this process)
+            self._t_iter = now
             try:
-                msg = bus.recv(timeout=min(rem, 0.002))
+                # what has arrived already comes first: after a stall of this process the board's
+                # frames wait in the queue, and a silence is judged only on an empty queue - or after
+                # 2 ms of back-to-back frames, so that a babbling bus cannot starve the watchdogs
+                msg = bus.recv(timeout=0.0)
+                if msg is not None and (self._busy_since is None or stalled):
+                    self._busy_since = now
+                if msg is None or now - self._busy_since >= 0.002:
+                    self._busy_since = None if msg is None else now
+                    with self.lock:
+                        was = core.state
+                        for f in core.tick(now):
+                            self._send(f)
+                        self._latched(was)
+                if msg is None:
+                    rem = deadline - now
+                    if rem <= 0.0:
+                        return None
+                    msg = bus.recv(timeout=min(rem, 0.002))
             except Exception as e:  # noqa: BLE001
                 self.errors += 1
                 with self.lock:
                     if core.state != FAULT:
                         self._trip(f"CAN receive failed: {e}")
-                time.sleep(min(max(rem, 0.0), 0.001))
+                time.sleep(min(max(deadline - now, 0.0), 0.001))
+                if time.monotonic() >= deadline:
+                    return None
                 continue
             if msg is None:
                 continue

@@ -75,6 +75,7 @@ class BridgeNode(EhsNode, LifecycleNode):
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.pub_status = self.create_publisher(ActuatorStatus, topics.ACTUATOR_STATUS, topics.LATCHED)
         self._status_sent = None
+        self._transition = threading.RLock()     # lifecycle transitions: supervise() and ~/reset
         if not composed:
             self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
         self.create_service(Trigger, "~/estop", self.on_estop)
@@ -220,8 +221,9 @@ class BridgeNode(EhsNode, LifecycleNode):
         if io is None or io.closed:
             return
         state = io.core.state
-        if state == FAULT and lifecycle_state(self) == "active":
-            self.trigger_deactivate()            # `ros2 lifecycle get /ehs_bridge` says inactive during a latch
+        with self._transition:
+            if state == FAULT and lifecycle_state(self) == "active":
+                self.trigger_deactivate()        # `ros2 lifecycle get /ehs_bridge` says inactive during a latch
         if not self.composed and state == ACTIVE:
             pubs = self.get_publishers_info_by_topic(topics.COMMAND)
             if len(pubs) > 1:
@@ -251,13 +253,16 @@ class BridgeNode(EhsNode, LifecycleNode):
         return resp
 
     def on_reset(self, _req, resp):
-        was, still = self.io.reset(activate=False)
-        cleared = "; ".join(c for c in [was] + [hook() for hook in self.reset_hooks] if c)
-        if not still and self.active:
-            if lifecycle_state(self) == "active":
-                self.io.activate()               # the fault was cleared before the lifecycle left active
-            else:
-                self.trigger_activate()          # on_activate enables the output (with the re-arm ramp)
+        with self._transition:                   # not while supervise() deactivates (another thread)
+            was, still = self.io.reset(activate=False)
+            cleared = "; ".join(c for c in [was] + [hook() for hook in self.reset_hooks] if c)
+            if not still and self.active:
+                if lifecycle_state(self) == "active":
+                    self.io.activate()           # the fault was cleared before the lifecycle left active
+                elif lifecycle_state(self) == "inactive":
+                    self.trigger_activate()      # on_activate enables the output (with the re-arm ramp)
+                if self.io.core.state != ACTIVE:
+                    still = [f"the output could not be enabled (lifecycle {lifecycle_state(self)})"]
         resp.success = not still
         resp.message = (f"cleared: {cleared}" if cleared else "no latched fault") + \
             (f"; still present: {'; '.join(still)} (the output stays stopped)" if still else "")

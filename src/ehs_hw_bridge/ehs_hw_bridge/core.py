@@ -5,8 +5,8 @@ frames; and the safety layer the MD03 lacks (it has no communication watchdog). 
 controller does, the bridge alone stops the pump (stop frame, latched fault) on:
 
 * command watchdog: once commands flow, none for ``command_timeout``;
-* sensor timeouts: once frames flow, no EncoderCounts, or no Pressures, for ``sensor_timeout``
-  (the pressures of a sample whose Pressures frame was lost are flagged invalid at once);
+* sensor timeouts: once frames flow, no EncoderCounts for ``sensor_timeout``, or samples whose
+  Pressures frame never came for ``sensor_timeout`` (their pressures are flagged invalid at once);
 * an invalid transmitter reading: a current outside the NAMUR NE 43 band (3.6-21 mA: a broken
   wire reads 0 mA, a short > 21 mA);
 * the board's own faults: BoardStatus over-temperature or current limit, HeartbeatBoard state 3
@@ -98,6 +98,7 @@ class BridgeCore:
         self.status = {}
         self.pending = None      # (k, t, angle, counts) of an encoder frame awaiting its Pressures
         self.stale_pressures = 0
+        self.press_missing_since = None   # the first encoder frame whose Pressures never came (cleared by one)
 
     def apply(self, p: BridgeParams) -> None:
         """New (validated) parameters from the next frame on (the live ones are the safety limits)."""
@@ -120,8 +121,10 @@ class BridgeCore:
             out.append(f"board heartbeat: none for {1e3 * (t - self.t_board):.0f} ms")
         if self.t_enc is not None and t - self.t_enc > s.sensor_timeout:
             out.append(f"sensor timeout: no EncoderCounts frame for {1e3 * (t - self.t_enc):.0f} ms")
-        if self.t_press is not None and self.t_enc is not None and self.t_enc - self.t_press > s.sensor_timeout:
-            out.append(f"sensor timeout: no Pressures frame for {1e3 * (self.t_enc - self.t_press):.0f} ms "
+        # a lost Pressures frame shows when the next sample's EncoderCounts comes first; frames queued
+        # behind a stall of this process are not lost (the sample completes when they are read)
+        if self.press_missing_since is not None and t - self.press_missing_since > s.sensor_timeout:
+            out.append(f"sensor timeout: no Pressures frame for {1e3 * (t - self.t_press):.0f} ms "
                        "while EncoderCounts go on")
         return out
 
@@ -240,6 +243,8 @@ class BridgeCore:
         if self.pending is not None:                       # its Pressures frame was lost
             self.p_valid = (False, False)                  # the last pressures are not this sample's
             self.stale_pressures += 1
+            if self.press_missing_since is None:
+                self.press_missing_since = self.pending[1]
             stale = self._complete()
         raw = int(v["Sample"])
         if self.raw_sample is None:
@@ -263,6 +268,7 @@ class BridgeCore:
     def _on_pressures(self, v: dict, t: float):
         p = self.p.transmitter
         self.t_press = t
+        self.press_missing_since = None
         self.currents = (float(v["P1Current"]), float(v["P2Current"]))
         self.p1, ok1 = pressure_from_current(v["P1Current"], p)
         self.p2, ok2 = pressure_from_current(v["P2Current"], p)

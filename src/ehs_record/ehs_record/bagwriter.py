@@ -92,17 +92,26 @@ class CheckpointMcap(McapWriter):
             raise
 
     def rescue(self, good: int | None) -> None:
-        """After a failed write: back to the last checkpoint's end, which must fit (it did before)."""
+        """After a failed write: back to the last checkpoint's end, which must fit (it did before).
+
+        Works on the file descriptor, not the buffered file: the buffer still holds the bytes that
+        did not fit, and any flush of it (a seek, a close) would fail again or leave a torn record
+        after the checkpoint.  The buffer is dropped with the raw file's close; the storage's own
+        close and abort are then no-ops."""
         try:
-            self.bio.seek(0, os.SEEK_END)
+            fd = self.bio.fileno()
             if good is not None:
-                self.bio.truncate(good)
-                self.bio.seek(good)
-                self.bio.write(mcap_provisional_end())
-                self.bio.flush()
+                os.ftruncate(fd, good)
+                os.pwrite(fd, mcap_provisional_end(), good)
             self.tail_at = good
-        except OSError:
+        except (OSError, ValueError):
             pass
+        finally:
+            raw = getattr(self.bio, "raw", None)
+            try:
+                (raw if raw is not None else self.bio).close()
+            except OSError:
+                pass
 
     def close(self, version, metadata):
         self._cut_tail()
@@ -198,7 +207,10 @@ class BagWriter:
         if self.w.storage is None:
             return
         if self.failed:
-            self.w.abort()
+            try:
+                self.w.abort()           # the storage was already cut back to its last checkpoint
+            except (OSError, sqlite3.Error):
+                pass
             return
         try:
             self.w.close()

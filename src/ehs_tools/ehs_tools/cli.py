@@ -8,6 +8,7 @@ COMMANDS = {
     "experiment": ("ehs_tools.experiment", "compare controllers: one rosbag per run, then a report with plots"),
     "compare": ("ehs_tools.compare", "the comparison table and plots from recorded bags (any Jazzy bag with our topics)"),
     "bench": ("ehs_tools.bench", "timing benchmark: composed 1 kHz loop beside a bare loop, step costs, lockstep, offline"),
+    "bench-safety": ("ehs_tools.safety_bench", "time from each injected fault to the safe output (docs/safety.md)"),
     "batch": ("ehs_tools.offline_batch", "offline batch of scenarios (no ROS); --pypy runs the same source under PyPy"),
     "convergence": ("ehs_tools.convergence", "integration-step convergence check of a scenario"),
     "reproduce": ("ehs_tools.reproduce", "the thesis's simulation tables beside the project's numbers"),

@@ -1,0 +1,644 @@
+"""Time to a safe output, per fault, measured on this machine (figures for docs/safety.md).
+
+    ./ehs bench-safety [--repeats N] [--json] [--report RESULT.json]
+
+Each fault is injected N times into the real nodes, built in this process on a private ROS
+context (no other graph is touched), and the time from the injection to the safe output is taken
+where the actuator would see it:
+
+* bridge (``BridgeNode`` with its reader thread and an executor, on a private virtual CAN bus): a
+  test board streams EncoderCounts + Pressures at 1 kHz and HeartbeatBoard at 10 Hz, a command
+  thread sends pump-speed commands at 1 kHz through the node's command callback; the time runs
+  from the faulty frame (or the last good one, for a silence) to the first stop frame the board
+  receives.  Between repeats the fault is removed and ``~/reset`` re-arms the output.
+* controller (``ControllerNode``): a bad sample -> the safe command (the same sample; the time is
+  the node's processing), a stopped sensor stream -> an ERROR on /diagnostics, an ActuatorStatus
+  fault -> the safe command at the next sample.
+* real-time sim plant (``PlantNode.realtime_loop``): commands stop -> input 0.
+* recorder (the ``ehs_record recorder`` executable): ``kill -9`` while 1 kHz of messages flow ->
+  the time between the last message sent and the last one in the bag (the data a kill loses).
+
+These are wall-clock figures of a shared VM that stalls up to ~100 ms now and then: the maxima
+include such stalls; the medians are the reflexes.  The configured bound of each (a timeout, or
+"at once") is printed beside it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+
+from ehs_runtime.timing import percentile
+
+
+# ------------------------------------------------------------------------------------ the bridge
+class TestBoard:
+    """The I/O board's end of a virtual bus: streams samples, heartbeats and status; records when the
+    first stop frame after an injection arrives."""
+
+    def __init__(self, channel: str, codec):
+        import can
+        self.can = can
+        self.codec = codec
+        self.tx = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.rx = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.mA = (8.0, 6.0)
+        self.angle_counts = int(0.5 * 20000 / (2 * math.pi))
+        self.send_encoder = True
+        self.send_pressures = True
+        self.send_heartbeat = True
+        self.board_state = 1
+        self.status_bits = {}
+        self.stop = threading.Event()
+        self.armed_at = None          # monotonic time of the injection
+        self.stopped_at = None        # first stop frame after it
+        self.last_pressures = self.last_encoder = self.last_heartbeat = 0.0
+        self.k = 0
+        self.pending = None
+        self.injected_at = None
+        self.threads = [threading.Thread(target=self._stream, daemon=True),
+                        threading.Thread(target=self._listen, daemon=True)]
+
+    def start(self):
+        for th in self.threads:
+            th.start()
+
+    def send(self, name, values):
+        arb, data = self.codec.encode(name, values)
+        self.tx.send(self.can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+        return time.monotonic()
+
+    def inject(self, **attrs) -> float:
+        """Change the board's output at the start of its next sample; returns that instant (the faulty
+        frames go out right after it)."""
+        self.injected_at = None
+        self.pending = attrs
+        if not _wait(lambda: self.injected_at is not None, 5.0):
+            raise RuntimeError("the test board's stream stopped")
+        return self.injected_at
+
+    def _stream(self):
+        t_next = time.monotonic()
+        while not self.stop.is_set():
+            if self.pending:
+                for k, v in self.pending.items():
+                    setattr(self, k, v)
+                self.pending = None
+                self.injected_at = time.monotonic()
+            if self.send_encoder:
+                self.last_encoder = self.send("EncoderCounts", {"Counts": self.angle_counts, "Sample": self.k & 0xFFFF})
+            if self.send_pressures:
+                self.last_pressures = self.send("Pressures", {"P1Current": self.mA[0], "P2Current": self.mA[1],
+                                                              "P1": 0, "P2": 0})
+            if self.k % 100 == 0:
+                if self.send_heartbeat:
+                    self.last_heartbeat = self.send("HeartbeatBoard", {"Counter": (self.k // 100) & 0xFF,
+                                                                       "State": self.board_state})
+                st = {"CurrentLimit": 0, "OverTemperature": 0, "Busy": 0, "Temperature": 40, "MotorCurrent": 1.0,
+                      "Counter": 0, "CommandSequence": 0}
+                st.update(self.status_bits)
+                self.send("BoardStatus", st)
+            self.k += 1
+            t_next += 1e-3
+            delay = t_next - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.05:
+                t_next = time.monotonic()
+
+    def _listen(self):
+        motor = self.codec.id_of["MotorCommand"]
+        while not self.stop.is_set():
+            msg = self.rx.recv(timeout=0.01)
+            if msg is None or msg.arbitration_id != motor:
+                continue
+            if self.armed_at is not None and self.stopped_at is None and msg.data[1] == 0 and (msg.data[0] & 3) == 0:
+                self.stopped_at = time.monotonic()
+
+    def arm(self, t=None):
+        self.stopped_at = None
+        self.armed_at = time.monotonic() if t is None else t
+
+    def close(self):
+        self.stop.set()
+        for th in self.threads:
+            th.join(timeout=2)
+        self.tx.shutdown()
+        self.rx.shutdown()
+
+
+def _bench_doc():
+    from ehs_core.files import find_config
+    from ehs_core.yamlio import safe_load
+    with open(find_config("scenarios/bench_ch6a_esmobc.yaml")) as f:
+        return safe_load(f)
+
+
+def _context(params_file: Path, *ros_args):
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(params_file), *ros_args])
+    return ctx
+
+
+def _wait(cond, timeout):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return True
+        time.sleep(0.0005)
+    return False
+
+
+def bridge_cases(repeats: int, tmp: Path) -> dict:
+    """Every bridge fault, ``repeats`` times each: ms from the injection to the first stop frame."""
+    import yaml
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    from ehs_hw_bridge.bridge_node import BridgeNode
+    from ehs_hw_bridge.core import ACTIVE, FAULT
+    from ehs_hw_bridge.protocol import Codec
+    from ehs_msgs.msg import ActuatorCommand
+    doc = _bench_doc()
+    channel = f"bench_safety_{uuid.uuid4().hex[:8]}"
+    sec = doc["ehs_bridge"]["ros__parameters"]
+    sec["can"] = {"interface": "virtual", "channel": channel}
+    sec["autostart"] = False
+    sec.setdefault("safety", {})["rearm_ramp"] = 0.0        # these are stop times, not start-up
+    f = tmp / "bridge.yaml"
+    f.write_text(yaml.safe_dump(doc, sort_keys=False))
+    ctx = _context(f)
+    node = BridgeNode(context=ctx)
+    board = TestBoard(channel, Codec(node.cfg.can))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    stop = threading.Event()
+    spin = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.01) for _ in iter(stop.is_set, True)],
+                            daemon=True)
+    cmd = {"on": True, "mode": ActuatorCommand.MODE_PUMP_SPEED}
+
+    def commands():
+        msg = ActuatorCommand()
+        t_next = time.monotonic()
+        while not stop.is_set():
+            if cmd["on"]:
+                msg.mode, msg.value = cmd["mode"], 100.0
+                node.on_command(msg)
+                cmd["last"] = time.monotonic()
+            t_next += 1e-3
+            d = t_next - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+            elif d < -0.05:
+                t_next = time.monotonic()
+    commander = threading.Thread(target=commands, daemon=True)
+    s = node.cfg.bridge.safety
+    out = {}
+    try:
+        board.start()
+        node.trigger_configure()
+        assert _wait(lambda: node.io.core.t_enc is not None, 10.0), "the bridge receives no frames"
+        node.trigger_activate()
+        spin.start()
+        commander.start()
+
+        def rearm():
+            board.mA, board.send_encoder, board.send_pressures, board.send_heartbeat = (8.0, 6.0), True, True, True
+            board.board_state, board.status_bits = 1, {}
+            cmd["on"], cmd["mode"] = True, ActuatorCommand.MODE_PUMP_SPEED
+            for _ in range(200):
+                time.sleep(0.01)
+                node.on_reset(Trigger.Request(), Trigger.Response())
+                if node.io.core.state == ACTIVE:
+                    time.sleep(0.05)
+                    return
+            raise RuntimeError(f"the bridge does not re-arm: {node.io.core.fault}")
+
+        def measure(name, bound_ms, inject, timeout=5.0):
+            times, faults = [], set()
+            for _ in range(repeats):
+                rearm()
+                t0 = inject()
+                board.arm(t0)
+                if not _wait(lambda: board.stopped_at is not None, timeout):
+                    raise RuntimeError(f"{name}: no stop frame within {timeout} s (state {node.io.core.state})")
+                times.append(1e3 * (board.stopped_at - t0))
+                faults.add(node.io.core.fault.split(":")[0])
+            out[name] = {"detector": "bridge", "bound_ms": bound_ms, "n": len(times),
+                         "p50_ms": percentile(times, 50), "max_ms": max(times), "fault": sorted(faults)}
+
+        def set_attr(**kw):
+            return lambda: board.inject(**kw)
+
+        def silence(flag, last):
+            def inject():
+                setattr(board, flag, False)
+                time.sleep(0.003)             # the last frame sent before the flag took effect
+                return getattr(board, last)
+            return inject
+        measure("transmitter current 0 mA (broken wire)", 0.0, set_attr(mA=(0.0, 6.0)))
+        measure("transmitter current 22 mA (short)", 0.0, set_attr(mA=(8.0, 22.0)))
+        measure("Pressures frames stop, EncoderCounts go on", 1e3 * s.sensor_timeout,
+                silence("send_pressures", "last_pressures"))
+        measure("the board falls silent (no frames)", 1e3 * s.sensor_timeout, lambda: (
+            setattr(board, "send_pressures", False), setattr(board, "send_encoder", False),
+            time.sleep(0.003), max(board.last_encoder, board.last_pressures))[-1])
+        def at_next(what, **kw):              # BoardStatus and HeartbeatBoard go out every 100 samples
+            def inject():
+                _wait(lambda: board.k % 100 == 0, 1.0)      # the cycle that sends them comes next
+                return board.inject(**kw)
+            return inject
+        measure("BoardStatus over-temperature", 0.0, at_next("status", status_bits={"OverTemperature": 1}))
+        measure("BoardStatus current limit", 0.0, at_next("status", status_bits={"CurrentLimit": 1}))
+        measure("HeartbeatBoard state 3 (fault)", 0.0, at_next("heartbeat", board_state=3))
+        measure("board heartbeat stops", 1e3 * s.board_timeout, silence("send_heartbeat", "last_heartbeat"))
+
+        def commands_stop():
+            cmd["on"] = False
+            time.sleep(0.003)
+            return cmd["last"]
+        measure("commands stop (command watchdog)", 1e3 * s.command_timeout, commands_stop)
+        measure("a valve voltage sent to the pump bridge", 0.0,
+                lambda: (time.monotonic(), cmd.__setitem__("mode", ActuatorCommand.MODE_VALVE_VOLTAGE))[0])
+        counts_max = int((s.angle_max + 0.05) * 20000 / (2 * math.pi))
+        ok_counts = board.angle_counts
+
+        measure("angle beyond the software limit", 0.0, set_attr(angle_counts=counts_max))
+        board.angle_counts = ok_counts
+        measure("e-stop service", 0.0, lambda: (time.monotonic(), node.on_estop(Trigger.Request(),
+                                                                                  Trigger.Response()))[0])
+        # a second controller on the command topic: found by the 50-Hz supervision after discovery
+        import rclpy
+
+        from ehs_ros import topics
+        times = []
+        for i in range(repeats):
+            rearm()
+            other = rclpy.create_node(f"second_controller_{i}", context=ctx)
+            first = rclpy.create_node(f"first_controller_{i}", context=ctx)
+            p1 = first.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+            t0 = time.monotonic()
+            board.arm(t0)
+            p2 = other.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+            ok = _wait(lambda: board.stopped_at is not None, 10.0)
+            first.destroy_publisher(p1)
+            other.destroy_publisher(p2)
+            first.destroy_node()
+            other.destroy_node()
+            if not ok:
+                raise RuntimeError("second publisher: no stop")
+            times.append(1e3 * (board.stopped_at - t0))
+            _wait(lambda: len(node.get_publishers_info_by_topic(topics.COMMAND)) == 0, 10.0)
+        out["a second node publishes commands"] = {"detector": "bridge", "bound_ms": 20.0, "n": len(times),
+                                                  "p50_ms": percentile(times, 50), "max_ms": max(times),
+                                                  "fault": ["publishers on ehs/command (graph discovery + 50-Hz check)"]}
+        # the lifecycle and ehs/actuator_status follow the core (50-Hz supervision)
+        from ehs_ros.rclpy_compat import lifecycle_state
+        times = []
+        for _ in range(repeats):
+            rearm()
+            _wait(lambda: lifecycle_state(node) == "active", 5.0)
+            t0 = time.monotonic()
+            node.on_estop(Trigger.Request(), Trigger.Response())
+            if not _wait(lambda: lifecycle_state(node) == "inactive", 5.0):
+                raise RuntimeError("the lifecycle stays active during a latch")
+            times.append(1e3 * (time.monotonic() - t0))
+        out["lifecycle leaves 'active', ehs/actuator_status FAULT"] = {
+            "detector": "bridge", "bound_ms": 20.0, "n": len(times), "p50_ms": percentile(times, 50),
+            "max_ms": max(times), "fault": ["supervision at 50 Hz"]}
+        assert node.io.core.state == FAULT
+    finally:
+        stop.set()
+        for th in (spin, commander):
+            if th.is_alive():
+                th.join(timeout=2)
+        node.on_exit()
+        board.close()
+        ex.shutdown()
+        node.destroy_node()
+        import rclpy
+        rclpy.shutdown(context=ctx)
+    return out
+
+
+# ---------------------------------------------------------------------------------- the controller
+def controller_cases(repeats: int, tmp: Path) -> dict:
+    import dataclasses
+
+    import yaml
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ehs_controllers.controller_node import ControllerNode
+    from ehs_core.files import find_config
+    from ehs_core.signals import Measurement
+    from ehs_core.yamlio import safe_load
+    from ehs_msgs.msg import ActuatorStatus
+    from ehs_ros import convert
+    from std_srvs.srv import Trigger
+    with open(find_config("scenarios/ch6a_esmobc.yaml")) as fh:
+        doc = safe_load(fh)
+    doc["/**"]["ros__parameters"]["run"]["mode"] = "realtime"
+    f = tmp / "ctrl.yaml"
+    f.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = {}
+    good = Measurement(k=0, t=0.0, angle=0.6, p1=4.0e6, p2=3.0e6)
+
+    def fresh():
+        ctx = _context(f)
+        node = ControllerNode(context=ctx)
+        got = []
+        pub = node.pub_cmd.publish
+        node.pub_cmd.publish = lambda msg: (got.append((time.monotonic(), msg.safe_state)), pub(msg))
+        return ctx, node, got
+
+    def now_s(node):
+        return node.get_clock().now().nanoseconds * 1e-9
+
+    import rclpy
+    # a bad sample: the safe command answers that very sample
+    for label, fault in (("a NaN angle", {"angle": math.nan}), ("a pressure flagged invalid", {"p1_valid": False}),
+                         ("a stamp from the future", None)):
+        times = []
+        ctx, node, got = fresh()
+        for i in range(repeats):
+            node.on_reset(Trigger.Request(), Trigger.Response())
+            base = 10 * i
+            for k in range(base, base + 5):
+                node.on_sensor(_stamped(convert, dataclasses.replace(good, k=k), now_s(node)))
+            m = dataclasses.replace(good, k=base + 5, **(fault or {}))
+            msg = _stamped(convert, m, now_s(node) + (1.0 if fault is None else 0.0))
+            t0 = time.monotonic()
+            node.on_sensor(msg)
+            t1, safe = got[-1]
+            assert safe, label
+            times.append(1e3 * (t1 - t0))
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        out[f"controller: {label}"] = {"detector": "controller guard", "bound_ms": 0.0, "n": len(times),
+                                       "p50_ms": percentile(times, 50), "max_ms": max(times),
+                                       "fault": ["the same sample"]}
+    # the actuator reports a stop: the next sample gets the safe value (integrators frozen)
+    times = []
+    ctx, node, got = fresh()
+    for i in range(repeats):
+        st = ActuatorStatus()
+        st.state = ActuatorStatus.ACTIVE
+        node.on_actuator_status(st)
+        base = 10 * i
+        for k in range(base, base + 3):
+            node.on_sensor(_stamped(convert, dataclasses.replace(good, k=k), now_s(node)))
+        st.state, st.source, st.fault = ActuatorStatus.FAULT, "bridge", "bench"
+        t0 = time.monotonic()
+        node.on_actuator_status(st)
+        node.on_sensor(_stamped(convert, dataclasses.replace(good, k=base + 3), now_s(node)))
+        t1, safe = got[-1]
+        assert safe
+        times.append(1e3 * (t1 - t0))
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    out["controller: ActuatorStatus fault -> hold"] = {"detector": "controller", "bound_ms": 0.0, "n": len(times),
+                                                       "p50_ms": percentile(times, 50), "max_ms": max(times),
+                                                       "fault": ["the next sample (1 ms at 1 kHz) + this"]}
+    # the sensor stream stops: ERROR on /diagnostics
+    times = []
+    ctx, node, got = fresh()
+    seen = []
+    dpub = node.pub_diag.publish
+    node.pub_diag.publish = lambda arr: (seen.extend((time.monotonic(), st.message) for st in arr.status), dpub(arr))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    stop = threading.Event()
+    spin = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.005) for _ in iter(stop.is_set, True)],
+                            daemon=True)
+    spin.start()
+    k = 0
+    for i in range(repeats):
+        for _ in range(20):
+            with node.loop_lock:
+                node.on_sensor(_stamped(convert, dataclasses.replace(good, k=k), now_s(node)))
+            k += 1
+            time.sleep(0.001)
+        t0 = node.last_arrival
+        n0 = len(seen)
+        if not _wait(lambda: any("no sensor" in m for _t, m in seen[n0:]), 10.0):
+            raise RuntimeError("no diagnostics for a silent sensor stream")
+        t1 = next(t for t, m in seen[n0:] if "no sensor" in m)
+        times.append(1e3 * (t1 - t0))
+    stop.set()
+    spin.join(timeout=2)
+    ex.shutdown()
+    out["controller: sensor stream stops -> /diagnostics ERROR"] = {
+        "detector": "controller", "bound_ms": 1e3 * node.stack.guard.p.sensor_timeout + 10.0, "n": len(times),
+        "p50_ms": percentile(times, 50), "max_ms": max(times), "fault": ["guard.sensor_timeout + the 10-ms check"]}
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    return out
+
+
+def _stamped(convert, m, stamp_s):
+    msg = convert.sensor_msg(m)
+    convert.set_stamp(msg.header.stamp, stamp_s)
+    return msg
+
+
+# ------------------------------------------------------------------------------- the real-time plant
+def plant_cases(repeats: int, tmp: Path) -> dict:
+    import yaml
+
+    from ehs_core.files import find_config
+    from ehs_core.yamlio import safe_load
+    from ehs_msgs.msg import ActuatorCommand
+    from ehs_plant_sim.plant_node import PlantNode
+    from std_srvs.srv import Trigger
+    import rclpy
+    with open(find_config("scenarios/ch6a_esmobc.yaml")) as fh:
+        doc = safe_load(fh)
+    doc["/**"]["ros__parameters"]["run"].update(mode="realtime", duration=600.0, window_t0=1.0, window_t1=600.0)
+    f = tmp / "plant.yaml"
+    f.write_text(yaml.safe_dump(doc, sort_keys=False))
+    ctx = _context(f)
+    node = PlantNode(context=ctx)
+    applied = []
+    adv = node.sim.advance
+    node.sim.advance = lambda u: (applied.append((time.monotonic(), u)), adv(u))
+    th = threading.Thread(target=node.realtime_loop, daemon=True)
+    th.start()
+    times = []
+    msg = ActuatorCommand()
+    msg.mode, msg.value = ActuatorCommand.MODE_PUMP_SPEED, 50.0
+    try:
+        for _ in range(repeats):
+            node.on_reset(Trigger.Request(), Trigger.Response())
+            for _ in range(30):
+                msg.sample = node.sim.k
+                node.on_command(msg)
+                time.sleep(0.001)
+            t0 = node.t_command
+            if not _wait(lambda: node.latched, 10.0):
+                raise RuntimeError("the sim plant's watchdog did not trip")
+            _wait(lambda: applied[-1][1] == 0.0 and applied[-1][0] > t0, 5.0)
+            t1 = next(t for t, u in applied if t > t0 and u == 0.0)
+            times.append(1e3 * (t1 - t0))
+    finally:
+        node.done = True
+        th.join(timeout=10)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    return {"sim plant (real time): commands stop -> input 0": {
+        "detector": "plant sim", "bound_ms": 1e3 * node.ls.command_timeout + 1.0, "n": len(times),
+        "p50_ms": percentile(times, 50), "max_ms": max(times), "fault": ["lockstep.command_timeout + one tick"]}}
+
+
+# ------------------------------------------------------------------------------------ the recorder
+def recorder_cases(repeats: int, tmp: Path) -> dict:
+    """kill -9 of the recorder while 1 kHz of messages flow: ms of data lost (last sent - last in the bag)."""
+    import rclpy
+    from rosbags.rosbag2 import Reader
+
+    from ehs_msgs.msg import ControllerState
+    from ehs_record import bagio
+    from ehs_ros import topics
+
+    from .procs import executable
+    out = {}
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=[])
+    node = rclpy.create_node("bench_safety_pub", context=ctx)
+    pub = node.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
+    ts = bagio.typestore()
+    try:
+        for storage in ("mcap", "sqlite3"):
+            lost = []
+            for i in range(repeats):
+                bag = tmp / f"bag_{storage}_{i}"
+                p = subprocess.Popen([executable("ehs_record", "recorder"), "--ros-args", "-p", f"out:={bag}",
+                                      "-p", f"storage:={storage}"], stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL)
+                msg = ControllerState()
+                sent_at = {}
+                k = 0
+                t_end = time.monotonic() + 60.0
+                # recording has begun once a checkpoint counted a message (a killed recorder's match
+                # may linger in DDS for a while: the subscription count alone does not say so)
+                while time.monotonic() < t_end and not _recorded(bag):
+                    msg.sample = k
+                    pub.publish(msg)
+                    sent_at[k] = time.monotonic()
+                    k += 1
+                    time.sleep(0.001)
+                if not _recorded(bag):
+                    p.kill()
+                    raise RuntimeError("the recorder records nothing")
+                t_end = time.monotonic() + 1.0 + 0.25 * (i % 4) / 4      # kills at varied checkpoint phases
+                while time.monotonic() < t_end:
+                    msg.sample = k
+                    pub.publish(msg)
+                    sent_at[k] = time.monotonic()
+                    k += 1
+                    time.sleep(0.001)
+                t_kill = time.monotonic()
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait()
+                last = -1
+                with Reader(bag) as r:
+                    for c, _t, raw in r.messages():
+                        last = max(last, ts.deserialize_cdr(raw, c.msgtype).sample)
+                lost.append(1e3 * (t_kill - sent_at[last]))
+            out[f"recorder killed (kill -9), {storage}"] = {
+                "detector": "recorder", "bound_ms": 500.0, "n": len(lost), "p50_ms": percentile(lost, 50),
+                "max_ms": max(lost), "fault": ["data lost before the kill; checkpoint every 0.25 s"]}
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    return out
+
+
+def _recorded(bag: Path) -> bool:
+    """A checkpoint has counted a message (metadata.yaml's first message_count; no YAML parse: this is
+    polled between messages)."""
+    import re
+    try:
+        m = re.search(r"^  message_count: (\d+)", (bag / "metadata.yaml").read_text(), re.M)
+    except OSError:
+        return False
+    return bool(m) and int(m.group(1)) > 0
+
+
+# -------------------------------------------------------------------------------------------- report
+def report(res: dict) -> str:
+    rows = ["| fault | detected by | bound | median | max | n |", "|---|---|---:|---:|---:|---:|"]
+    for name, r in res["cases"].items():
+        bound = "at once" if r["bound_ms"] == 0.0 else f"{r['bound_ms']:g} ms"
+        rows.append(f"| {name} | {r['detector']} | {bound} | {r['p50_ms']:.2f} ms | {r['max_ms']:.2f} ms | {r['n']} |")
+    head = (f"Measured by `./ehs bench-safety --repeats {res['repeats']}` on {res['machine']} "
+            f"({res['date']}): from the injected fault to the safe output as the actuator sees it (the bridge: "
+            "the first stop frame on the bus; the controller: the safe command handed to its publisher; the sim "
+            "plant: the input it integrates; the recorder: the data a kill loses). \"bound\" is the design's: "
+            "a configured timeout, or at once (the faulty frame or sample itself).\n\n")
+    return head + "\n".join(rows) + "\n"
+
+
+def _into(doc: Path, table: str) -> int:
+    text = doc.read_text()
+    begin, end = "<!-- safety-bench:begin", "<!-- safety-bench:end -->"
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        print(f"ehs bench-safety: {doc} has no safety-bench markers", file=sys.stderr)
+        return 2
+    i = text.index("\n", i) + 1
+    doc.write_text(text[:i] + "\n" + table + "\n" + text[j:])
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ehs bench-safety", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=20, help="injections per fault (default: %(default)s)")
+    ap.add_argument("--only", choices=("bridge", "controller", "plant", "recorder"), action="append",
+                    help="measure only these groups (repeatable)")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--report", metavar="RESULT.json", default=None,
+                    help="print the markdown table of a saved --json result and exit")
+    ap.add_argument("--into", metavar="DOC.md", default=None,
+                    help="with --report: replace the table between the safety-bench markers of DOC.md")
+    a = ap.parse_args(argv)
+    if a.report:
+        table = report(json.loads(Path(a.report).read_text()))
+        if a.into:
+            return _into(Path(a.into), table)
+        print(table, end="")
+        return 0
+    if a.repeats < 1:
+        print("ehs bench-safety: --repeats must be >= 1", file=sys.stderr)
+        return 2
+    from .experiment import isolate_graph
+    isolate_graph(lambda s: print(s, file=sys.stderr))
+    groups = a.only or ["bridge", "controller", "plant", "recorder"]
+    fns = {"bridge": bridge_cases, "controller": controller_cases, "plant": plant_cases,
+           "recorder": recorder_cases}
+    cases = {}
+    with tempfile.TemporaryDirectory(prefix="ehs_bench_safety_") as d:
+        for g in groups:
+            print(f"ehs bench-safety: {g} ...", file=sys.stderr)
+            cases.update(fns[g](max(1, a.repeats if g != "recorder" else min(a.repeats, 8)), Path(d)))
+    import platform
+    res = {"repeats": a.repeats, "machine": f"{platform.node()} ({os.cpu_count()} CPUs, {platform.python_version()})",
+           "date": time.strftime("%Y-%m-%d"), "cases": cases}
+    if a.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(report(res), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,512 @@
+"""Rule 4: the bridge is a safety layer of its own, and the rest of the stack hears of its stops.
+
+Two levels.  BridgeCore (ROS-free, simulated time: exact bounds, many cases) gets the frames of a
+board with each fault injected.  The node level builds the real BridgeNode in this process on a
+private virtual CAN bus with a test "board" on the other end, and the real ControllerNode and
+PlantNode; what the node sends on the bus or publishes is what is checked.
+
+Before issue 14: an invalid transmitter current was counted as 0 Pa (nothing tripped), lost Pressures
+frames left the last pressures valid for 2 s, the board's own faults were ignored, a valve voltage
+went out as rad/s, two controllers could drive one pump, a reset stepped the pump to full speed, the
+lifecycle said 'active' during a latch, and the controller wound up to full scale against a stopped
+pump."""
+import math
+import time
+import uuid
+
+import pytest
+
+from ehs_hw_bridge.core import ACTIVE, FAULT, INACTIVE, BridgeCore, BridgeParams, SafetyParams
+from hw_bridge.test_hw_bridge import CODEC, enc, is_stop, pres, running_core
+
+
+def status(**bits):
+    v = {"CurrentLimit": 0, "OverTemperature": 0, "Busy": 0, "Temperature": 40, "MotorCurrent": 1.0, "Counter": 1,
+         "CommandSequence": 0}
+    v.update(bits)
+    return CODEC.encode("BoardStatus", v)
+
+
+def heartbeat(state, counter=1):
+    return CODEC.encode("HeartbeatBoard", {"Counter": counter, "State": state})
+
+
+def speed_byte(frame):
+    arb, data = frame
+    name, v = CODEC.decode(arb, data)
+    assert name == "MotorCommand"
+    return 0 if v["Direction"] == 0 else v["Speed"]
+
+
+# ------------------------------------------------------------------- invalid transmitter readings
+@pytest.mark.parametrize("mA", [0.0, 2.0, 3.5, 21.5, 25.0])
+@pytest.mark.parametrize("channel", [0, 1])
+def test_an_invalid_transmitter_current_stops_the_pump_at_once(mA, channel):
+    core = running_core()
+    currents = [8.0, 6.0]
+    currents[channel] = mA
+    core.on_frame(*enc(1000, 10), 0.010)
+    m, frames = core.on_frame(*pres(*currents), 0.010)
+    assert frames and is_stop(frames[0]), (mA, core.fault)
+    assert core.state == FAULT and f"P{channel + 1}" in core.fault and "mA" in core.fault
+    assert m is not None and not (m.p1_valid if channel == 0 else m.p2_valid)
+    frame, _ = core.command(50.0, 0.011)
+    assert is_stop(frame)                                  # latched
+
+
+@pytest.mark.parametrize("mA", [3.7, 4.0, 20.0, 20.9])
+def test_a_current_inside_the_namur_band_is_a_pressure(mA):
+    core = running_core(pressure_max=3.0e7)                # the band's top (20-21 mA) is above the range's end
+    core.on_frame(*enc(1000, 10), 0.010)
+    m, frames = core.on_frame(*pres(mA, 6.0), 0.010)
+    assert not frames and core.state == ACTIVE and m.p1_valid and math.isfinite(m.p1)
+
+
+# ------------------------------------------------------------------------------ lost Pressures frames
+@pytest.mark.parametrize("timeout", [0.01, 0.02, 0.05])
+def test_pressures_that_stop_while_the_encoder_goes_on_stop_the_pump_within_the_sensor_timeout(timeout):
+    core = running_core(sensor_timeout=timeout)
+    t_last = 9e-3                                          # the last Pressures frame
+    published, t_stop = [], None
+    for i in range(1, 200):
+        t = t_last + i * 1e-3
+        m, frames = core.on_frame(*enc(1000, 9 + i), t)     # EncoderCounts only
+        if m is not None:
+            published.append(m)
+        cmd, _ = core.command(50.0, t)
+        frames = frames + core.tick(t)
+        if t_stop is None and (any(is_stop(f) for f in frames) or core.state == FAULT):
+            t_stop = t
+            break
+    # detected at the next sample's EncoderCounts (1 ms), tripped once that is sensor_timeout old
+    assert t_stop is not None and t_stop - t_last <= timeout + 3e-3, (t_stop, core.fault)
+    assert "Pressures" in core.fault
+    # every sample completed without its own Pressures frame carried invalid pressures
+    assert published and all(not m.p1_valid and not m.p2_valid for m in published)
+
+
+def test_a_sample_whose_pressures_are_still_queued_is_not_a_lost_pressures_frame():
+    """After a stall of the bridge's own process the board's frames wait in the queue: the EncoderCounts
+    of a sample is read 25 ms after the last Pressures, and its own Pressures right behind it.  That is
+    no sensor fault (before the fix the watchdog compared the two arrival times and tripped)."""
+    core = running_core(sensor_timeout=0.02, command_timeout=5.0)
+    t = 0.009 + 0.025                                      # the process stalled for 25 ms
+    _m, frames = core.on_frame(*enc(1000, 10), t)
+    assert not frames and not any(is_stop(f) for f in core.tick(t)) and core.state == ACTIVE, core.fault
+    m, frames = core.on_frame(*pres(8.0, 6.0), t + 1e-5)
+    assert m is not None and m.p1_valid and core.state == ACTIVE
+
+
+def test_a_stall_of_the_bridge_process_with_frames_queued_is_not_a_sensor_timeout():
+    """BridgeIO.read drains what has arrived before it judges a silence: 30 ms of the board's samples
+    queued while the reader did not run come out as samples, not as a sensor timeout."""
+    import can
+
+    from ehs_hw_bridge.bridge_io import BridgeIO
+    channel = f"stall_{uuid.uuid4().hex[:8]}"
+    board = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    io = BridgeIO(BridgeParams(safety=SafetyParams(sensor_timeout=0.02, command_timeout=5.0, rearm_ramp=0.0)),
+                  CODEC, bus, 1e-3)
+    try:
+        def send(frame):
+            board.send(can.Message(arbitration_id=frame[0], data=frame[1], is_extended_id=False))
+        for k in range(3):
+            send(enc(1000 + k, k))
+            send(pres(8.0, 6.0))
+            assert io.read(time.monotonic() + 1.0) is not None
+        io.activate()
+        io.write(50.0, None)
+        t_stall = time.monotonic()
+        for k in range(3, 33):                             # the board goes on while the reader stalls
+            send(enc(1000 + k, k))
+            send(pres(8.0, 6.0))
+            time.sleep(0.001)
+        while time.monotonic() - t_stall < 0.03:
+            time.sleep(0.001)
+        io.write(50.0, None)                               # the command watchdog is not what is tested
+        got = [io.read(time.monotonic() + 1.0) for _ in range(30)]
+        assert all(m is not None and m.p1_valid for m in got)
+        assert io.core.state == ACTIVE, io.core.fault
+    finally:
+        io.close()
+        board.shutdown()
+
+
+# ------------------------------------------------------------------------------- the board's faults
+@pytest.mark.parametrize("frame, what", [
+    (status(OverTemperature=1), "over-temperature"),
+    (status(CurrentLimit=1), "current limit"),
+    (heartbeat(3), "fault state"),
+])
+def test_the_boards_own_faults_stop_the_pump(frame, what):
+    core = running_core()
+    _m, frames = core.on_frame(*frame, 0.010)
+    assert frames and is_stop(frames[0]) and what in core.fault, core.fault
+    assert core.reset()
+    with pytest.raises(RuntimeError, match=what):          # still present: activation refused
+        core.activate(0.011)
+
+
+@pytest.mark.parametrize("frame", [status(), status(Busy=1), heartbeat(1), heartbeat(2)])
+def test_a_healthy_board_report_is_no_fault(frame):
+    core = running_core()
+    _m, frames = core.on_frame(*frame, 0.010)
+    assert not frames and core.state == ACTIVE
+
+
+@pytest.mark.parametrize("board_timeout", [0.15, 0.35, 1.0])
+def test_a_board_heartbeat_that_stops_stops_the_pump(board_timeout):
+    core = running_core(board_timeout=board_timeout)
+    core.on_frame(*heartbeat(1), 0.010)                    # arms the board watchdog
+    t_stop = None
+    for i in range(1, 3000):
+        t = 0.010 + i * 1e-3
+        core.on_frame(*enc(1000, 10 + i), t)
+        core.on_frame(*pres(8.0, 6.0), t)
+        core.command(50.0, t)
+        if any(is_stop(f) for f in core.tick(t)):
+            t_stop = t
+            break
+    assert t_stop is not None and board_timeout < t_stop - 0.010 <= board_timeout + 2e-3, t_stop
+    assert "heartbeat" in core.fault
+
+
+def test_a_board_that_never_sent_a_heartbeat_is_not_a_fault():
+    """The watchdog arms with the first HeartbeatBoard (older boards: the sensor timeout covers them)."""
+    core = running_core(board_timeout=0.05)
+    for i in range(1, 200):
+        t = 0.010 + i * 1e-3
+        core.on_frame(*enc(1000, 10 + i), t)
+        core.on_frame(*pres(8.0, 6.0), t)
+        core.command(50.0, t)
+        assert not any(is_stop(f) for f in core.tick(t))
+
+
+# ---------------------------------------------------------------------------------- command mode
+def test_a_command_of_another_mode_trips_instead_of_being_sent_as_rad_per_s():
+    core = running_core()
+    frame, _ = core.command(5.0, 0.010, pump_speed=False)   # 5 V of a valve controller
+    assert is_stop(frame) and core.state == FAULT and "mode" in core.fault
+    frame, _ = core.command(50.0, 0.011)
+    assert is_stop(frame)
+
+
+# ------------------------------------------------------------------------------------ re-arm ramp
+@pytest.mark.parametrize("ramp", [0.2, 0.5, 2.0])
+def test_after_a_reset_the_pump_ramps_instead_of_jumping(ramp):
+    import dataclasses
+    core = running_core()
+    core.apply(dataclasses.replace(core.p, safety=dataclasses.replace(core.p.safety, rearm_ramp=ramp)))
+    core.trip("e-stop service", 0.010)
+    assert core.reset() == "e-stop service"
+    t0 = 0.020
+    core.on_frame(*enc(1000, 11), t0)
+    core.on_frame(*pres(8.0, 6.0), t0)
+    core.activate(t0)
+    full = speed_byte(core.command(core.full_speed(), 5.0)[0])     # what full speed is, for the check
+    core.t_armed = t0
+    bytes_ = []
+    for i in range(int(ramp / 1e-3) + 50):
+        t = t0 + i * 1e-3
+        b = speed_byte(core.command(2 * core.full_speed(), t)[0])  # the controller asks for more than full
+        bytes_.append((t - t0, b))
+    assert bytes_[0][1] == 0                                        # the first frame after the reset: stopped
+    assert all(b2 >= b1 for (_, b1), (_, b2) in zip(bytes_, bytes_[1:]))
+    for dt, b in bytes_:
+        assert b <= math.ceil(full * dt / ramp) + 1, (dt, b, full)   # within the linear cap
+    assert bytes_[-1][1] == full
+
+
+def test_activation_itself_ramps_too():
+    core = BridgeCore(BridgeParams(safety=SafetyParams(rearm_ramp=0.5)), CODEC)
+    core.activate(0.0)
+    assert speed_byte(core.command(300.0, 0.0)[0]) == 0
+    assert 0 < speed_byte(core.command(300.0, 0.1)[0]) < speed_byte(core.command(300.0, 0.6)[0])
+
+
+# ================================================================================== node level
+class Board:
+    """The I/O board's end of a private virtual CAN bus."""
+
+    def __init__(self, channel):
+        import can
+        self.can = can
+        self.bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.k = 0
+
+    def send(self, frame):
+        arb, data = frame
+        self.bus.send(self.can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+
+    def sample(self, angle=0.5, mA=(8.0, 6.0)):
+        self.send(enc(int(angle * 20000 / (2 * math.pi)), self.k & 0xFFFF))
+        self.send(pres(*mA))
+        self.k += 1
+
+    def motor_frames(self):
+        out = []
+        while True:
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                return out
+            if msg.arbitration_id == CODEC.id_of["MotorCommand"]:
+                out.append((msg.arbitration_id, bytes(msg.data)))
+
+    def close(self):
+        self.bus.shutdown()
+
+
+@pytest.fixture
+def bridge(in_process, tmp_path):
+    """``make(composed=True, **safety)`` -> (BridgeNode, Board), configured and active."""
+    from conftest import load_doc, write_doc
+    from ehs_hw_bridge.bridge_node import BridgeNode
+    boards = []
+
+    def make(composed=True, **safety):
+        doc = load_doc("bench_ch6a_esmobc.yaml")
+        channel = f"safety_{uuid.uuid4().hex[:8]}"
+        sec = doc["ehs_bridge"]["ros__parameters"]
+        sec["can"] = {"interface": "virtual", "channel": channel}
+        sec.setdefault("safety", {}).update({"command_timeout": 5.0, "sensor_timeout": 5.0, **safety})
+        f = write_doc(doc, tmp_path / f"bridge_{channel}.yaml")
+        node = in_process(BridgeNode, f, composed=composed)
+        board = Board(channel)
+        boards.append(board)
+        node.trigger_configure()
+        node.trigger_activate()
+        return node, board
+    yield make
+    for b in boards:
+        b.close()
+
+
+def _read(node, board, **kw):
+    board.sample(**kw)
+    return node.read(time.monotonic() + 2.0)
+
+
+def _trigger(name):
+    from std_srvs.srv import Trigger
+    return getattr(Trigger, name)()
+
+
+def _statuses(node):
+    got = []
+    pub = node.pub_status.publish
+    node.pub_status.publish = lambda msg: (got.append((msg.state, msg.source, msg.fault)), pub(msg))
+    return got
+
+
+def test_the_lifecycle_leaves_active_while_the_bridge_is_faulted(bridge):
+    from ehs_msgs.msg import ActuatorStatus
+    from ehs_ros.rclpy_compat import lifecycle_state
+    node, board = bridge()
+    got = _statuses(node)
+    for _ in range(3):
+        assert _read(node, board) is not None
+        node.write(50.0, None)
+    node.supervise()
+    assert lifecycle_state(node) == "active" and got[-1][0] == ActuatorStatus.ACTIVE
+    node.on_estop(_trigger("Request"), _trigger("Response"))
+    node.supervise()
+    assert lifecycle_state(node) == "inactive"
+    assert got[-1][0] == ActuatorStatus.FAULT and "e-stop" in got[-1][2]
+    r = node.on_reset(_trigger("Request"), _trigger("Response"))
+    assert r.success and r.message.startswith("cleared: e-stop service")
+    node.supervise()
+    assert lifecycle_state(node) == "active" and got[-1][0] == ActuatorStatus.ACTIVE
+
+
+def test_a_broken_wire_stops_the_pump_and_a_reset_says_it_is_still_there(bridge):
+    node, board = bridge()
+    for _ in range(3):
+        _read(node, board)
+        node.write(50.0, None)
+    board.motor_frames()
+    m = _read(node, board, mA=(0.0, 6.0))                  # P1's wire breaks
+    assert m is not None and not m.p1_valid
+    assert node.io.core.state == FAULT and "P1" in node.io.core.fault
+    frames = board.motor_frames()
+    assert frames and all(is_stop(f) for f in frames)
+    r = node.on_reset(_trigger("Request"), _trigger("Response"))
+    assert not r.success and "cleared: pressure transmitter P1" in r.message and "still present" in r.message
+    node.write(50.0, None)
+    assert all(is_stop(f) for f in board.motor_frames())    # the output stays stopped
+    _read(node, board)                                       # the wire is mended
+    r = node.on_reset(_trigger("Request"), _trigger("Response"))
+    assert r.success and "still present" not in r.message, r.message
+
+
+def test_a_valve_voltage_on_the_pump_bridge_trips_at_node_level(bridge):
+    from ehs_msgs.msg import ActuatorCommand
+    node, board = bridge(composed=False)
+    _read_standalone = board.sample
+    _read_standalone()
+    msg = ActuatorCommand()
+    msg.mode, msg.value = ActuatorCommand.MODE_VALVE_VOLTAGE, 5.0
+    node.on_command(msg)
+    assert node.io.core.state == FAULT and "mode" in node.io.core.fault
+    msg.mode, msg.value = ActuatorCommand.MODE_PUMP_SPEED, 50.0
+    node.on_command(msg)
+    frames = board.motor_frames()
+    assert frames and all(is_stop(f) for f in frames)
+
+
+def test_a_second_command_publisher_stops_the_pump_and_names_both_nodes(bridge):
+    import rclpy
+
+    from conftest import wait_for
+    from ehs_msgs.msg import ActuatorCommand
+    from ehs_ros import topics
+    node, board = bridge(composed=False)
+    a = rclpy.create_node("controller_a", context=node.context)
+    pa = a.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+    node.supervise()
+    assert node.io.core.state == ACTIVE                     # one controller: fine
+    b = rclpy.create_node("controller_b", context=node.context)
+    pb = b.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)
+    try:
+        assert wait_for(lambda: len(node.get_publishers_info_by_topic(topics.COMMAND)) >= 2)
+        node.supervise()
+        assert node.io.core.state == FAULT
+        assert "controller_a" in node.io.core.fault and "controller_b" in node.io.core.fault
+        assert all(is_stop(f) for f in board.motor_frames()[-1:])
+    finally:
+        a.destroy_publisher(pa)
+        b.destroy_publisher(pb)
+        a.destroy_node()
+        b.destroy_node()
+
+
+def test_a_reset_at_node_level_does_not_step_the_pump_to_full_speed(bridge):
+    node, board = bridge(rearm_ramp=2.0)
+    for _ in range(3):
+        _read(node, board)
+        node.write(300.0, None)
+    node.on_estop(_trigger("Request"), _trigger("Response"))
+    node.supervise()
+    board.motor_frames()
+    node.on_reset(_trigger("Request"), _trigger("Response"))
+    _read(node, board)
+    node.write(300.0, None)                                 # the controller still asks for full speed
+    first = board.motor_frames()[-1]
+    full = speed_byte(node.io.core.command(node.io.core.full_speed(), time.monotonic() + 10.0)[0])
+    assert speed_byte(first) < 0.5 * full, (speed_byte(first), full)
+
+
+# ------------------------------------------------------------------------- the controller hears it
+@pytest.mark.parametrize("scenario", ["ch6a_pid.yaml", "ch6a_esmobc.yaml"])
+def test_the_controller_freezes_while_the_actuator_is_stopped(in_process, tmp_path, scenario):
+    """Integrators and observers hold their states; the output is the safe value; afterwards control
+    resumes from the frozen states (not from a wound-up integral)."""
+    from conftest import scenario_copy
+    from ehs_controllers.controller_node import ControllerNode
+    from ehs_core.signals import Measurement
+    from ehs_msgs.msg import ActuatorStatus
+    from ehs_ros import convert
+    node = in_process(ControllerNode, scenario_copy(tmp_path, scenario))
+    cmds = []
+    pub = node.pub_cmd.publish
+    node.pub_cmd.publish = lambda msg: (cmds.append((msg.value, msg.safe_state, msg.reason)), pub(msg))
+
+    def feed(k):                                             # the actuator does not move: a growing error
+        node.on_sensor(convert.sensor_msg(Measurement(k=k, t=k * 1e-3, angle=0.0, p1=4.0e6, p2=3.0e6)))
+
+    def frozen():
+        c = node.stack.controller
+        return (getattr(c, "integral", None), repr(getattr(node.stack.observers[0], "z", None)))
+    for k in range(50):
+        feed(k)
+    before = frozen()
+    import copy
+    twin = copy.deepcopy(node.stack)                      # the stack as it was stopped
+    st = ActuatorStatus()
+    st.state, st.source, st.fault = ActuatorStatus.FAULT, "bridge", "e-stop service"
+    node.on_actuator_status(st)
+    for k in range(50, 3000):
+        feed(k)
+    assert frozen() == before
+    assert all(safe and u == node.stack.safe_value and "actuator stopped" in why for u, safe, why in cmds[50:])
+    st.state, st.fault = ActuatorStatus.ACTIVE, ""
+    node.on_actuator_status(st)
+    feed(3000)
+    u, safe, _ = cmds[-1]
+    assert not safe
+    # control resumes from the states frozen at the stop, the first interval counted as one period
+    twin.hold("bridge: e-stop service")
+    twin.release()
+    expect = twin.step(Measurement(k=3000, t=3.0, angle=0.0, p1=4.0e6, p2=3.0e6)).command
+    assert u == expect.u and frozen()[0] == getattr(twin.controller, "integral", None)
+
+
+def test_the_real_time_sim_plant_stops_like_the_bridge_when_commands_stop(in_process, tmp_path):
+    """The sim plant's command watchdog: the same timeout, the same safe input (0), latched until ~/reset,
+    and on ehs/actuator_status."""
+    import threading
+
+    from conftest import scenario_copy, wait_for
+    from ehs_hw_bridge.core import SafetyParams as BridgeSafety
+    from ehs_msgs.msg import ActuatorCommand, ActuatorStatus
+    from ehs_plant_sim.plant_node import PlantNode
+
+    def edit(doc):
+        doc["/**"]["ros__parameters"]["run"].update(mode="realtime", duration=30.0, window_t0=1.0, window_t1=30.0)
+    node = in_process(PlantNode, scenario_copy(tmp_path, "ch6a_esmobc.yaml", edit=edit))
+    assert node.ls.command_timeout == BridgeSafety().command_timeout       # the same reflex as the bench
+    got = _statuses(node)
+    applied = []
+    advance = node.sim.advance
+    node.sim.advance = lambda u: (applied.append(u), advance(u))
+    th = threading.Thread(target=node.realtime_loop, daemon=True)
+    th.start()
+    try:
+        msg = ActuatorCommand()
+        msg.mode, msg.value = ActuatorCommand.MODE_PUMP_SPEED, 100.0
+        for k in range(30):
+            msg.sample = node.sim.k
+            node.on_command(msg)
+            time.sleep(0.002)
+        assert wait_for(lambda: node.latched, timeout=20.0)
+        assert "command watchdog" in node.latched
+        assert got and got[-1][0] == ActuatorStatus.FAULT and got[-1][1] == "sim"
+        n = len(applied)
+        assert wait_for(lambda: len(applied) > n + 20, timeout=20.0)
+        assert set(applied[n:]) == {0.0}
+        node.on_command(msg)                                  # a late command does not re-arm it
+        n = len(applied)
+        assert wait_for(lambda: len(applied) > n + 20, timeout=20.0) and set(applied[n + 2:]) == {0.0}
+        r = node.on_reset(_trigger("Request"), _trigger("Response"))
+        assert r.message.startswith("cleared: command watchdog") and not node.latched
+        assert got[-1][0] == ActuatorStatus.ACTIVE
+    finally:
+        node.done = True
+        th.join(timeout=10.0)
+
+
+# ---------------------------------------------------------------------- latches logged when they happen
+def test_every_latch_is_logged_when_it_happens(bridge, in_process, tmp_path, capfd):
+    """The bridge's core-detected fault, the controller's guard latch and the sim plant's watchdog are in
+    the log at once - not only in a reset reply or the final summary."""
+    import dataclasses
+
+    from conftest import scenario_copy
+    from ehs_controllers.controller_node import ControllerNode
+    from ehs_core.signals import Measurement
+    from ehs_ros import convert
+    node, board = bridge()
+    _read(node, board)
+    _read(node, board, mA=(25.0, 6.0))                     # a short: the transmitter's current too high
+    c = in_process(ControllerNode, scenario_copy(tmp_path, "ch6a_esmobc.yaml"))
+    good = Measurement(k=0, t=0.0, angle=0.1, p1=4.0e6, p2=3.0e6)
+    c.on_sensor(convert.sensor_msg(good))
+    c.on_sensor(convert.sensor_msg(dataclasses.replace(good, k=1, t=1e-3, angle=math.nan)))
+    text = ""
+    for _ in range(50):                                    # rcutils writes stderr itself
+        text += capfd.readouterr().err
+        if "motor stopped: pressure transmitter P1" in text and "latched: sample 1" in text:
+            break
+        time.sleep(0.05)
+    assert "motor stopped: pressure transmitter P1" in text, text[-2000:]
+    assert "latched: sample 1" in text, text[-2000:]
