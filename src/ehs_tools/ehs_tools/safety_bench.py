@@ -41,6 +41,18 @@ from ehs_runtime.timing import percentile
 
 
 # ------------------------------------------------------------------------------------ the bridge
+
+def pace(t_next: float, period: float = 1e-3) -> float:
+    """Sleep until the next tick of a ``period`` grid that started at ``t_next``; a grid more than
+    50 ms behind (a stalled VM) restarts from now instead of bursting to catch up."""
+    t_next += period
+    delay = t_next - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+    elif delay < -0.05:
+        t_next = time.monotonic()
+    return t_next
+
 class TestBoard:
     """The I/O board's end of a virtual bus: streams samples, heartbeats and status; records when the
     first stop frame after an injection arrives."""
@@ -108,12 +120,7 @@ class TestBoard:
                 st.update(self.status_bits)
                 self.send("BoardStatus", st)
             self.k += 1
-            t_next += 1e-3
-            delay = t_next - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.05:
-                t_next = time.monotonic()
+            t_next = pace(t_next)
 
     def _listen(self):
         motor = self.codec.id_of["MotorCommand"]
@@ -195,12 +202,7 @@ def bridge_cases(repeats: int, tmp: Path) -> dict:
                 msg.mode, msg.value = cmd["mode"], 100.0
                 node.on_command(msg)
                 cmd["last"] = time.monotonic()
-            t_next += 1e-3
-            d = t_next - time.monotonic()
-            if d > 0:
-                time.sleep(d)
-            elif d < -0.05:
-                t_next = time.monotonic()
+            t_next = pace(t_next)
     commander = threading.Thread(target=commands, daemon=True)
     s = node.cfg.bridge.safety
     out = {}
