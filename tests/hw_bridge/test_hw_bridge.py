@@ -259,21 +259,28 @@ def test_closed_loop_through_bridge_and_emulator_tracks_like_the_sim_plant(ros, 
 
 
 @pytest.mark.ros
-def test_sigterm_to_the_bridge_leaves_the_motor_stopped(tmp_path):
+def test_sigterm_to_the_bridge_leaves_the_motor_stopped(ros, tmp_path):
     """Mid-run SIGTERM: the last MotorCommand frames on the bus (raw CAN log) are stop frames."""
     import can
 
-    from conftest import start_node
+    from conftest import start_node, wait_for
+    from ehs_msgs.msg import ControllerState
+    from ehs_ros import topics
     log = tmp_path / "can.asc"
     f = hw_scenario(tmp_path, 30.0, log=log,
                     edit=lambda d: d["ehs_plant"]["ros__parameters"]["plant"].update(initial_angle=0.5))
+    seen = set()
+    n = ros.node("sigterm_watch")
+    n.create_subscription(ControllerState, topics.CONTROLLER_STATE, lambda m: seen.add(m.sample), topics.TELEMETRY)
     br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
     ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
     try:
-        time.sleep(6.0)                     # start-up, then some seconds of the loop running
+        # start-up, then some seconds of the loop running (2,000 samples answered)
+        assert wait_for(lambda: len(seen) >= 2000, timeout=60), f"{len(seen)} samples"
         br.send_signal(signal.SIGTERM)
         assert br.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "b.log").read_text()[-2000:]
     finally:
+        ros.drop(n)
         ctrl.send_signal(signal.SIGINT)
         try:
             ctrl.wait(timeout=20)

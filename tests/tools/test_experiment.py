@@ -6,13 +6,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
 
-from conftest import short_scenario, start_node
+from conftest import short_scenario, start_node, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -126,7 +125,9 @@ def test_experiment_with_an_unknown_controller_fails_before_running(tmp_path):
 def test_sigterm_during_a_run_leaves_a_readable_bag(ros, tmp_path):
     """The recorder is stopped with SIGTERM in the middle of a run (sqlite3 storage): the bag
     is closed and holds every message received until then."""
+    from ehs_msgs.msg import ControllerState
     from ehs_record import bagio
+    from ehs_ros import topics
     f = short_scenario(tmp_path, duration=30.0, name="ch4_slow_desmo_bc.yaml")
     bag = tmp_path / "bag"
     from ehs_tools.procs import executable
@@ -136,14 +137,17 @@ def test_sigterm_during_a_run_leaves_a_readable_bag(ros, tmp_path):
     plant = start_node("ehs_plant_sim", "plant_node", f, "-p", "lockstep.wait_for_telemetry:=1",
                        "-p", "lockstep.wait_for_subscribers:=2", log=tmp_path / "p.log")
     ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+    seen = set()
+    n = ros.node("sigterm_rec_watch")
+    n.create_subscription(ControllerState, topics.CONTROLLER_STATE, lambda m: seen.add(m.sample), topics.TELEMETRY)
     try:
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 30 and "graph connected" not in (tmp_path / "p.log").read_text():
-            time.sleep(0.1)
-        time.sleep(1.5)
+        assert wait_for(lambda: "graph connected" in (tmp_path / "p.log").read_text(), timeout=30)
+        # in the middle of the run: well past the first samples, long before its 30,000
+        assert wait_for(lambda: len(seen) >= 1500, timeout=60), f"{len(seen)} samples"
         rec.send_signal(signal.SIGTERM)
         assert rec.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "rec.log").read_text()
     finally:
+        ros.drop(n)
         for p in (plant, ctrl):
             p.send_signal(signal.SIGINT)
         for p in (plant, ctrl, rec):

@@ -34,7 +34,7 @@ def generate_launch_description():
         DeclareLaunchArgument("params_file", default_value=default, description="scenario parameters file"),
         DeclareLaunchArgument("plant", default_value="sim", choices=["sim", "hw"],
                               description="sim: plant_node; hw: bridge_node (CAN bench or emulator)"),
-        # publish in the caller's thread (notes/timing.md): faster lockstep, no async writer thread
+        # publish in the caller's thread (docs/realtime.md): faster lockstep, no async writer thread
         SetEnvironmentVariable("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS"),
         sim,
         hw,

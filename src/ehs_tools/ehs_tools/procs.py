@@ -96,7 +96,7 @@ def start(pkg: str, exe: str, args: list, log_path: Path, opts: RtOptions = RtOp
     log = open(log_path, "w")
     cmd = [executable(pkg, exe), *args]
     env = dict(env or os.environ)
-    # Fast DDS publishes in the caller's thread: ~50 % more lockstep steps/s here (notes/timing.md), and no
+    # Fast DDS publishes in the caller's thread: ~50 % more lockstep steps/s here (docs/realtime.md), and no
     # asynchronous writer thread that could starve a SCHED_FIFO process's executor
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
