@@ -5,6 +5,7 @@ import copy
 import math
 import os
 import random
+import signal
 import subprocess
 import sys
 import time
@@ -109,6 +110,18 @@ def call_service(node, srv_type, name, request, timeout=10.0):
     fut = cli.call_async(request)
     assert wait_for(fut.done, timeout=timeout), f"{name} did not answer"
     return fut.result()
+
+
+def stop_all(*procs, sig=signal.SIGINT, timeout=20):
+    """Signal the processes still running, then wait for each (``timeout`` s), killing one that hangs."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
 
 
 def run_to_exit(p, timeout=60):

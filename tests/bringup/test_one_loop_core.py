@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from conftest import call_service, executable, wait_for
+from conftest import call_service, executable, stop_all, wait_for
 from ehs_core.files import find_config
 
 SCENARIO = "scenarios/hw_emulated_rt_ch6a_esmobc.yaml"
@@ -72,13 +72,6 @@ def test_a_parameter_change_and_an_estop_act_the_same_in_both(ros, tmp_path, com
         assert wait_for(lambda: any(b.get("state") == "active" for b in bridge[n:]), timeout=10)
     finally:
         ros.drop(node)
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(2)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_all(*procs)
     logs = "".join((tmp_path / f"p{i}.log").read_text() for i in range(len(procs)))
     assert "parameters updated" in logs

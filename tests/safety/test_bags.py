@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import executable, run_to_exit, wait_for
+from conftest import executable, run_to_exit, stop_all, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -155,14 +155,7 @@ def test_a_recorder_that_fails_does_not_stop_a_lockstep_run(tmp_path):
         assert plant.wait(timeout=300) == 0, (tmp_path / "plant.log").read_text()[-2000:]
         assert rec.wait(timeout=60) == 1, (tmp_path / "rec.log").read_text()[-2000:]
     finally:
-        for p in (rec, ctrl, plant):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in (rec, ctrl, plant):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_all(rec, ctrl, plant)
     assert "samples" in (tmp_path / "plant.log").read_text()
     assert len(_bag_samples(bag)) > 0
 

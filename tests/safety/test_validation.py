@@ -51,20 +51,19 @@ def test_every_float_parameter_of_plant_and_controller_refuses_non_finite_values
     assert not accepted, f"accepted {bad}: {accepted}"
 
 
-def _controller(name, **over):
-    doc = load_doc(name)
-    d = node_parameters(doc, "ehs_controller")
+def _config(build, node, name, over):
+    d = node_parameters(load_doc(name), node)
     for k, v in over.items():
         _set(d, k, v)
-    return controller_config(d)
+    return build(d)
+
+
+def _controller(name, **over):
+    return _config(controller_config, "ehs_controller", name, over)
 
 
 def _plant(name, **over):
-    doc = load_doc(name)
-    d = node_parameters(doc, "ehs_plant")
-    for k, v in over.items():
-        _set(d, k, v)
-    return plant_config(d)
+    return _config(plant_config, "ehs_plant", name, over)
 
 
 @pytest.mark.parametrize("scenario, key, value, message", [

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import short_scenario, start_node, wait_for
+from conftest import short_scenario, start_node, stop_all, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -148,13 +148,7 @@ def test_sigterm_during_a_run_leaves_a_readable_bag(ros, tmp_path):
         assert rec.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "rec.log").read_text()
     finally:
         ros.drop(n)
-        for p in (plant, ctrl):
-            p.send_signal(signal.SIGINT)
-        for p in (plant, ctrl, rec):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_all(plant, ctrl, rec)
     r = bagio.read_run(bag)
     assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.db3"))
     n = r.topics["ehs/controller_state"]
