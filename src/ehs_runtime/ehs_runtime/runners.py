@@ -46,6 +46,15 @@ class RunLog:
     def empty(cls):
         return cls(*[[] for _ in range(15)])
 
+    def add(self, t: float, k: int, r: float, y: float, truth, u: float, c, safe: bool, est) -> None:
+        """One sample: time, reference, measured angle, the plant's truth, the applied input u, the
+        command c (raw value, saturation), whether it was the safe value, and the estimate."""
+        self.t.append(t); self.k.append(k); self.r.append(r); self.y.append(y)
+        self.e.append(truth.x1 - r); self.u.append(u); self.u_raw.append(c.u_raw)
+        self.saturated.append(c.saturated); self.safe.append(safe)
+        self.x2.append(truth.x2); self.d1.append(truth.d1); self.d2.append(truth.d2)
+        self.est_x2.append(est.state("x2")); self.est_d1.append(est.d1); self.est_d2.append(est.d2)
+
 
 def run_offline(scn: Scenario, shadow_observers: tuple = ()) -> RunLog:
     """The closed loop of ``scn`` with plain function calls (the batch reference)."""
@@ -59,11 +68,7 @@ def run_offline(scn: Scenario, shadow_observers: tuple = ()) -> RunLog:
         out = stack.step(m)
         c = out.command
         est = out.estimates[0]
-        log.t.append(m.t); log.k.append(m.k); log.r.append(out.reference.r); log.y.append(m.angle)
-        log.e.append(tr.x1 - out.reference.r); log.u.append(c.u); log.u_raw.append(c.u_raw)
-        log.saturated.append(c.saturated); log.safe.append(c.safe)
-        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
-        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        log.add(m.t, m.k, out.reference.r, m.angle, tr, c.u, c, c.safe, est)
         if m.k < n:
             plant.advance(c.u)
     return log
@@ -124,11 +129,7 @@ def run_continuous(scn: Scenario) -> RunLog:
         plant.u = u
         tr = plant.truth()
         r = traj(t)
-        log.t.append(t); log.k.append(k); log.r.append(r.r); log.y.append(m.angle)
-        log.e.append(tr.x1 - r.r); log.u.append(u); log.u_raw.append(c.u_raw)
-        log.saturated.append(c.saturated); log.safe.append(False)
-        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
-        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        log.add(t, k, r.r, m.angle, tr, u, c, False, est)
         if k == n:
             break
         hint = [u]
