@@ -144,6 +144,12 @@ class LinearModel:
     def f_mech(self, x1, x2):
         return -self.a * x2
 
+    def f_mech_stiff(self, x1, x2):          # no stiff friction (PlantModel's default)
+        return 0.0
+
+    def solve_mech_implicit(self, x1, b, h):
+        return b
+
     def df_mech(self, x1, x2):
         return -self.a
 

@@ -483,3 +483,20 @@ def test_an_exception_on_the_executor_thread_ends_the_run_through_the_safe_exit(
     out = p.stdout + p.stderr
     assert p.returncode == 3, out
     assert "timer failed on the executor thread" in out and "on_exit ran" in out
+
+
+@pytest.mark.parametrize("name", ["ch6a_esmobc.yaml", "ch7_case1_deso_ofrc.yaml"])
+def test_lockstep_with_the_sampled_data_forms_equals_offline(ros, tmp_path, name):
+    """Issue 15: the implicit-explicit observer forms (the defaults of esmo and eso_dob) run in the ROS
+    graph as offline, command for command; and they are really in use (the explicit forms give other
+    commands)."""
+    from ehs_runtime.scenario import load_scenario
+    from ehs_runtime.runners import run_offline
+    from ehs_tools.reproduce import explicit_forms
+    scn = short_scenario(tmp_path, duration=0.5, name=name, tag=name[:4])
+    s = load_scenario(scn)
+    assert s.controller.observer_params.discretization == "imex"
+    c, _ = lockstep_run(ros, scn, name[:4], tmp_path, n=500)
+    off = run_offline(s)
+    assert c == off.u[:500]
+    assert run_offline(explicit_forms(s)).u[:500] != c

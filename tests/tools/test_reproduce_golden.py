@@ -4,7 +4,11 @@ architecture change of issue 13, commit 46e9b52).
 
 Chapters 3, 4, 6 and 7 run under PyPy where ./ehs setup made its venv (the same source, the same
 bytes: tested in tests/runtime/test_batch.py), else on CPython; Ch. 5's numpy networks run on
-CPython.  Ch. 5 in the continuous semantics takes ~17 minutes here: it is marked slow."""
+CPython.  Ch. 5 in the continuous semantics takes ~17 minutes here: it is marked slow.
+
+The sampled goldens pin the explicit sampled-data forms (``--variant explicit``: every observer's
+``discretization`` at rk4), the implementation they were written with; the implicit-explicit forms
+of issue 15 are the defaults now and are checked in tests/runtime/test_sampled.py."""
 import subprocess
 import sys
 from pathlib import Path
@@ -22,6 +26,8 @@ CASES = [(ch, sem) for ch in ("ch3", "ch4", "ch5", "ch6", "ch7") for sem in ("sa
     for ch, sem in CASES])
 def test_reproduce_json_is_unchanged(chapter, semantics):
     args = [sys.executable, "-m", "ehs_tools.cli", "reproduce", chapter, "--semantics", semantics, "--json"]
+    if semantics == "sampled":
+        args += ["--variant", "explicit"]
     if chapter != "ch5" and pypy.interpreter():
         args.append("--pypy")
     r = subprocess.run(args, capture_output=True, text=True, timeout=3600)

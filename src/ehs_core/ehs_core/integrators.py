@@ -12,6 +12,7 @@ sample in a lockstep loop at thousands of samples per second.
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 
@@ -64,4 +65,40 @@ def rk4_array(f, t: float, x, dt: float, substeps: int = 1):
         k3 = f(ti + hh, x + hh * k2)
         k4 = f(ti + h, x + h * k3)
         x = x + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def solve_tanh(b: float, c: float, k: float) -> float:
+    """The x with ``x + c tanh(k x) = b`` (c, k >= 0): the implicit Euler step of ``x' = -a tanh(k x) + r``
+    with c = h a, b = x_old + h r, which is what a steep smoothed sign (a sliding-mode injection
+    tanh(e/eps), a Coulomb friction tanh(tau1 x2)) needs at a step h far beyond 1/(a k).
+
+    The left side is strictly increasing, so the root is unique and lies in [b - c, b + c]; Newton's
+    method on that bracket, with a bisection step whenever Newton would leave it, converges in a few
+    iterations (about 4-8 at the project's gains).  This is the implicit discretisation of the
+    set-valued sign of Acary and Brogliato (2010), "Implicit Euler numerical scheme and chattering-free
+    implementation of sliding mode systems", Systems & Control Letters 59, with the sign regularised by
+    the thesis's boundary layer (Remark 4-3)."""
+    if c <= 0.0 or k <= 0.0:
+        return b
+    lo, hi = b - c, b + c
+    x = b / (1.0 + c * k)          # the root of the linearisation at 0: exact inside the layer
+    if not lo <= x <= hi:
+        x = 0.5 * (lo + hi)
+    tanh = math.tanh
+    for _ in range(60):
+        t = tanh(k * x)
+        g = x + c * t - b
+        if g > 0.0:
+            hi = x
+        elif g < 0.0:
+            lo = x
+        else:
+            return x
+        xn = x - g / (1.0 + c * k * (1.0 - t * t))
+        if not lo < xn < hi:
+            xn = 0.5 * (lo + hi)
+        if abs(xn - x) <= 1e-14 * (1.0 + abs(x)):
+            return xn
+        x = xn
     return x

@@ -36,7 +36,7 @@ from typing import Callable, ClassVar
 import numpy as np
 
 from .integrators import rk4, rk4_array
-from .params import ParamSet, pfield
+from .params import ConfigError, ParamSet, pfield
 from .signals import Command, Estimate, Limits, Measurement, Reference
 
 INPUT_KINDS = ("valve_voltage", "pump_speed")
@@ -114,6 +114,18 @@ class PlantModel(abc.ABC):
     @abc.abstractmethod
     def x3_from_pressures(self, p1: float, p2: float) -> float: ...
 
+    # the stiff part of f_mech, for implicit (IMEX) observer steps (docs/sampled.md)
+    def f_mech_stiff(self, x1: float, x2: float) -> float:
+        """The part of ``f_mech`` that is stiff in x2 and non-increasing (a steep smoothed Coulomb
+        sign); an implicit step treats it at the new state, the rest of f_mech stays explicit.
+        0 where the model declares none."""
+        return 0.0
+
+    def solve_mech_implicit(self, x1: float, b: float, h: float) -> float:
+        """The x2 with ``x2 = b + h f_mech_stiff(x1, x2)``: one implicit Euler step of the stiff part
+        (unique, since that part is non-increasing)."""
+        return b
+
 
 PLANT_MEMBERS = ("Params", "kind", "input_kind", "state_names", "default_input_limit", "derivatives",
                  "outputs", "initial_state", "thesis_state", "load_pressure_rate", "f_mech", "df_mech",
@@ -176,7 +188,12 @@ class Observer(Algorithm):
 @dataclass(frozen=True)
 class OdeParams(ParamSet):
     """Parameters every ODE observer has."""
-    substeps: int = pfield(1, doc="RK4 sub-steps per sample", lo=1, hi=1000)
+    substeps: int = pfield(1, doc="integration sub-steps per sample", lo=1, hi=1000)
+    discretization: str = pfield("rk4", doc="sampled-data form of the observer (docs/sampled.md): 'rk4' = explicit "
+                                 "RK4 of the continuous form, the measurement interpolated inside the sample; "
+                                 "'imex' = implicit-explicit Euler: the stiff terms (sliding-mode injections, the "
+                                 "model's steep friction) at the new sample, the rest explicit (observers that "
+                                 "declare it)", choices=("rk4", "imex"), runtime=False)
 
 
 class OdeObserver(Observer):
@@ -190,6 +207,13 @@ class OdeObserver(Observer):
     """
 
     continuous = True
+    imex: ClassVar[bool] = False           # declares imex_step (``discretization: imex``)
+
+    def set_params(self, params) -> None:
+        if getattr(params, "discretization", "rk4") == "imex" and not self.imex:
+            raise ConfigError("discretization", f"observer '{self.name}' has no implicit-explicit form "
+                                                "(choose rk4)")
+        super().set_params(params)
 
     def reset(self) -> None:
         self.z = None
@@ -211,11 +235,25 @@ class OdeObserver(Observer):
     def output(self, z, y1: float, y3: float, u: float) -> Estimate:
         """The estimate of the state z."""
 
+    def imex_step(self, z, y1: float, y3: float, u: float, h: float):
+        """One implicit-explicit Euler step of length h ending at the measured y1, y3
+        (only where ``imex`` is declared)."""
+        raise NotImplementedError
+
     def step(self, m: Measurement, u: float, dt: float) -> Estimate:
         y1, y3 = self.signals(m)
         if self.z is None:
             z0 = self.initial(y1, y3)
             self.z = z0 if isinstance(z0, np.ndarray) else tuple(z0)
+        elif self.p.discretization == "imex":
+            a1, a3 = self.y_prev
+            n = self.p.substeps
+            h = dt / n
+            z = self.z
+            for i in range(1, n + 1):
+                f = i / n
+                z = self.imex_step(z, a1 + (y1 - a1) * f, a3 + (y3 - a3) * f, u, h)
+            self.z = z
         else:
             a1, a3 = self.y_prev
             b1, b3 = (y1 - a1) / dt, (y3 - a3) / dt
@@ -313,6 +351,9 @@ def missing(kind: str, cls) -> list:
         out = [m for m in OBSERVER_MEMBERS if not _has(cls, m)]
         if getattr(cls, "continuous", False):
             out += [f"{m} (declared continuous = True)" for m in OBSERVER_CONTINUOUS_MEMBERS if not _has(cls, m)]
+        if getattr(cls, "imex", False) and "imex_step" not in vars(cls) and not any(
+                "imex_step" in vars(k) for k in cls.__mro__ if k is not OdeObserver):
+            out.append("imex_step (declared imex = True)")
         if getattr(cls, "adapted_by_controller", False):
             out += [f"{m} (declared adapted_by_controller = True)" for m in OBSERVER_FEEDBACK_MEMBERS
                     if not _has(cls, m)]

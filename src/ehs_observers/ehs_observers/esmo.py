@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ehs_core.integrators import solve_tanh
 from ehs_core.interfaces import OdeParams
 from ehs_core.params import pfield
 from ehs_core.signals import Estimate
@@ -33,6 +34,9 @@ class ESMOParams(OdeParams):
     eps: float = pfield(5.0e-4, doc="boundary layer of S(e) = tanh(e/eps) (Remark 4-3; E-8): ~1.6 encoder "
                         "counts, and eta/eps = 1000 1/s stays inside RK4's stability region at 1 ms",
                         unit="rad", lo=0.0, lo_open=True)
+    discretization: str = pfield("imex", doc="sampled-data form (docs/sampled.md): 'imex' (default: v_eq and the "
+                                 "steep friction implicit; M_e within 1.1x of the continuous design at 1 kHz) or "
+                                 "'rk4' (explicit RK4 of (6.2): 1.4-1.9x)", choices=("rk4", "imex"), runtime=False)
 
 
 class ESMO(PositionESO):
@@ -50,6 +54,23 @@ class ESMO(PositionESO):
         w = self.p.omega
         v = self.veq(z, y1)
         return (v, 3.0 * w * v, 3.0 * w * w * v, w ** 3 * v)
+
+    imex = True
+
+    def imex_step(self, z, y1, y3, u, h):
+        """Implicit-explicit Euler (docs/sampled.md): the sliding-mode injection v_eq at the new sample,
+        e+ = y1 - x1h+ from e+ + h eta tanh(e+/eps) = y1 - x1h - h x2h (the implicit discretisation of
+        the sign of Acary and Brogliato, 2010, with the boundary layer of Remark 4-3), the same v_eq in
+        every row (as (6.2) has it), the model's steep friction at the new x2h, the rest explicit in
+        row order (semi-implicit Euler)."""
+        p, m = self.p, self.model
+        w = p.omega
+        x1, x2, x3, xe = z
+        e = solve_tanh(y1 - x1 - h * x2, h * p.eta, 1.0 / p.eps)
+        v = p.eta * math.tanh(e / p.eps)
+        x2n = m.solve_mech_implicit(y1, x2 + h * (x3 + m.f_mech(y1, x2) - m.f_mech_stiff(y1, x2) + 3.0 * w * v), h)
+        x3n = x3 + h * (m.f_press(y1, x2n, x3) + m.g_in(y1, x3, u) * u + xe + 3.0 * w * w * v)
+        return (y1 - e, x2n, x3n, xe + h * w ** 3 * v)
 
     def output(self, z, y1, y3, u):
         r = self.rhs(z, y1, y3, u)

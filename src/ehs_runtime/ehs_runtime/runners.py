@@ -5,6 +5,9 @@
   command);
 * :func:`run_continuous` - the continuous semantics: plant, observer and controller
   integrated as one ODE, as the thesis's Simulink models with a fixed-step RK4;
+* :func:`run_hold` - a diagnostic semantics between the two: the controller sampled with its
+  zero-order hold, plant and observer integrated together as one ODE (the observer exact), so
+  the effect of the hold alone is seen (docs/sampled.md);
 * :func:`run` - a scenario in its own (or the given) semantics.
 """
 from __future__ import annotations
@@ -157,7 +160,69 @@ def run_continuous(scn: Scenario) -> RunLog:
     return log
 
 
+def run_hold(scn: Scenario) -> RunLog:
+    """The controller's ``step`` at each sample with the command held over the sample (as sampled),
+    the plant and an ODE observer integrated together with RK4 at the plant's sub-steps (as
+    continuous): the observer sees the plant's exact outputs, not an interpolation, and is
+    integrated as accurately as the plant.  Ideal sensors; an observer without a continuous form
+    is stepped at the samples."""
+    plant = PlantSimulator(scn.plant)
+    stack = ControlStack(scn.controller)
+    ctrl, obs, traj = stack.controller, stack.observers[0], stack.trajectory
+    if scn.plant.sensors.encoder.enabled or scn.plant.sensors.pressure.enabled:
+        raise ConfigError("run.semantics", "the hold semantics uses ideal sensors; disable sensors.*")
+    nom, lim, dt, n = stack.model, stack.limits, scn.plant.run.dt, scn.plant.run.n_samples
+    ode = obs.continuous
+
+    def y(x):
+        angle, p1, p2 = plant.model.outputs(x)
+        return angle, p1, p2, nom.x3_from_pressures(p1, p2)
+
+    a, p1, p2, y3 = y(plant.x)
+    z = tuple(obs.initial(a, y3)) if ode else ()
+    if isinstance(z, np.ndarray):
+        raise ConfigError("observer.type", "the hold semantics integrates tuple-state observers only")
+    nx = len(plant.x)
+    u = stack.safe_value
+    log = RunLog.empty()
+    for k in range(n + 1):
+        t = k * dt
+        a, p1, p2, y3 = y(plant.x)
+        m = Measurement(k=k, t=t, angle=a, p1=p1, p2=p2)
+        r = traj(t)
+        est = obs.output(z, a, y3, u) if ode else obs.step(m, u, dt)
+        c = ctrl.step(r, m, est, dt)
+        u = lim.clip(c.u)[0] if math.isfinite(c.u) else stack.safe_value
+        if obs.adapted_by_controller:
+            obs.feedback(c)
+        tr = plant.truth()
+        log.t.append(t); log.k.append(k); log.r.append(r.r); log.y.append(a)
+        log.e.append(tr.x1 - r.r); log.u.append(u); log.u_raw.append(c.u_raw)
+        log.saturated.append(c.saturated); log.safe.append(False)
+        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
+        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        if k == n:
+            break
+        plant.u = u
+        f = plant._rhs(u)
+
+        def F(tau, X, f=f, u=u):
+            x = X[:nx]
+            dz = ()
+            if ode:
+                aa, _, _, yy3 = y(x)
+                dz = tuple(obs.rhs(X[nx:], aa, yy3, u))
+            return tuple(f(tau, x)) + dz
+
+        X = rk4(F, t, tuple(plant.x) + tuple(z), dt, scn.plant.plant.substeps)
+        plant.x, z = X[:nx], X[nx:]
+        plant.k, plant.t = k + 1, (k + 1) * dt
+    return log
+
+
 def run(scn: Scenario, semantics: str | None = None) -> RunLog:
     """Run ``scn`` offline in its (or the given) semantics."""
     sem = semantics or scn.plant.run.semantics
+    if sem == "hold":
+        return run_hold(scn)
     return run_continuous(scn) if sem == "continuous" else run_offline(scn)

@@ -171,6 +171,9 @@ def bare_result(proc, seconds: float) -> dict:
     return _last_json(out)
 
 
+from .reproduce import explicit_forms  # noqa: E402  (the explicit sampled-data forms)
+
+
 def step_costs(n: int = 1000) -> list:
     """ControlStack.step per sample, for every shipped scenario's observer + controller: median
     (the step's own cost, checked against the target), mean and p99 (these include the VM's
@@ -187,18 +190,23 @@ def step_costs(n: int = 1000) -> list:
         if key in seen:
             continue
         seen.add(key)
-        plant, stack = PlantSimulator(scn.plant), ControlStack(c)
-        times = []
-        for _ in range(n):
-            m = plant.measure()
-            t0 = time.perf_counter()
-            out = stack.step(m)
-            times.append(time.perf_counter() - t0)
-            plant.advance(out.command.u)
-        tail = times[n // 10:]
-        rows.append({"controller": c.controller_type, "observer": c.observer_type, "model": c.nominal.type,
-                     "scenario": f.stem, "median_us": 1e6 * percentile(tail, 50),
-                     "mean_us": 1e6 * sum(tail) / len(tail), "p99_us": 1e6 * percentile(tail, 99)})
+        # the scenario's own (best) sampled-data forms, and the explicit ones where they differ (docs/sampled.md)
+        variants = [scn] + ([explicit_forms(scn)] if explicit_forms(scn) != scn else [])
+        for v in variants:
+            c = v.controller
+            plant, stack = PlantSimulator(v.plant), ControlStack(c)
+            times = []
+            for _ in range(n):
+                m = plant.measure()
+                t0 = time.perf_counter()
+                out = stack.step(m)
+                times.append(time.perf_counter() - t0)
+                plant.advance(out.command.u)
+            tail = times[n // 10:]
+            rows.append({"controller": c.controller_type, "observer": c.observer_type, "model": c.nominal.type,
+                         "discretization": getattr(c.observer_params, "discretization", ""),
+                         "scenario": f.stem, "median_us": 1e6 * percentile(tail, 50),
+                         "mean_us": 1e6 * sum(tail) / len(tail), "p99_us": 1e6 * percentile(tail, 99)})
     return rows
 
 

@@ -12,6 +12,7 @@ COMMANDS = {
     "batch": ("ehs_tools.offline_batch", "offline batch of scenarios (no ROS); --pypy runs the same source under PyPy"),
     "convergence": ("ehs_tools.convergence", "integration-step convergence check of a scenario"),
     "reproduce": ("ehs_tools.reproduce", "the thesis's simulation tables beside the project's numbers"),
+    "sampled": ("ehs_tools.sampled", "why a controller loses accuracy at 1 kHz, one change at a time (docs/sampled.md)"),
     "feasibility": ("ehs_tools.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
     "bag-repair": ("ehs_record.repair", "make a bag whose recorder died readable again (as ros2 bag reindex)"),
     "docs": ("ehs_tools.docs", "regenerate docs/parameters.md, docs/equations.md and the dependency graph (--check)"),

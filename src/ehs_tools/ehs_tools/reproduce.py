@@ -1,11 +1,19 @@
 """Reproduce the thesis's simulation tables.
 
-    ./ehs reproduce ch3|ch4|ch5|ch6|ch7 [--semantics continuous|sampled] [--json] [--pypy]
+    ./ehs reproduce ch3|ch4|ch5|ch6|ch7 [--semantics continuous|sampled] [--variant explicit|best]
+                    [--json] [--pypy]
 
 Each table is printed with the thesis's number, the project's, and the relative
 difference.  ``--json`` prints every metric keyed by table, controller and column:
 ``{"table": {"controller": {"column": {"thesis": x, "project": y, "rel_diff": d}}}}``.
 The scenarios are the files under config/scenarios; nothing is tuned here.
+
+In the sampled semantics (the controller at the scenario's dt with a zero-order hold, as on the
+bench) every cell also carries the continuous-time value and the value with the explicit
+sampled-data forms (``discretization`` = its first choice, e.g. ``rk4``, for every observer and
+controller that has the field), so the table shows continuous | sampled-explicit | sampled-best
+(the defaults) side by side (docs/sampled.md).  ``--variant explicit|best`` runs only that one
+sampled variant and prints the plain cells.
 
 ``--pypy`` runs the same source under PyPy (``./ehs setup`` makes the venv): ch4 in 1.8 s
 instead of 9.4 s here, the JSON byte-identical.  Not for ch5: its RBF networks are numpy
@@ -15,6 +23,7 @@ and with PyPy's older numpy the sums differ in the last bits; ch5 stays on CPyth
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -24,7 +33,7 @@ from ehs_runtime.scenario import load_scenario
 from ehs_core import jsonio
 from ehs_core.metrics import RAD2DEG, tracking_metrics
 from ehs_core.params import ConfigError
-from ehs_runtime.runners import run
+from ehs_runtime.runners import run as run_semantics
 
 NAN = math.nan
 MET = ("M_e", "mu_e", "sigma_e")
@@ -56,6 +65,26 @@ def _cell(thesis: float, project: float) -> dict:
 
 def _scn(name: str):
     return load_scenario(find_config(f"scenarios/{name}.yaml"))
+
+
+def explicit_forms(scn):
+    """``scn`` with every ``discretization`` parameter of its observer and controller at the explicit form
+    (the field's first choice): the sampled-data implementation before docs/sampled.md's variants."""
+    cc = scn.controller
+    over = {}
+    for attr in ("observer_params", "controller_params"):
+        ps = getattr(cc, attr)
+        for f in dataclasses.fields(ps):
+            if f.name == "discretization":
+                over[attr] = dataclasses.replace(ps, discretization=f.metadata["choices"][0])
+    return dataclasses.replace(scn, controller=dataclasses.replace(cc, **over)) if over else scn
+
+
+def run(scn, sem: str):
+    """``sem``: continuous, sampled (the scenario's own, best, sampled-data forms) or explicit."""
+    if sem == "explicit":
+        return run_semantics(explicit_forms(scn), "sampled")
+    return run_semantics(scn, sem)
 
 
 def _metrics(log, window):
@@ -167,10 +196,40 @@ def ch7(sem: str) -> dict:
 CHAPTERS = {"ch3": ch3, "ch4": ch4, "ch5": ch5, "ch6": ch6, "ch7": ch7}
 
 
+def side_by_side(chapter) -> dict:
+    """The sampled cells (best forms) with the continuous and the explicit-sampled values of each."""
+    best, expl, cont = chapter("sampled"), chapter("explicit"), chapter("continuous")
+    for table, rows in best.items():
+        for ctrl, cells in rows.items():
+            for col, cell in cells.items():
+                cell["continuous"] = cont[table][ctrl][col]["project"]
+                cell["explicit"] = expl[table][ctrl][col]["project"]
+                c = cell["continuous"]
+                cell["ratio_to_continuous"] = (cell["project"] / c if c and math.isfinite(c)
+                                               and math.isfinite(cell["project"]) else NAN)
+    return best
+
+
 def _fmt(v: float) -> str:
     if not math.isfinite(v):
         return "-"
     return f"{v:.4g}" if abs(v) >= 1e3 or abs(v) < 1e-3 else f"{v:.4f}"
+
+
+def print_side_by_side(res: dict) -> None:
+    for table, rows in res.items():
+        cols = list(next(iter(rows.values())).keys())
+        print(f"\n{table}   [sampled at the scenario's dt; each cell: continuous | sampled-explicit | "
+              f"sampled-best (best / continuous)]")
+        w = max(len(c) for c in rows) + 2
+        print(" " * w + "".join(f"{c:>40s}" for c in cols))
+        for ctrl, cells in rows.items():
+            line = f"{ctrl:<{w}s}"
+            for c in cols:
+                x = cells[c]
+                r = f"{x['ratio_to_continuous']:.2f}x" if math.isfinite(x["ratio_to_continuous"]) else "-"
+                line += f"{_fmt(x['continuous']) + ' | ' + _fmt(x['explicit']) + ' | ' + _fmt(x['project']) + ' (' + r + ')':>40s}"
+            print(line)
 
 
 def print_tables(res: dict, sem: str) -> None:
@@ -192,6 +251,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs reproduce", description=__doc__.split("\n\n")[0])
     ap.add_argument("chapter", choices=sorted(CHAPTERS))
     ap.add_argument("--semantics", choices=("continuous", "sampled"), default="continuous")
+    ap.add_argument("--variant", choices=("explicit", "best"), default=None,
+                    help="sampled semantics: only this variant, plain cells (default: continuous, explicit and "
+                         "best side by side)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--pypy", action="store_true", help="run under PyPy (./ehs setup's venv; not ch5)")
     a = ap.parse_args(argv)
@@ -205,12 +267,17 @@ def main(argv=None) -> int:
                                    "ehs reproduce")
     t0 = time.monotonic()
     try:
-        res = CHAPTERS[a.chapter](a.semantics)
+        if a.semantics == "continuous" or a.variant:
+            res = CHAPTERS[a.chapter]("explicit" if a.variant == "explicit" else a.semantics)
+        else:
+            res = side_by_side(CHAPTERS[a.chapter])
     except ConfigError as e:
         print(f"ehs reproduce: {e}", file=sys.stderr)
         return 2
     if a.json:
         print(jsonio.dumps({"chapter": a.chapter, "semantics": a.semantics, "tables": res}, indent=2))
+    elif a.semantics == "sampled" and not a.variant:
+        print_side_by_side(res)
     else:
         print_tables(res, a.semantics)
         print(f"\n({time.monotonic() - t0:.0f} s; scenarios in config/scenarios; readings in docs/reproduction.md)")

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..integrators import solve_tanh
 from ..interfaces import PlantModel
 from ..params import ConfigError, ParamSet, pfield
 
@@ -156,6 +157,16 @@ class EHAModel(PlantModel):
 
     def g_in(self, x1: float, x3: float, u: float) -> float:
         return self.g3(x1)
+
+    def f_mech_stiff(self, x1: float, x2: float) -> float:
+        """-A_f tanh(tau1 x2) / J_A: the steep half of S_f (slope A_f tau1 / J_A, 3e4 1/s on the bench set,
+        far beyond an explicit step at 1 ms: docs/sampled.md).  The tanh(tau2 x2) half and B stay explicit."""
+        p = self.params
+        return -p.A_f * math.tanh(p.tau1 * x2) / p.J_A
+
+    def solve_mech_implicit(self, x1: float, b: float, h: float) -> float:
+        p = self.params
+        return solve_tanh(b, h * p.A_f / p.J_A, p.tau1)
 
     def x3_from_pressures(self, p1: float, p2: float) -> float:
         """x3 = D_A (P1 - P2) / J_A  (2.15)."""
