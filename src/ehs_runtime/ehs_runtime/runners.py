@@ -196,11 +196,7 @@ def run_hold(scn: Scenario) -> RunLog:
         if obs.adapted_by_controller:
             obs.feedback(c)
         tr = plant.truth()
-        log.t.append(t); log.k.append(k); log.r.append(r.r); log.y.append(a)
-        log.e.append(tr.x1 - r.r); log.u.append(u); log.u_raw.append(c.u_raw)
-        log.saturated.append(c.saturated); log.safe.append(False)
-        log.x2.append(tr.x2); log.d1.append(tr.d1); log.d2.append(tr.d2)
-        log.est_x2.append(est.state("x2")); log.est_d1.append(est.d1); log.est_d2.append(est.d2)
+        log.add(t, k, r.r, a, tr, u, c, False, est)
         if k == n:
             break
         plant.u = u
