@@ -485,9 +485,9 @@ def test_an_exception_on_the_executor_thread_ends_the_run_through_the_safe_exit(
     assert "timer failed on the executor thread" in out and "on_exit ran" in out
 
 
-@pytest.mark.parametrize("name", ["ch6a_esmobc.yaml", "ch7_case1_deso_ofrc.yaml"])
+@pytest.mark.parametrize("name", ["ch6a_esmobc.yaml", "ch7_case1_deso_ofrc.yaml", "ch3_dob_bc.yaml"])
 def test_lockstep_with_the_sampled_data_forms_equals_offline(ros, tmp_path, name):
-    """Issue 15: the implicit-explicit observer forms (the defaults of esmo and eso_dob) run in the ROS
+    """Issue 15: the implicit-explicit observer forms (the defaults of esmo, eso_dob and dob) run in the ROS
     graph as offline, command for command; and they are really in use (the explicit forms give other
     commands)."""
     from ehs_runtime.scenario import load_scenario

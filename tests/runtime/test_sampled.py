@@ -87,7 +87,7 @@ def test_imex_observer_stays_smooth_at_1khz_where_rk4_chatters(obs):
 
 def test_imex_on_an_observer_without_it_is_a_clear_config_error():
     model = _bench_model()
-    cls = OBSERVERS.resolve("levant")
+    cls = OBSERVERS.resolve("ude")
     with pytest.raises(ConfigError, match="discretization.*no implicit-explicit form"):
         cls(dataclasses.replace(cls.Params(), discretization="imex"), model)
 
@@ -115,3 +115,99 @@ def test_the_proposed_bench_controllers_keep_their_accuracy_at_1khz(name):
     expl = _m_e(explicit_forms(s), "sampled")
     assert best <= 1.25 * cont, (cont, best, expl)
     assert expl > 1.25 * cont, (cont, best, expl)
+
+
+# -- Ch. 3: the implicit (backward Euler) Levant differentiator -------------------------------------------
+
+@pytest.mark.parametrize("gains", [(5.0, 5.0, 10.0), (3.0, 1.5, 1.1), (2.0, 4.0, 3.0, 20.0)])
+@pytest.mark.parametrize("h", [1e-3, 1e-2])
+def test_implicit_differentiator_solves_the_backward_euler_inclusion(gains, h):
+    """z+ satisfies z_i+ = z_i + h v_i(z+, f+) for i < n and, for the last row, the set-valued sign:
+    z_n+ = z_n - h l_n s with s = sign(sigma+) when sigma+ != 0 and s in [-1, 1] at sigma+ = 0."""
+    import random
+    from ehs_observers.levant import LevantCore
+    core = LevantCore(gains)
+    n = core.n
+    rnd = random.Random(1)
+    hits = {"on": 0, "off": 0}
+    for _ in range(300):
+        z = tuple(rnd.uniform(-1, 1) * 10.0 ** rnd.uniform(-6, 0) for _ in range(n + 1))
+        pred = sum(h ** j * z[j] for j in range(n + 1))
+        if rnd.random() < 0.3:                              # inside the sliding set's reach
+            f = pred - rnd.uniform(-0.9, 0.9) * h ** (n + 1) * core.nonrecursive_gains()[-1]
+        else:
+            f = z[0] + rnd.uniform(-1, 1) * 10.0 ** rnd.uniform(-10, -1)
+        zn = core.implicit_step(z, f, h)
+        b, top = pred - f, h ** (n + 1) * core.nonrecursive_gains()[-1]
+        if top < abs(b) < 2.0 * top:
+            continue                                        # sigma+ below the rounding of z_0 + f: either test
+        if abs(b) <= top:
+            assert zn[0] == f
+            hits["on"] += 1
+            s = (z[n] - zn[n]) / (h * gains[-1])
+            assert -1.0 - 1e-9 <= s <= 1.0 + 1e-9
+            for i in range(n):                              # on the sliding set the rates are z_(i+1)+
+                assert zn[i] == pytest.approx(z[i] + h * zn[i + 1], rel=1e-9, abs=1e-11)
+        else:
+            hits["off"] += 1
+            v = core.v(zn, f)
+            for i in range(n + 1):
+                assert zn[i] == pytest.approx(z[i] + h * v[i], rel=1e-8, abs=1e-11)
+    assert hits["on"] and hits["off"], hits                # both branches exercised
+
+
+def test_implicit_differentiator_converges_to_the_continuous_form_and_does_not_chatter():
+    """On f = sin t the implicit differentiator at a small step agrees with RK4 of (3.1); at a coarse
+    step its second-derivative state z_2 is smooth where the explicit Euler step chatters."""
+    from ehs_core.integrators import rk4
+    from ehs_observers.levant import LevantCore
+    core = LevantCore((3.0, 1.5, 1.1))                     # Levant's gains for L = 1
+    za = zi = (0.0, 1.0, 0.0)
+    h = 1e-4
+    for k in range(1, 30001):
+        t = k * h
+        za = rk4(lambda tau, z: tuple(core.v(z, math.sin(t - h + tau))), 0.0, za, h, 1)
+        zi = core.implicit_step(zi, math.sin(t), h)
+    assert zi[1] == pytest.approx(za[1], abs=1e-3) and zi[1] == pytest.approx(math.cos(3.0), abs=1e-3)
+    h = 1e-2
+    ze = zi = (0.0, 1.0, 0.0)
+    rough = {"euler": 0.0, "implicit": 0.0}
+    prev = {"euler": [], "implicit": []}
+    for k in range(1, 1001):
+        t = k * h
+        ze = tuple(a + h * b for a, b in zip(ze, core.v(ze, math.sin(t - h))))
+        zi = core.implicit_step(zi, math.sin(t), h)
+        for key, z in (("euler", ze), ("implicit", zi)):
+            prev[key].append(z[2])
+            if k > 500:
+                p = prev[key]
+                rough[key] = max(rough[key], abs(p[-1] - 2.0 * p[-2] + p[-3]))
+    assert rough["euler"] > 10.0 * rough["implicit"], rough
+
+
+def test_dob_bc_at_1khz_is_closer_to_its_design_with_the_implicit_differentiator():
+    """DOB-BC (Ch. 3) sampled at 1 kHz in the mismatched-disturbance phase (d1 from 20 s; window 20-30 s):
+    the implicit differentiator halves the loss of the explicit RK4 form (docs/sampled.md: neither
+    reaches 1.25x at 1 kHz)."""
+    s = load_scenario(find_config("scenarios/ch3_dob_bc.yaml"))
+    run_p = dataclasses.replace(s.plant.run, duration=30.0, window_t0=20.0, window_t1=30.0)
+    s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, run=run_p),
+                            controller=dataclasses.replace(s.controller, run=run_p))
+    assert s.controller.observer_params.discretization == "imex"
+    cont = _m_e(s, "continuous")
+    best = _m_e(s, "sampled")
+    expl = _m_e(explicit_forms(s), "sampled")
+    assert best < 0.6 * expl and best > cont, (cont, best, expl)
+
+
+def test_hold_semantics_integrates_vector_state_observers():
+    """The hold run of ./ehs sampled on NN-DOB SMC (Ch. 5), whose observer state is a numpy vector
+    (the network's weights): integrated with the plant like the tuple-state observers."""
+    s = load_scenario(find_config("scenarios/ch5_slow_nnsmc.yaml"))
+    run_p = dataclasses.replace(s.plant.run, duration=0.05, window_t0=0.0, window_t1=0.05)
+    s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, run=run_p),
+                            controller=dataclasses.replace(s.controller, run=run_p))
+    hold, sampled = run(s, "hold"), run(s, "sampled")
+    assert len(hold.e) == len(sampled.e) == 51
+    assert all(math.isfinite(v) for v in hold.e + hold.u)
+    assert max(abs(a - b) for a, b in zip(hold.e, sampled.e)) < 1e-2      # same loop, other observer step

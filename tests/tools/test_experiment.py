@@ -165,6 +165,22 @@ def test_every_shipped_experiment_validates(name):
     assert len({s.label for s in specs}) == len(specs)
 
 
+def _offline_me_with_encoder(scenario, tmp_path, duration, window):
+    """M_e (deg) of the offline sampled run with sensors.encoder enabled, over ``window``."""
+    import numpy as np
+    from ehs_core.files import find_config
+    from ehs_runtime.runners import run_offline
+    from ehs_runtime.scenario import load_scenario
+    doc = yaml.safe_load(find_config(scenario).read_text())
+    doc["/**"]["ros__parameters"]["run"].update(duration=duration, window_t0=window[0], window_t1=window[1])
+    doc["ehs_plant"]["ros__parameters"]["sensors"] = {"encoder": {"enabled": True}}
+    f = tmp_path / "encoder.yaml"
+    f.write_text(yaml.safe_dump(doc, sort_keys=False))
+    log = run_offline(load_scenario(f))
+    t, e = np.array(log.t), np.degrees(np.array(log.e))
+    return float(np.max(np.abs(e[(t >= window[0]) & (t <= window[1])])))
+
+
 def test_an_experiment_can_run_a_configuration_through_the_hardware_path(tmp_path):
     """plant: hw-emulated runs bridge_node + bench emulator on a virtual CAN bus in place of plant_node."""
     f = write_experiment(tmp_path / "hw.yaml", [
@@ -177,6 +193,9 @@ def test_an_experiment_can_run_a_configuration_through_the_hardware_path(tmp_pat
     runs = {r["label"]: r for r in res["runs"]}
     assert runs["sim"]["ground_truth"] and not runs["can"]["ground_truth"]
     assert runs["can"]["samples"] == 2001
-    me_sim, me_can = runs["sim"]["windows"][0]["M_e"], runs["can"]["windows"][0]["M_e"]
-    assert abs(me_can - me_sim) <= 0.3 * me_sim, (me_sim, me_can)
+    # the hardware path measures the angle with the 5000-ppr x4 encoder; its reference is the offline
+    # run of the same scenario with the simulator's encoder quantization (same floor of the angle)
+    me_can = runs["can"]["windows"][0]["M_e"]
+    me_q = _offline_me_with_encoder("scenarios/ch6a_esmobc.yaml", tmp_path, duration=2.0, window=(1.0, 2.0))
+    assert abs(me_can - me_q) <= 0.2 * me_q, (me_q, me_can, runs["sim"]["windows"][0]["M_e"])
     assert list(res["lockstep_vs_offline"]) == ["sim"]

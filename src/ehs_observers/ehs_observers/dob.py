@@ -21,6 +21,10 @@ from .levant import DifferentiatorParams, WithDifferentiator
 class DOBParams(DifferentiatorParams):
     l1: float = pfield(450.0, doc="gain of the mismatched-disturbance observer (3.6)", unit="1/s", lo=0.0, lo_open=True)
     l2: float = pfield(450.0, doc="gain of the matched-disturbance observer (3.16)", unit="1/s", lo=0.0, lo_open=True)
+    discretization: str = pfield("imex", doc="sampled-data form (docs/sampled.md): 'imex' (default: backward Euler "
+                                 "of the differentiator's set-valued sign and of the DOB laws; DOB-BC 1.9x its "
+                                 "continuous M_e at 1 kHz) or 'rk4' (explicit RK4 of (3.1): 4.1x)",
+                                 choices=("rk4", "imex"), runtime=False)
 
 
 class DualDOB(WithDifferentiator):
@@ -39,3 +43,18 @@ class DualDOB(WithDifferentiator):
 
     def d1_rate(self, ds1, dx2h):
         return ds1 + self.p.l1 * dx2h
+
+    imex = True
+
+    def imex_step(self, z, y1, y3, u, h):
+        """The differentiator by backward Euler (LevantCore.implicit_step, docs/sampled.md), then the two
+        linear DOB laws (3.6), (3.16) by backward Euler in their own state, with the new x2_hat:
+        s+ = (s - h l (l x+ + a + b)) / (1 + h l)."""
+        n = self.lev.n
+        zd = self.lev.implicit_step(z[:n + 1], y1, h)
+        s1, s2 = z[n + 1:]
+        m, l1, l2 = self.model, self.p.l1, self.p.l2
+        x2h = zd[1]
+        s1n = (s1 - h * l1 * (l1 * x2h + y3 + m.f_mech(y1, x2h))) / (1.0 + h * l1)
+        s2n = (s2 - h * l2 * (l2 * y3 + m.g_in(y1, y3, u) * u + m.f_press(y1, x2h, y3))) / (1.0 + h * l2)
+        return zd + (s1n, s2n)

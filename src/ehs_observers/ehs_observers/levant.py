@@ -12,6 +12,9 @@ n = 2 with (l_0, l_1, l_2) = (lambda_1, lambda_2, lambda_3) is (3.1); n = 3 with
 The gains include the Lipschitz constant L (the thesis's form).  (3.1)'s last line
 prints |y3 - v2| sign(y3 - v2); the differentiator's last line is a pure sign, as
 in (5.15)/(5.16) (interpretation B-5).
+
+``discretization: imex`` steps it by backward Euler with the set-valued sign
+(LevantCore.implicit_step; Mojallizadeh, Brogliato and Acary 2021; docs/sampled.md).
 """
 from __future__ import annotations
 
@@ -62,6 +65,65 @@ class LevantCore:
         return out
 
 
+    # -- the implicit (backward) Euler discretisation ----------------------------------------
+    #
+    # With sigma = z_0 - f the recursive form (3.1) is, wherever sigma != 0, the non-recursive one
+    #     z_i' = -c_(i+1) |sigma|^((n-i)/(n+1)) sign(sigma) + z_(i+1),   z_n' = -c_(n+1) sign(sigma),
+    #     c_0 = 1,  c_(i+1) = l_i c_i^((n-i)/(n+1-i))
+    # (e_i = z_i - v_(i-1) = c_i |sigma|^((n+1-i)/(n+1)) sign(sigma) by induction), and at sigma = 0 the
+    # sign is the set [-1, 1]. Backward Euler of it ends at the new sample's f+ and reduces to one scalar
+    # inclusion in sigma+, monotone, with a unique solution (Mojallizadeh, Brogliato and Acary 2021,
+    # "Time-discretizations of differentiators: design of implicit algorithms and comparative analysis",
+    # IJRNC 31; Carvajal-Rubio, Loukianov, Sanchez-Torres and Defoort 2021; Acary and Brogliato 2010):
+    #     sigma+ + sum_j h^(j+1) c_(j+1) |sigma+|^((n-j)/(n+1)) Sign(sigma+)  contains  b,
+    #     b = sum_j h^j z_j - f+.
+    # If |b| <= h^(n+1) c_(n+1), sigma+ = 0 and the differentiator sits exactly on its sliding set
+    # (no chattering in its states or in the rates of the output map); otherwise, with
+    # |sigma+| = rho^(n+1), rho is the positive root of the polynomial
+    #     rho^(n+1) + sum_(j<n) h^(j+1) c_(j+1) rho^(n-j) + h^(n+1) c_(n+1) - |b|,
+    # increasing and convex for rho > 0: Newton from rho = |b|^(1/(n+1)) (above the root) converges
+    # monotonically.
+
+    def nonrecursive_gains(self) -> tuple[float, ...]:
+        """(c_1, ..., c_(n+1)) of the non-recursive form."""
+        c, out = 1.0, []
+        for i, li in enumerate(self.g):
+            c = li * c ** self.pw[i] if self.pw[i] else li
+            out.append(c)
+        return tuple(out)
+
+    def implicit_step(self, z, f_new: float, h: float):
+        """The state after one backward-Euler step of length h ending at the input f_new."""
+        n = self.n
+        c = self.nonrecursive_gains()
+        b = sum(h ** j * z[j] for j in range(n + 1)) - f_new
+        top = h ** (n + 1) * c[n]
+        if abs(b) <= top:
+            sigma, s = 0.0, b / top
+            psi = [0.0] * n + [s]
+        else:
+            a = [h ** (j + 1) * c[j] for j in range(n)]
+            target = abs(b) - top
+            rho = abs(b) ** (1.0 / (n + 1))
+            for _ in range(60):
+                p = rho ** (n + 1) + sum(a[j] * rho ** (n - j) for j in range(n)) - target
+                dp = (n + 1) * rho ** n + sum(a[j] * (n - j) * rho ** (n - j - 1) for j in range(n))
+                step = p / dp
+                rho -= step
+                if abs(step) <= 1e-15 * max(rho, 1e-300):
+                    break
+            sg = 1.0 if b > 0 else -1.0
+            sigma = sg * rho ** (n + 1)
+            psi = [sg * rho ** (n - j) for j in range(n)] + [sg]
+        # back-substitution from the last row: z_n+ = z_n - h c_(n+1) s, z_i+ = z_i + h (-c_(i+1) psi_i + z_(i+1)+)
+        out = [0.0] * (n + 1)
+        out[n] = z[n] - h * c[n] * psi[n]
+        for i in range(n - 1, 0, -1):
+            out[i] = z[i] + h * (-c[i] * psi[i] + out[i + 1])
+        out[0] = f_new + sigma            # = z_0 + h (-c_1 psi_0 + z_1+), exactly f_new on the sliding set
+        return tuple(out)
+
+
 class Levant(OdeObserver):
     """Levant differentiator of the measured angle: x2_hat = z_1, and higher derivatives."""
     Params = LevantParams
@@ -76,6 +138,12 @@ class Levant(OdeObserver):
 
     def rhs(self, z, y1, y3, u):
         return tuple(self.core.v(z, y1))
+
+    imex = True
+
+    def imex_step(self, z, y1, y3, u, h):
+        """Backward Euler of the differentiator (see LevantCore.implicit_step)."""
+        return self.core.implicit_step(z, y1, h)
 
     def output(self, z, y1, y3, u):
         v = self.core.v(z, y1)

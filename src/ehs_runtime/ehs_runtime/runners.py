@@ -179,9 +179,9 @@ def run_hold(scn: Scenario) -> RunLog:
         return angle, p1, p2, nom.x3_from_pressures(p1, p2)
 
     a, p1, p2, y3 = y(plant.x)
-    z = tuple(obs.initial(a, y3)) if ode else ()
-    if isinstance(z, np.ndarray):
-        raise ConfigError("observer.type", "the hold semantics integrates tuple-state observers only")
+    z = obs.initial(a, y3) if ode else ()
+    vec = isinstance(z, np.ndarray)                 # vector states (Ch. 5 NN weights): numpy RK4
+    z = z if vec else tuple(z)
     nx = len(plant.x)
     u = stack.safe_value
     log = RunLog.empty()
@@ -203,15 +203,20 @@ def run_hold(scn: Scenario) -> RunLog:
         f = plant._rhs(u)
 
         def F(tau, X, f=f, u=u):
-            x = X[:nx]
-            dz = ()
-            if ode:
-                aa, _, _, yy3 = y(x)
-                dz = tuple(obs.rhs(X[nx:], aa, yy3, u))
-            return tuple(f(tau, x)) + dz
+            x = tuple(X[:nx])
+            if not ode:
+                return tuple(f(tau, x))
+            aa, _, _, yy3 = y(x)
+            if vec:
+                return np.concatenate((f(tau, x), obs.rhs(X[nx:], aa, yy3, u)))
+            return tuple(f(tau, x)) + tuple(obs.rhs(X[nx:], aa, yy3, u))
 
-        X = rk4(F, t, tuple(plant.x) + tuple(z), dt, scn.plant.plant.substeps)
-        plant.x, z = X[:nx], X[nx:]
+        if vec:
+            X = rk4_array(F, t, np.concatenate((plant.x, z)), dt, scn.plant.plant.substeps)
+            plant.x, z = tuple(float(v) for v in X[:nx]), X[nx:]
+        else:
+            X = rk4(F, t, tuple(plant.x) + tuple(z), dt, scn.plant.plant.substeps)
+            plant.x, z = X[:nx], X[nx:]
         plant.k, plant.t = k + 1, (k + 1) * dt
     return log
 
