@@ -291,6 +291,11 @@ class BridgeNode(EhsNode, LifecycleNode):
             if th is not None:
                 th.join(timeout=1.0)
 
+    def destroy_node(self):
+        """The reader thread publishes: it ends (and the motor is stopped) before the publishers go."""
+        self._close()
+        super().destroy_node()
+
     def on_exit(self):
         """Every exit path: the motor is stopped before the bus closes."""
         self.publish_diagnostics()
