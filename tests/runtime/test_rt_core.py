@@ -157,3 +157,40 @@ def test_composed_loop_on_the_bridge_goes_safe_when_the_board_falls_silent(tmp_p
     assert io.core.state == FAULT and "sensor timeout" in io.core.fault
     assert res["missed"] >= 300 and res["ticks"] == 601     # the loop keeps its schedule without samples
     assert _is_stop(cmds[-1]) and sum(_is_stop(v) for v in cmds) >= 4
+
+
+def test_streaming_percentiles_are_within_one_percent_and_never_below():
+    import random
+    from ehs_runtime.timing import StreamingQuantiles
+    rnd = random.Random(7)
+    v = [rnd.lognormvariate(math.log(50e-6), 0.8) for _ in range(20_000)] + [0.0, 3e-3, 0.25]
+    q = StreamingQuantiles()
+    for x in v:
+        q.add(x)
+    assert len(q) == len(v) and q.maximum == max(v)
+    for p in (1, 50, 90, 99, 99.9, 100):
+        exact = percentile(v, p)
+        assert exact <= q.percentile(p) <= exact * 1.01 + 1e-7, (p, exact, q.percentile(p))
+    assert math.isnan(StreamingQuantiles().percentile(50)) and math.isnan(StreamingQuantiles().maximum)
+
+
+def test_loop_statistics_memory_does_not_grow_with_the_run():
+    """An endurance run: 300,000 ticks (5 min at 1 kHz) add almost nothing once the window restarts
+    every second; per-tick lists for the totals would take tens of MB."""
+    import tracemalloc
+    st = LoopStats(1e-3)
+    stages = {"read": 10e-6, "estimate_control": 30e-6, "write": 20e-6, "telemetry": 5e-6}
+    for _ in range(5000):                       # warm up: the window lists, the histograms' bins
+        st.tick(50e-6, stages, 100e-6)
+    st.window()
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    for k in range(300_000):
+        st.tick(40e-6 + 1e-9 * (k % 997), stages, 100e-6)
+        if k % 1000 == 999:
+            st.window()
+    grown = tracemalloc.get_traced_memory()[0] - base
+    tracemalloc.stop()
+    assert grown < 1_000_000, grown
+    tot = st.totals()
+    assert tot["ticks"] == 305_000 and 40.0 <= tot["jitter_p50_us"] <= 41.0 * 1.01

@@ -37,7 +37,7 @@ from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
 from ehs_runtime.plant import PlantSimulator
 from ehs_runtime.scenario import PLANT_NODE
-from ehs_runtime.timing import percentile
+from ehs_runtime.timing import StreamingQuantiles
 from sensor_msgs.msg import JointState
 
 
@@ -86,7 +86,7 @@ class PlantNode(EhsNode, Node):
         self.steps_per_s = 0.0
         self.u_hold = 0.0
         self.answered = -1
-        self.round_trips = []       # real time: sample k published -> command k received [s]
+        self.round_trips = StreamingQuantiles()   # real time: sample k published -> command k received [s]
         self.sent = (-1, 0.0)       # (k, time) of the last sample, taken just before its publish
         self.lock = threading.Lock()
         self._thread = None
@@ -207,7 +207,7 @@ class PlantNode(EhsNode, Node):
                 self.t_command = now
                 k_sent, t_sent = self.sent
                 if msg.sample == k_sent:              # the answer to the sample last published
-                    self.round_trips.append(now - t_sent)
+                    self.round_trips.add(now - t_sent)
             return
         if not self.started or self.done or msg.sample != self.sim.k:
             self.stale_commands += 1
@@ -303,8 +303,8 @@ class PlantNode(EhsNode, Node):
         self.pub_done.publish(msg)
         rt = ""
         if self.round_trips:
-            rt = (f", round trip sample->command p50 {1e6 * percentile(self.round_trips, 50):.0f} / p99 "
-                  f"{1e6 * percentile(self.round_trips, 99):.0f} us over {len(self.round_trips)} answers")
+            rt = (f", round trip sample->command p50 {1e6 * self.round_trips.percentile(50):.0f} / p99 "
+                  f"{1e6 * self.round_trips.percentile(99):.0f} us over {len(self.round_trips)} answers")
         self.get_logger().info(
             f"run ended at sample {self.sim.k} (code {code}); resends {self.resends}, "
             f"stale commands {self.stale_commands}, missed {self.missed}, overruns {self.overruns}, "

@@ -28,6 +28,7 @@ import math
 import os
 import resource
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
@@ -167,7 +168,7 @@ class RtLoop:
         self.latched = ""
         self.telemetry_skipped = 0
         self.stop = False
-        self.windows = []
+        self.windows: deque = deque(maxlen=600)     # the last 10 min of 1-s summaries (bounded memory)
         self.error = ""
         self.last_k = None
         self._last_spin = 0

@@ -9,6 +9,7 @@ the run of consecutive misses that the real-time loop turns into a safe state
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from ehs_core.params import ParamSet, pfield
@@ -37,12 +38,77 @@ def percentile(values, q: float) -> float:
     return s[i]
 
 
+class StreamingQuantiles:
+    """Fixed-memory percentiles of non-negative durations [s]: a log-binned histogram.
+
+    Bins: one for [0, lo), then geometric bins of ratio (1 + rel) from lo up to hi, one overflow bin.
+    A percentile by nearest rank returns the upper edge of the bin that holds that rank, clipped to
+    the exact maximum seen, so it is never below the true value and at most ``rel`` above it
+    (for values in [lo, hi]).  Memory is the bin array (about 2,000 counters for lo = 0.1 us,
+    hi = 100 s, rel = 1 %), whatever the run's length (the log-linear bins of HdrHistogram, Tene,
+    and of DDSketch, Masson, Rim and Lee, VLDB 2019, are the same idea).
+    """
+
+    def __init__(self, lo: float = 1e-7, hi: float = 100.0, rel: float = 0.01):
+        self.lo, self.hi, self.rel = lo, hi, rel
+        self._lg = math.log1p(rel)
+        self.nbins = int(math.ceil(math.log(hi / lo) / self._lg)) + 2
+        self.counts = [0] * self.nbins
+        self.n = 0
+        self.max = -math.inf
+        self.total = 0.0
+
+    def add(self, v: float) -> None:
+        self.n += 1
+        self.total += v
+        if v > self.max:
+            self.max = v
+        if v < self.lo:
+            i = 0
+        elif v >= self.hi:
+            i = self.nbins - 1
+        else:
+            i = 1 + int(math.log(v / self.lo) / self._lg)
+        self.counts[i] += 1
+
+    @property
+    def maximum(self) -> float:
+        return self.max if self.n else math.nan
+
+    def __len__(self) -> int:
+        return self.n
+
+    def upper(self, i: int) -> float:
+        if i == 0:
+            return self.lo
+        if i >= self.nbins - 1:
+            return self.max
+        return self.lo * math.exp(i * self._lg)
+
+    def percentile(self, q: float) -> float:
+        if not self.n:
+            return math.nan
+        rank = min(self.n, max(1, math.ceil(q / 100.0 * self.n)))
+        c = 0
+        for i, k in enumerate(self.counts):
+            c += k
+            if c >= rank:
+                return min(self.upper(i), self.max)
+        return self.max
+
+
 class LoopStats:
-    """Accumulates per-tick figures; ``window()`` summarises and restarts the current window."""
+    """Accumulates per-tick figures; ``window()`` summarises and restarts the current window.
+
+    Memory is bounded whatever the run's length (an endurance test runs for hours): the current
+    window (at most a second of ticks) is kept as lists, for exact percentiles; the run's totals are
+    streaming (:class:`StreamingQuantiles`: percentiles within 1 %, exact maxima and counts), and
+    ``recent`` holds the last ``keep`` ticks (lateness, busy, missed) for diagnostics.
+    """
 
     STAGES = ("read", "estimate_control", "write", "telemetry")
 
-    def __init__(self, period: float, thresholds: TimingThresholds = TimingThresholds()):
+    def __init__(self, period: float, thresholds: TimingThresholds = TimingThresholds(), keep: int = 2000):
         self.period = period
         self.th = thresholds
         self.ticks = 0
@@ -50,9 +116,10 @@ class LoopStats:
         self.consecutive = 0
         self.max_consecutive = 0
         self._reset_window()
-        self.all_late: list = []
-        self.all_latency: list = []
+        self.all_late = StreamingQuantiles()
+        self.all_latency = StreamingQuantiles()
         self.all_stage: dict = {}
+        self.recent: deque = deque(maxlen=keep)
 
     def _reset_window(self):
         self.w_late: list = []
@@ -75,14 +142,18 @@ class LoopStats:
         else:
             self.consecutive = 0
         self.w_late.append(lateness)
-        self.all_late.append(lateness)
+        self.all_late.add(lateness)
+        self.recent.append((lateness, busy, missed))
         if stages:          # a tick without a sample (hardware: none arrived) has no latency
             lat = stages.get("read", 0.0) + stages.get("estimate_control", 0.0) + stages.get("write", 0.0)
             self.w_latency.append(lat)
-            self.all_latency.append(lat)
+            self.all_latency.add(lat)
         for k, v in stages.items():
             self.w_stage.setdefault(k, []).append(v)
-            self.all_stage.setdefault(k, []).append(v)
+            q = self.all_stage.get(k)
+            if q is None:
+                q = self.all_stage[k] = StreamingQuantiles()
+            q.add(v)
         return missed
 
     @property
@@ -118,10 +189,10 @@ class LoopStats:
         return {"ticks": self.ticks, "missed": self.missed,
                 "missed_pct": 100.0 * self.missed / self.ticks if self.ticks else 0.0,
                 "max_consecutive_missed": self.max_consecutive,
-                "jitter_p50_us": percentile(self.all_late, 50) * us, "jitter_p99_us": percentile(self.all_late, 99) * us,
-                "jitter_max_us": (max(self.all_late) if self.all_late else math.nan) * us,
-                "latency_p50_us": percentile(self.all_latency, 50) * us,
-                "latency_p99_us": percentile(self.all_latency, 99) * us,
-                "latency_max_us": (max(self.all_latency) if self.all_latency else math.nan) * us,
-                **{f"{k}_{q}_us": percentile(v, n) * us for k, v in self.all_stage.items()
+                "jitter_p50_us": self.all_late.percentile(50) * us, "jitter_p99_us": self.all_late.percentile(99) * us,
+                "jitter_max_us": self.all_late.maximum * us,
+                "latency_p50_us": self.all_latency.percentile(50) * us,
+                "latency_p99_us": self.all_latency.percentile(99) * us,
+                "latency_max_us": self.all_latency.maximum * us,
+                **{f"{k}_{q}_us": v.percentile(n) * us for k, v in self.all_stage.items()
                    for q, n in (("p50", 50), ("p99", 99))}}
