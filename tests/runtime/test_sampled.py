@@ -211,3 +211,36 @@ def test_hold_semantics_integrates_vector_state_observers():
     assert len(hold.e) == len(sampled.e) == 51
     assert all(math.isfinite(v) for v in hold.e + hold.u)
     assert max(abs(a - b) for a, b in zip(hold.e, sampled.e)) < 1e-2      # same loop, other observer step
+
+
+@pytest.mark.parametrize("sigma", [0.0, 1e-4, -0.3, 0.999, 1.001, -50.0, 2e3])
+@pytest.mark.parametrize("h", [1e-3, 1e-4])
+def test_implicit_reaching_law_solves_its_inclusion(sigma, h):
+    """v = eta1 s + eta2 sigma+ with sigma+ = sigma - h v and s in Sgn(sigma+) (NN-DOB SMC's sampled form)."""
+    from ehs_controllers.nnsmc import implicit_reaching
+    eta1, eta2 = 1000.0, 4.1e4
+    v = implicit_reaching(sigma, eta1, eta2, h)
+    sp = sigma - h * v
+    s = (v - eta2 * sp) / eta1
+    if abs(sp) > 1e-12 * (1 + abs(sigma)):
+        assert s == pytest.approx(math.copysign(1.0, sp), abs=1e-9)
+        assert math.copysign(1.0, sp) == math.copysign(1.0, sigma)      # no overshoot through the surface
+    else:
+        assert -1.0 - 1e-9 <= s <= 1.0 + 1e-9
+    # as h -> 0 it is the continuous law (5.31)
+    if sigma:
+        assert implicit_reaching(sigma, eta1, eta2, 1e-12) == pytest.approx(
+            eta1 * math.copysign(1.0, sigma) + eta2 * sigma, rel=1e-6)
+
+
+def test_the_continuous_semantics_evaluates_static_laws_at_dt_zero():
+    """A static controller's sampled-data form must not leak into the continuous semantics: with
+    ``discretization: implicit`` NN-DOB SMC's continuous run is the explicit law's, command for command."""
+    s = load_scenario(find_config("scenarios/ch5_slow_nnsmc.yaml"))
+    run_p = dataclasses.replace(s.plant.run, duration=0.02, window_t0=0.0, window_t1=0.02)
+    s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, run=run_p),
+                            controller=dataclasses.replace(s.controller, run=run_p))
+    imp = dataclasses.replace(s, controller=dataclasses.replace(
+        s.controller, controller_params=dataclasses.replace(s.controller.controller_params, discretization="implicit")))
+    assert run(imp, "continuous").u == run(s, "continuous").u
+    assert run(imp, "sampled").u != run(s, "sampled").u

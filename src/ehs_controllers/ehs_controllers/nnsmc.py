@@ -42,6 +42,24 @@ class NNSMCParams(ParamSet):
     sdot: str = pfield("model", doc="how s' in sigma = s' + k s is obtained (N-5): 'model' = (5.5) with the "
                        "estimates, x3 + f1_hat + d1_hat - x1d'' + lambda e2; 'differentiator' = x2_bar' - x1d'' "
                        "+ lambda e2 with x2_bar' from (5.15)", choices=("model", "differentiator"))
+    discretization: str = pfield("explicit", doc="sampled-data form of the reaching law (docs/sampled.md): "
+                                 "'explicit' = (5.31) evaluated at the sample and held; 'implicit' = the backward-"
+                                 "Euler (implicit) reaching law of Acary, Brogliato and Orlov (2012), "
+                                 "u_sw = -(eta1 Sgn(sigma+) + eta2 sigma+)/g2_hat with sigma+ = sigma - h (eta1 "
+                                 "Sgn(sigma+) + eta2 sigma+); the same law as h -> 0",
+                                 choices=("explicit", "implicit"), runtime=False)
+
+
+def implicit_reaching(sigma: float, eta1: float, eta2: float, h: float) -> float:
+    """eta1 s + eta2 sigma+ of the backward-Euler reaching law sigma+ = sigma - h (eta1 s + eta2 sigma+),
+    s in Sgn(sigma+) (Acary, Brogliato and Orlov 2012, "Chattering-free digital sliding-mode control with
+    state observer and disturbance rejection", IEEE TAC 57; Huber, Acary and Brogliato 2016 on benches):
+    inside |sigma| <= h eta1 the surface is reached in one sample (sigma+ = 0, the set-valued sign takes
+    s = sigma / (h eta1)); outside it the law is the explicit one divided by 1 + h eta2."""
+    if abs(sigma) <= h * eta1:
+        return sigma / h
+    sgn = 1.0 if sigma > 0.0 else -1.0
+    return (eta1 * sgn + eta2 * sigma) / (1.0 + h * eta2)
 
 
 class NNSMC(Controller):
@@ -73,8 +91,11 @@ class NNSMC(Controller):
             sigma = (est.rates[1] - ref.r_dd) + lam * e2 + k * s    # s' from the differentiator (5.15)
         u_eq = (-f2h - 0.5 * G1h - 0.5 * G2h - d2 - df1h - dd1 + ref.r_ddd
                 - (lam + k) * acc_err - k * lam * e2) / g2h
-        sgn = 1.0 if sigma > 0.0 else (-1.0 if sigma < 0.0 else 0.0)
-        u_sw = -(p.eta1 * sgn + p.eta2 * sigma) / g2h
+        if p.discretization == "implicit" and dt > 0.0:
+            u_sw = -implicit_reaching(sigma, p.eta1, p.eta2, dt) / g2h
+        else:
+            sgn = 1.0 if sigma > 0.0 else (-1.0 if sigma < 0.0 else 0.0)
+            u_sw = -(p.eta1 * sgn + p.eta2 * sigma) / g2h
         u = u_eq + u_sw
         uc, sat = self.limits.clip(u)
         return Command(u=uc, u_raw=u, saturated=sat, e1=e1, virtual_names=self._names,

@@ -16,7 +16,8 @@ Call shapes (all times are data; nothing here reads a clock):
   y3, u)`` from ``initial(y1, y3)``;
 * controller: ``step(reference, measurement, estimate, dt) -> Command`` (sampled); its
   continuous-time form is declared by ``continuous_form``: ``static`` (a pure function of
-  its inputs, evaluated at every integration stage), ``ode`` (own states: ``c_initial``,
+  its inputs, evaluated at every integration stage with ``dt = 0``: a sampled-data form that
+  depends on the sample period reduces there to the continuous-time law), ``ode`` (own states: ``c_initial``,
   ``c_output``, ``c_rhs``) or ``none`` (discrete internal state: sampled semantics only).
 
 This follows the split of ros2_control, whose controllers and hardware components are

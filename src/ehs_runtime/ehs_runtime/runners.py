@@ -111,7 +111,7 @@ def run_continuous(scn: Scenario) -> RunLog:
     def control(t, x, z, k, u_hint, cz=()):
         m, y1, y3 = sig(x, t, k)
         est = obs.output(z, y1, y3, u_hint) if ode_obs else obs.step(m, u_hint, dt)
-        c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, dt)
+        c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, 0.0)   # dt = 0: the continuous-time law
         u = lim.clip(c.u)[0] if math.isfinite(c.u) else 0.0
         if fb is not None:
             fb(c)                # sigma of this stage drives the adaptation laws (Ch. 5)
