@@ -321,14 +321,16 @@ def test_rt_loop_applies_its_live_parameters(tmp_path):
     calls = []
     loop.publish = lambda m, out, u: calls.append(m.k)
     ticks = []
+    applied = []
 
     def spin():
         ticks.append(loop.last_k)
-        if len(ticks) == 3:            # sample 40: no telemetry budget at all from now on
+        if len(ticks) == 3:            # sample 40 (later if the VM stalled): no telemetry budget from now on
+            applied.append(loop.last_k)
             loop.apply(RtParams(telemetry_budget_us=0.0, spin_every=10,
                                 thresholds=TimingThresholds(max_consecutive_misses=3)))
     loop.spin = spin
     res = loop.run()
-    assert calls and max(calls) <= 40 and res["telemetry_skipped"] >= 150
+    assert calls and max(calls) <= applied[0] and res["telemetry_skipped"] >= 200 - applied[0]
     assert loop.stats.th.max_consecutive_misses == 3
     assert ticks[3] - ticks[2] == 10                      # spin_every 10 from then on (no budget needed)
