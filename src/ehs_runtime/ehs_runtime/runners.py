@@ -5,6 +5,9 @@
   command);
 * :func:`run_continuous` - the continuous semantics: plant, observer and controller
   integrated as one ODE, as the thesis's Simulink models with a fixed-step RK4;
+* :func:`run_hold` - a diagnostic semantics between the two: the controller sampled with its
+  zero-order hold, plant and observer integrated together as one ODE (the observer exact), so
+  the effect of the hold alone is seen (docs/sampled.md);
 * :func:`run` - a scenario in its own (or the given) semantics.
 """
 from __future__ import annotations
@@ -108,7 +111,7 @@ def run_continuous(scn: Scenario) -> RunLog:
     def control(t, x, z, k, u_hint, cz=()):
         m, y1, y3 = sig(x, t, k)
         est = obs.output(z, y1, y3, u_hint) if ode_obs else obs.step(m, u_hint, dt)
-        c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, dt)
+        c = ctrl.c_output(traj(t), m, est, cz, dt) if code else ctrl.step(traj(t), m, est, 0.0)   # dt = 0: the continuous-time law
         u = lim.clip(c.u)[0] if math.isfinite(c.u) else 0.0
         if fb is not None:
             fb(c)                # sigma of this stage drives the adaptation laws (Ch. 5)
@@ -157,7 +160,70 @@ def run_continuous(scn: Scenario) -> RunLog:
     return log
 
 
+def run_hold(scn: Scenario) -> RunLog:
+    """The controller's ``step`` at each sample with the command held over the sample (as sampled),
+    the plant and an ODE observer integrated together with RK4 at the plant's sub-steps (as
+    continuous): the observer sees the plant's exact outputs, not an interpolation, and is
+    integrated as accurately as the plant.  Ideal sensors; an observer without a continuous form
+    is stepped at the samples."""
+    plant = PlantSimulator(scn.plant)
+    stack = ControlStack(scn.controller)
+    ctrl, obs, traj = stack.controller, stack.observers[0], stack.trajectory
+    if scn.plant.sensors.encoder.enabled or scn.plant.sensors.pressure.enabled:
+        raise ConfigError("run.semantics", "the hold semantics uses ideal sensors; disable sensors.*")
+    nom, lim, dt, n = stack.model, stack.limits, scn.plant.run.dt, scn.plant.run.n_samples
+    ode = obs.continuous
+
+    def y(x):
+        angle, p1, p2 = plant.model.outputs(x)
+        return angle, p1, p2, nom.x3_from_pressures(p1, p2)
+
+    a, p1, p2, y3 = y(plant.x)
+    z = obs.initial(a, y3) if ode else ()
+    vec = isinstance(z, np.ndarray)                 # vector states (Ch. 5 NN weights): numpy RK4
+    z = z if vec else tuple(z)
+    nx = len(plant.x)
+    u = stack.safe_value
+    log = RunLog.empty()
+    for k in range(n + 1):
+        t = k * dt
+        a, p1, p2, y3 = y(plant.x)
+        m = Measurement(k=k, t=t, angle=a, p1=p1, p2=p2)
+        r = traj(t)
+        est = obs.output(z, a, y3, u) if ode else obs.step(m, u, dt)
+        c = ctrl.step(r, m, est, dt)
+        u = lim.clip(c.u)[0] if math.isfinite(c.u) else stack.safe_value
+        if obs.adapted_by_controller:
+            obs.feedback(c)
+        tr = plant.truth()
+        log.add(t, k, r.r, a, tr, u, c, False, est)
+        if k == n:
+            break
+        plant.u = u
+        f = plant._rhs(u)
+
+        def F(tau, X, f=f, u=u):
+            x = tuple(X[:nx])
+            if not ode:
+                return tuple(f(tau, x))
+            aa, _, _, yy3 = y(x)
+            if vec:
+                return np.concatenate((f(tau, x), obs.rhs(X[nx:], aa, yy3, u)))
+            return tuple(f(tau, x)) + tuple(obs.rhs(X[nx:], aa, yy3, u))
+
+        if vec:
+            X = rk4_array(F, t, np.concatenate((plant.x, z)), dt, scn.plant.plant.substeps)
+            plant.x, z = tuple(float(v) for v in X[:nx]), X[nx:]
+        else:
+            X = rk4(F, t, tuple(plant.x) + tuple(z), dt, scn.plant.plant.substeps)
+            plant.x, z = X[:nx], X[nx:]
+        plant.k, plant.t = k + 1, (k + 1) * dt
+    return log
+
+
 def run(scn: Scenario, semantics: str | None = None) -> RunLog:
     """Run ``scn`` offline in its (or the given) semantics."""
     sem = semantics or scn.plant.run.semantics
+    if sem == "hold":
+        return run_hold(scn)
     return run_continuous(scn) if sem == "continuous" else run_offline(scn)
