@@ -18,5 +18,6 @@ setup(
                 "bag I/O (reading runs back as columns).",
     license="Apache-2.0",
     entry_points={"console_scripts": ["recorder = ehs_record.recorder_node:main",
-                                      "bag_repair = ehs_record.repair:main"]},
+                                      "bag_repair = ehs_record.repair:main",
+                                      "telemetry_tap = ehs_record.tap:main"]},
 )

@@ -43,11 +43,19 @@ def test_bench_runs_end_to_end_and_writes_strict_json():
     def no_nan(s):
         raise AssertionError(f"non-JSON constant {s}")
     r = subprocess.run([sys.executable, "-m", "ehs_tools.bench", "--seconds", "1", "--reader-seconds", "1",
-                        "--bridge-seconds", "1", "--lockstep-runs", "1", "--json"], capture_output=True, text=True,
-                       timeout=600)
+                        "--bridge-seconds", "1", "--recorded-seconds", "1", "--lockstep-runs", "1", "--json"],
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     d = json.loads(r.stdout, parse_constant=no_nan)
-    assert len(d["checks"]) == 8 and all(isinstance(v["meets_target"], bool) for v in d["checks"].values())
+    rec = d["recorded"]
+    stock = rec["composed_ros2_bag_record"]
+    assert len(d["checks"]) == 8 + 4 * (2 if "skipped" in stock else 3)
+    assert all(isinstance(v["meets_target"], bool) for v in d["checks"].values())
+    for name in ("composed", "bridge"):                     # issue 16: every sample in the recorded bag
+        assert rec[name]["bag"]["complete"] and rec[name]["ticks"] == 1001, rec[name]   # every sample the loop had
+        assert rec[name]["tap_exit"] == 0 and rec[name]["bare"]["ticks"] == 1000
+    import shutil
+    assert ("skipped" in stock) == (shutil.which("ros2") is None)
     w = d["composed_loop_with_reader"]
     sent = w["ticks"] - w["telemetry_skipped"]
     got = w["telemetry_received"]

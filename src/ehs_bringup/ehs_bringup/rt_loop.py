@@ -80,6 +80,77 @@ class Composed:
             self.ex.add_node(node)
         self.loop: RtLoop | None = None
         self._diag = diag
+        self.ring = None
+        self.tap = None
+        self._meta_written = False
+        if self.rt.telemetry == "ring":
+            self._open_ring()
+
+    # --- telemetry through the shared-memory ring (ehs_runtime.telemetry, ehs_record.tap) ----------
+    def _open_ring(self) -> None:
+        """The ring, and the tap process that records / publishes it (started before the loop, so that
+        the first tick costs nothing but its record)."""
+        import subprocess
+
+        from ehs_runtime.telemetry import MAX_LAYOUT, TelemetryRing
+        name = f"ehs_rt_{os.getpid()}"
+        self.ring = TelemetryRing.create(name, self.rt.ring_slots, MAX_LAYOUT)
+        rt = self.rt
+        args = [sys.executable, "-m", "ehs_record.tap", "--ros-args", "-p", f"ring:={name}",
+                "-p", f"publish:={'true' if rt.tap_publish else 'false'}",
+                "-p", f"publish_every:={rt.tap_publish_every}",
+                "-p", f"joint_state_every:={getattr(getattr(self.io, 'ls', None), 'joint_state_every', 1)}"]
+        if rt.record:
+            args += ["-p", f"out:={rt.record}", "-p", f"storage:={rt.record_storage}"]
+            scn = _params_file(sys.argv)
+            if scn:
+                args += ["-p", f"scenario:={scn}"]
+        self.tap = subprocess.Popen(args)
+        self.rt_node.get_logger().info(f"telemetry ring {name} ({rt.ring_slots} records); tap pid {self.tap.pid}"
+                                       + (f", recording {rt.record}" if rt.record else ""))
+
+    def _truth(self, m):
+        sim = getattr(self.io, "sim", None)
+        if sim is None:
+            return None
+        every = self.io.ls.truth_every
+        return sim.truth() if every and m.k % every == 0 else None
+
+    def publish_ring(self, m, out, u) -> None:
+        from ehs_runtime.telemetry import meta_for, pack
+        ring = self.ring
+        truth = self._truth(m)
+        if not self._meta_written:
+            sim = getattr(self.io, "sim", None)
+            ring.set_meta(meta_for(out, truth if truth is not None else (sim.truth() if sim is not None else None),
+                                   self.ctrl.cfg.controller_type, self.ctrl.mode, self.dt, self.ctrl.cfg.run.name))
+            self._meta_written = True
+        est = out.estimates[0] if out.estimates else None
+        ring.write(pack(ring, m, out.reference, out.command, u, est, truth, time.time()))
+        self.ctrl.flush_log()
+
+    def close_ring(self, timeout: float = 30.0) -> dict:
+        """End the stream; wait for the tap to drain it and close its bag."""
+        if self.ring is None:
+            return {}
+        self.ring.close()
+        out = {"tap_exit": None}
+        tap, self.tap = self.tap, None
+        if tap is not None:
+            import resource
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t_end = time.monotonic() + timeout
+            while tap.poll() is None and time.monotonic() < t_end:
+                time.sleep(0.02)
+            if tap.poll() is None:                                   # a stuck tap
+                tap.terminate()
+                tap.wait(timeout=5)
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)    # the tap is this process's only child
+            out["tap_exit"] = tap.returncode
+            out["tap_cpu_s"] = (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
+        self.ring.release()
+        self.ring = None
+        return out
 
     # the loop's hooks
     def publish(self, m, out, u) -> None:
@@ -133,8 +204,9 @@ class Composed:
             if io.io is None:
                 raise RuntimeError(f"cannot open CAN {io.cfg.can.interface}:{io.cfg.can.channel} (see the log)")
             io.trigger_activate()
+        publish = self.publish_ring if self.ring is not None else self.publish
         self.loop = loop = RtLoop(io, self.ctrl.step, self.rt, self.dt, self.n, self.ctrl.stack.safe_value,
-                                  self.publish, self.spin, self.publish_diag, self.on_trip)
+                                  publish, self.spin, self.publish_diag, self.on_trip)
         if self.rt.source == "bridge":
             io.reset_hooks.append(self.clear_trip)
             io.state_hooks.append(self.ctrl.set_actuator_state)     # the controller holds while it is stopped
@@ -149,6 +221,7 @@ class Composed:
             self.safe_exit()
         if self.rt.source == "bridge":
             res["bridge"] = io.status()
+        res.update(self.close_ring())
         res["rt_warning"] = warn
         self.rt_node.get_logger().info("loop done: " + ", ".join(
             f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}" for k, v in res.items() if not isinstance(v, dict)))
@@ -163,8 +236,15 @@ class Composed:
         self.ctrl.on_exit("loop stopped")
 
     def destroy(self) -> None:
+        self.close_ring(timeout=5.0)
         for node in (self.io, self.ctrl, self.rt_node):
             node.destroy_node()
+
+
+def _params_file(argv) -> str:
+    """The --params-file of the command line, when there is exactly one (stored in the tap's bag)."""
+    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
+    return files[0] if len(files) == 1 else ""
 
 
 def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0, exiting: bool = False) -> dict:

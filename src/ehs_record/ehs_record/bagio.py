@@ -147,6 +147,21 @@ def custom_data(p: Path) -> dict:
     return dict(info.get("custom_data") or {})
 
 
+def gaps(ks, first: int = 0) -> list:
+    """The missing sample numbers of the sorted samples ``ks`` (from ``first``), as (a, b) ranges."""
+    out, nxt = [], first
+    for k in ks:
+        if k > nxt:
+            out.append((nxt, k - 1))
+        nxt = max(nxt, k + 1)
+    return out
+
+
+def gaps_text(ranges, limit: int = 20) -> str:
+    r = [f"{a}" if a == b else f"{a}-{b}" for a, b in ranges[:limit]]
+    return ", ".join(r) + (f" (+{len(ranges) - limit} more)" if len(ranges) > limit else "")
+
+
 def read_run(path: str | Path) -> BagRun:
     """Read one bag (a rosbag2 directory) into columns."""
     from rosbags.rosbag2 import Reader

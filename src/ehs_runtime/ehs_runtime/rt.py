@@ -76,15 +76,35 @@ class RtParams(ParamSet):
     fifo_priority: int = pfield(0, doc="SCHED_FIFO priority of the loop (0 = normal scheduling)", lo=0, hi=99,
                                 runtime=False)
     cpu: int = pfield(-1, doc="pin the process to this CPU (-1 = no pinning)", lo=-1, hi=1023, runtime=False)
-    telemetry_budget_us: float = pfield(500.0, doc="publish telemetry only if the tick has used less than this",
-                                        unit="us", lo=0.0)
+    telemetry_budget_us: float = pfield(500.0, doc="direct telemetry: publish only if the tick has used less "
+                                        "than this (the ring's record is always written)", unit="us", lo=0.0)
     spin_every: int = pfield(20, doc="service the executor (parameters, services) every N ticks", lo=1)
     source: str = pfield("sim", doc="sim: the sim plant, clocked by this loop; bridge: the CAN bridge "
                          "(the scenario's ehs_bridge section), clocked by the board's samples",
                          choices=("sim", "bridge"), runtime=False)
     start_timeout: float = pfield(2.0, doc="bridge: wait this long for the board's first sample", unit="s",
                                   lo=0.0, lo_open=True, runtime=False)
+    telemetry: str = pfield("direct", doc="the per-sample topics: 'direct' = published by the loop thread "
+                            "(synchronous DDS, ~50 us per topic with a reader); 'ring' = one record per tick "
+                            "into a shared-memory ring (~8 us) that a telemetry tap process records and/or "
+                            "publishes (docs/realtime.md)", choices=("direct", "ring"), runtime=False)
+    record: str = pfield("", doc="telemetry ring: the tap writes every sample to this bag directory ('' = no "
+                         "bag; it must not exist yet)", runtime=False)
+    record_storage: str = pfield("mcap", doc="telemetry ring: storage of the tap's bag", choices=("mcap", "sqlite3"),
+                                 runtime=False)
+    tap_publish: bool = pfield(True, doc="telemetry ring: the tap publishes the per-sample topics (live tools, "
+                               "ros2 bag record)", runtime=False)
+    tap_publish_every: int = pfield(1, doc="telemetry ring: the tap publishes every N-th sample (its bag holds "
+                                    "all)", lo=1, runtime=False)
+    ring_slots: int = pfield(16384, doc="telemetry ring: records it holds (16384 = 16 s at 1 kHz: how far the "
+                             "tap may fall behind before samples are lost, and reported)", lo=256, hi=1 << 22,
+                             runtime=False)
     thresholds: TimingThresholds = pfield(TimingThresholds(), doc="diagnostic levels")
+
+    def validate(self):
+        if self.record and self.telemetry != "ring":
+            from ehs_core.params import ConfigError
+            raise ConfigError("record", "the loop records through its telemetry ring: set telemetry: ring")
 
 
 def apply_rt(p: RtParams) -> str:
@@ -171,6 +191,7 @@ class RtLoop:
         self.windows: deque = deque(maxlen=600)     # the last 10 min of 1-s summaries (bounded memory)
         self.error = ""
         self.last_k = None
+        self.samples = 0                     # ticks that had a sample (the bridge's can have none)
         self._last_spin = 0
 
     @classmethod
@@ -186,6 +207,7 @@ class RtLoop:
         return loop
 
     def run(self) -> dict:
+        self.rss = {"start": rss_mb()}
         gc.collect()
         gc.freeze()
         gc_was = gc.isenabled()
@@ -207,9 +229,13 @@ class RtLoop:
         r1 = resource.getrusage(resource.RUSAGE_SELF)
         cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         tot = self.stats.totals()
+        self.rss["end"] = rss_mb()
+        tot.update(rss_mb_start=self.rss["start"], rss_mb_60s=self.rss.get("60s", math.nan),
+                   rss_mb_end=self.rss["end"])
         tot.update(seconds=wall, rate_hz=tot["ticks"] / wall if wall else math.nan, cpu_pct=100.0 * cpu / wall,
                    loop_thread_cpu_pct=100.0 * thread_cpu / wall,
-                   telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error)
+                   telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error,
+                   samples=self.samples)
         return tot
 
     def apply(self, rt: RtParams) -> None:
@@ -227,6 +253,7 @@ class RtLoop:
     # one tick after the read: estimate + control -> write -> telemetry -> stats -> services
     def _tick(self, k: int, m, t_wake: float, t1: float, lateness: float, mono) -> None:
         self.last_k = m.k
+        self.samples += 1
         out = self.control(m)                                    # estimate + control
         u = out.command.u
         if self.latched:
@@ -236,7 +263,9 @@ class RtLoop:
         t3 = mono()
         tel = 0.0
         if self.publish is not None:
-            if t3 - t_wake < self.rt.telemetry_budget_us * 1e-6:          # read each tick: a live parameter
+            # the ring's record is cheap and the bag must hold every sample: only direct DDS telemetry
+            # is shed when the tick is late (telemetry_budget_us, read each tick: a live parameter)
+            if self.rt.telemetry == "ring" or t3 - t_wake < self.rt.telemetry_budget_us * 1e-6:
                 self.publish(m, out, u)
                 tel = mono() - t3
             else:
@@ -266,7 +295,9 @@ class RtLoop:
         if k * self.dt >= self._next_diag:
             self._next_diag += 1.0
             w = self.stats.window()
-            w.update(telemetry_skipped=self.telemetry_skipped, latched=self.latched)
+            w.update(telemetry_skipped=self.telemetry_skipped, latched=self.latched, rss_mb=rss_mb())
+            if self._next_diag > 60.0 and "60s" not in self.rss:
+                self.rss["60s"] = w["rss_mb"]          # an endurance run's growth is counted from here
             w.update(self.io.status())
             self.windows.append(w)
             if self.diag is not None:
@@ -314,6 +345,18 @@ class RtLoop:
                 self._maybe_spin(k, 0.0)                         # services and diagnostics go on without samples
             k += 1
             m = io.read(expected + dt)
+
+
+_PAGE_MB = os.sysconf("SC_PAGE_SIZE") / 2 ** 20 if hasattr(os, "sysconf") else 4096 / 2 ** 20
+
+
+def rss_mb() -> float:
+    """Resident memory of this process [MiB] (/proc/self/statm; NaN where there is none)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * _PAGE_MB
+    except (OSError, ValueError, IndexError):
+        return math.nan
 
 
 def bare_loop(seconds: float, dt: float = 1e-3) -> dict:

@@ -43,7 +43,8 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
            "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
 
 
-def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False) -> dict:
+def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False,
+             rt_extra: dict | None = None) -> dict:
     """ehs_bringup.rt_loop on ``scenario`` in a fresh process (each run starts from a clean DDS
     state; a second composed run in the same process measured up to 2x slower telemetry here).
     ``reader``: another process subscribes to the loop's telemetry meanwhile, as a bag recorder
@@ -52,7 +53,8 @@ def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
     import subprocess
     code = ("import json, sys; from ehs_tools.bench import composed_here; from ehs_core import jsonio; "
             "print(jsonio.dumps(composed_here(*json.loads(sys.argv[1]))))")
-    r = subprocess.run([sys.executable, "-c", code, json.dumps([scenario, seconds, prio, cpu, source, reader])],
+    r = subprocess.run([sys.executable, "-c", code, json.dumps([scenario, seconds, prio, cpu, source, reader,
+                                                                rt_extra or {}])],
                        stdout=subprocess.PIPE, text=True, timeout=seconds + 120)     # its log: our stderr
     if r.returncode != 0:
         raise RuntimeError(f"composed loop run on {scenario} failed (exit {r.returncode}; its log is above)")
@@ -73,21 +75,29 @@ def _off_loop_cpu(loop_cpu: int):
 
 
 def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim",
-                  reader: bool = False) -> dict:
+                  reader: bool = False, rt_extra: dict | None = None) -> dict:
     """The composed loop in this process (rclpy initialised and shut down here)."""
+    import json
+
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     from ehs_bringup.rt_loop import compose_and_run, synchronous_publishing
     synchronous_publishing()
+    from ehs_runtime.scenario import load_scenario
+    # a recorded run holds distinct samples: the scenario is lengthened to the run (its plant would hold
+    # its last sample after run.duration)
+    longer = bool(rt_extra) and seconds > load_scenario(scenario).plant.run.duration
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
         f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
-                f"    source: {source}\n")
+                f"    source: {source}\n" + "".join(f"    {k}: {json.dumps(v)}\n" for k, v in (rt_extra or {}).items())
+                + (f"/**:\n  ros__parameters:\n    run:\n      duration: {seconds}\n" if longer else ""))
         rt_file = f.name
     rd = start_reader(cpu) if reader else None
     counts = None
     rclpy.init(args=["--ros-args", "--params-file", scenario, "--params-file", rt_file],
                signal_handler_options=SignalHandlerOptions.NO)
+    sys.argv[1:] = ["--ros-args", "--params-file", scenario]      # what the tap stores as the bag's scenario
     try:
         res = compose_and_run(wait_for_readers=rd is not None)
     finally:
@@ -98,6 +108,82 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     if rd is not None:
         res["telemetry_received"] = counts
     return res
+
+
+def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", stock: bool = False) -> dict:
+    """The composed loop recorded to an MCAP bag through its telemetry ring, with the bare loop beside
+    it; the bag is read back afterwards and its samples counted.  ``stock``: the stock ``ros2 bag
+    record -a`` records the topics the tap publishes, instead of the tap's own bag."""
+    import shutil
+    import subprocess
+    from ehs_record import bagio
+    with tempfile.TemporaryDirectory() as d:
+        bag = Path(d) / "bag"
+        rec = None
+        extra = {"telemetry": "ring", "tap_publish": False, "record": str(bag)}
+        if stock:
+            ros2 = shutil.which("ros2")
+            if ros2 is None:
+                return {"skipped": "the ros2 CLI (rosbag2) is not installed here"}
+            extra = {"telemetry": "ring", "tap_publish": True}
+            rec = subprocess.Popen([ros2, "bag", "record", "-a", "-o", str(bag), "-s", "mcap"],
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   preexec_fn=_off_loop_cpu(cpu))
+            time.sleep(3.0)                       # ros2 bag discovers topics as they appear
+        bare_proc = bare_beside(seconds, cpu)
+        try:
+            loop = composed(scenario, seconds, prio, cpu, source, rt_extra=extra)
+        finally:
+            if rec is not None:
+                rec.send_signal(2)
+                rec.wait(timeout=60)
+        bare = bare_result(bare_proc, seconds)
+        try:
+            run = bagio.read_run(bag)
+            ks = run.k
+            gaps = bagio.gaps(ks, first=ks[0] if ks else 0)   # a board's counter need not start at 0
+            loop["bag"] = {"samples": len(ks), "expected": loop["samples"], "missing": sum(b - a + 1 for a, b in gaps),
+                           "gaps": bagio.gaps_text(gaps), "complete": len(ks) == loop["samples"] and not gaps,
+                           "topics": run.topics}
+        except bagio.BagError as e:
+            loop["bag"] = {"error": str(e), "complete": False}
+    loop["tap_cpu_pct"] = 100.0 * loop.get("tap_cpu_s", math.nan) / loop["seconds"] if loop.get("seconds") else math.nan
+    loop["bare"] = bare
+    return loop
+
+
+def recorded_line(name: str, r: dict) -> str:
+    if "skipped" in r:
+        return f"{name}: skipped ({r['skipped']})"
+    b, bare = r.get("bag", {}), r["bare"]
+    bag = (f"bag {b['samples']}/{b['expected']} samples" + (f", missing {b['missing']}: {b['gaps']}" if b.get("missing")
+                                                             else ", none missing")) if "samples" in b else \
+        f"bag unreadable: {b.get('error')}"
+    return (f"{name} ({r['seconds']:.0f} s): missed {r['missed']} ({r['missed_pct']:.2f} %; bare loop "
+            f"{bare['missed_pct']:.2f} %), max in a row {r['max_consecutive_missed']}; CPU loop thread "
+            f"{r['loop_thread_cpu_pct']:.1f} %, process {r['cpu_pct']:.1f} %, tap {r.get('tap_cpu_pct', math.nan):.1f} %;"
+            f" record p50/p99 {r.get('telemetry_p50_us', math.nan):.0f}/{r.get('telemetry_p99_us', math.nan):.0f} us; "
+            f"RSS {r.get('rss_mb_start', math.nan):.1f} -> {r.get('rss_mb_end', math.nan):.1f} MB; {bag}"
+            + (f"; LATCHED: {r['latched']}" if r.get("latched") else ""))
+
+
+def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool) -> int:
+    """./ehs bench --soak: the recorded composed loop for ``seconds``; its resident memory."""
+    r = recorded(scenario, seconds, prio, cpu)
+    num = lambda v: math.nan if v is None else v        # noqa: E731 - NaN comes back from JSON as null
+    growth = num(r.get("rss_mb_end")) - num(r.get("rss_mb_60s"))
+    r["rss_growth_after_60s_mb"] = growth
+    ok = growth <= 10.0
+    if as_json:
+        print(jsonio.dumps({"soak": r, "checks": {"rss_growth_after_60s_mb (<= 10)": {"value": growth,
+                                                                                       "meets_target": ok}}},
+                           indent=2, default=str))
+        return 0
+    print(recorded_line(f"soak {Path(scenario).stem}", r))
+    print(f"resident memory: start {num(r.get('rss_mb_start')):.1f} MB, after 60 s "
+          f"{num(r.get('rss_mb_60s')):.1f} MB, end {num(r.get('rss_mb_end')):.1f} MB: growth after the "
+          f"first minute {growth:.2f} MB ({'meets' if ok else 'MISSES'} the 10 MB target)")
+    return 0
 
 
 def telemetry_reader() -> None:
@@ -331,6 +417,25 @@ def report(res: dict) -> str:
         rows.append(("bridge + emulator loop: sample -> command p50 / p99 [us]; missed; CPU loop thread / process",
                      f"{_f(br['latency_p50_us'], '{:.0f}')} / {_f(br['latency_p99_us'], '{:.0f}')}; "
                      f"{br['missed_pct']:.2f} %; {br['loop_thread_cpu_pct']:.0f} / {br['cpu_pct']:.0f} %", "shown", ""))
+    for name, r in (res.get("recorded") or {}).items():
+        what = {"composed": "composed loop recorded (MCAP through the telemetry ring)",
+                "bridge": "bridge + emulator loop recorded (the same)",
+                "composed_ros2_bag_record": "composed loop recorded by the stock `ros2 bag record -a`"}.get(name, name)
+        if "skipped" in r:
+            rows.append((what, f"skipped: {r['skipped']}", "", ""))
+            continue
+        b = r.get("bag", {})
+        ok = [res["checks"].get(f"recorded {name}: {k}", {}).get("meets_target") for k in (
+            "every sample in the bag", "missed_pct (<= 1 %, <= 2x bare)", "loop_thread_cpu_pct (<= 20 %)",
+            "process cpu_pct (<= 40 %)")]
+        rows.append((f"{what}, {r['seconds']:.0f} s: samples in the bag; missed (bare beside); CPU loop thread / "
+                     f"process / tap",
+                     f"{b.get('samples', '-')} of {b.get('expected', '-')}"
+                     + (f" (missing {b['missing']})" if b.get("missing") else "")
+                     + f"; {r['missed_pct']:.2f} % ({r['bare']['missed_pct']:.2f} %); "
+                     f"{r['loop_thread_cpu_pct']:.0f} / {r['cpu_pct']:.0f} / {_f(r.get('tap_cpu_pct'), '{:.0f}')} %",
+                     "all; <= 1 % and <= 2x bare; <= 20 / 40 %",
+                     " / ".join("meets" if v else "**misses**" for v in ok if v is not None)))
     rows += [
         (f"observer + controller step, worst non-NN pair ({worst['controller']} + {worst['observer']}), median",
          f"{worst['median_us']:.1f} us", f"<= {t['step_us']:g} us", met("step_us")),
@@ -369,6 +474,13 @@ def main(argv=None) -> int:
     ap.add_argument("--bridge-seconds", type=float, default=20.0,
                     help="length of the bridge + emulator loop run (0 = skip it)")
     ap.add_argument("--bridge-scenario", default=BRIDGE, help="scenario of that run (default: %(default)s)")
+    ap.add_argument("--recorded-seconds", type=float, default=60.0,
+                    help="length of the recorded runs: the composed loop and the bridge loop with every sample "
+                         "recorded to MCAP through the telemetry ring, and with the stock ros2 bag record -a "
+                         "where it is installed (0 = skip them)")
+    ap.add_argument("--soak", type=float, default=0.0, metavar="SECONDS",
+                    help="only an endurance run: the composed loop recorded for SECONDS, resident memory at the "
+                         "start, after the first minute and at the end")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--report", metavar="RESULT.json", default=None,
                     help="print the markdown table of a saved --json result and exit (docs/performance.md)")
@@ -379,6 +491,8 @@ def main(argv=None) -> int:
         return 0
     ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
+    if a.soak > 0:
+        return soak(scenario, a.soak, a.rt_priority, a.cpu, a.json)
     print(f"ehs bench: composed loop {a.seconds:g} s ({Path(scenario).stem}) with a bare loop beside it, "
           f"bridge + emulator loop {a.bridge_seconds:g} s, step costs, lockstep, offline ...", file=sys.stderr)
     from .experiment import isolate_graph
@@ -392,6 +506,12 @@ def main(argv=None) -> int:
     bridge = None
     if a.bridge_seconds > 0:
         bridge = composed(str(find_config(a.bridge_scenario)), a.bridge_seconds, a.rt_priority, a.cpu, "bridge")
+    rec = None
+    if a.recorded_seconds > 0:
+        rec = {"composed": recorded(scenario, a.recorded_seconds, a.rt_priority, a.cpu),
+               "bridge": recorded(str(find_config(a.bridge_scenario)), a.recorded_seconds, a.rt_priority, a.cpu,
+                                  "bridge"),
+               "composed_ros2_bag_record": recorded(scenario, a.recorded_seconds, a.rt_priority, a.cpu, stock=True)}
     steps = step_costs()
     lock_free = [lockstep_rate() for _ in range(a.lockstep_runs)]
     lock_pinned = [lockstep_rate(cpu=ls_cpu) for _ in range(a.lockstep_runs)]
@@ -419,7 +539,19 @@ def main(argv=None) -> int:
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
             and off["bit_identical"] is not False),
     }
+    if rec is not None:
+        for name, r in rec.items():
+            if "skipped" in r:
+                continue
+            checks[f"recorded {name}: every sample in the bag"] = (r["bag"].get("samples", 0),
+                                                                   bool(r["bag"].get("complete")))
+            checks[f"recorded {name}: missed_pct (<= 1 %, <= 2x bare)"] = (
+                r["missed_pct"], r["missed_pct"] <= 1.0 and r["missed_pct"] <= 2.0 * max(r["bare"]["missed_pct"], 0.05))
+            checks[f"recorded {name}: loop_thread_cpu_pct (<= 20 %)"] = (r["loop_thread_cpu_pct"],
+                                                                         r["loop_thread_cpu_pct"] <= 20.0)
+            checks[f"recorded {name}: process cpu_pct (<= 40 %)"] = (r["cpu_pct"], r["cpu_pct"] <= 40.0)
     res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge,
+           "recorded": rec,
            "step_costs": steps, "lockstep": lock, "separate_processes_realtime": sep,
            "offline": off, "offline_eha_ch7": off_eha, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
@@ -461,6 +593,10 @@ def main(argv=None) -> int:
               + (f", loop latched: {bridge['latched']}" if bridge.get("latched") else "") + ", "
               f"{b.get('frames_in')} frames in, bad {sum(v for k, v in b.items() if k.startswith('bad_'))}"
               + (f"; {bridge['error']}" if bridge.get("error") else ""))
+    if rec is not None:
+        print("\nrecorded runs (every sample to MCAP through the telemetry ring; the bare loop beside each):")
+        for name, r in rec.items():
+            print("  " + recorded_line(name, r))
     print("\nper-step cost of observer + controller (ControlStack.step):")
     for r in steps:
         print(f"  {r['controller']:12s} {r['observer']:8s} {r['model']:6s} {r['median_us']:8.1f} us median "

@@ -82,7 +82,9 @@ def compare(paths: list, windows: list | None = None) -> dict:
     for r in runs:
         ws = windows or [_default_window(r)]
         n_truth = len(r.truth) if r.truth else 0
+        missing = bagio.gaps(r.k)           # a run starts at sample 0: every number up to the last is due
         entry = {"label": r.label, "bag": r.path, "controller": r.controller, "samples": len(r.k),
+                 "missing_samples": sum(b - a + 1 for a, b in missing), "gaps": missing,
                  "duration_s": r.t[-1] if r.t else 0.0, "ground_truth": bool(r.truth),
                  "truth_samples": n_truth, "topics": r.topics,
                  "windows": [{"t0": w[0], "t1": w[1], **_window_metrics(r, w)} for w in ws]}
@@ -130,6 +132,10 @@ def markdown(result: dict, title: str = "Comparison") -> str:
         lines += ["", "Estimation errors against ground truth (max |estimate - truth| in the window):", "",
                   "| run | observer | window [s] | x2 [rad/s] | d1 [rad/s^2] | d2 [rad/s^3] |",
                   "|---|---|---|---:|---:|---:|"] + est_lines
+    gapped = [r for r in result["runs"] if r.get("gaps")]
+    if gapped:
+        lines += ["", "**Samples missing from the bags** (the metrics skip them): " + "; ".join(
+            f"{r['label']}: {r['missing_samples']} ({bagio.gaps_text(r['gaps'])})" for r in gapped)]
     lines += ["", "Error source: " + ", ".join(
         f"{r['label']}: {'true angle (simulation)' if r['ground_truth'] else 'measured angle'}" for r in result["runs"]),
         "", "Bags: " + ", ".join(f"`{r['bag']}`" for r in result["runs"])]
@@ -267,6 +273,10 @@ def main(argv=None) -> int:
     except (bagio.BagError, CompareError) as e:
         print(f"ehs compare: {e}", file=sys.stderr)
         return 2
+    for r in result["runs"]:
+        if r.get("gaps"):
+            print(f"ehs compare: warning: {r['label']}: {r['missing_samples']} samples missing from the bag: "
+                  f"{bagio.gaps_text(r['gaps'])}", file=sys.stderr)
     if a.json:
         print(jsonio.dumps(result, indent=2))
     else:

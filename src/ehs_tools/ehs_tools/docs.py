@@ -161,6 +161,7 @@ def parameters_md() -> str:
     from ehs_core.trajectories import TrajectoryParams
     from ehs_hw_bridge.bridge_config import BRIDGE_GROUPS
     from ehs_record.recorder_node import RecorderParams
+    from ehs_record.tap import TapParams
     from ehs_runtime.rt import RtParams
 
     def group(title, cls, prefix, note=""):
@@ -210,6 +211,8 @@ def parameters_md() -> str:
     L += group("the loop", RtParams, "")
     L += ["## `ehs_recorder` - the recorder (ehs_record/recorder)", ""]
     L += group("recording", RecorderParams, "")
+    L += ["## `ehs_tap` - the telemetry tap (ehs_record/telemetry_tap; started by rt_loop with `telemetry: ring`)", ""]
+    L += group("the ring's reader", TapParams, "")
     L += ["## Plant models", ""]
     for name, cls in PLANTS.all().items():
         L += [f"### `{name}` ({cls.__module__}.{cls.__qualname__}; input: {cls.input_kind})", "",

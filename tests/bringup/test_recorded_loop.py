@@ -1,0 +1,160 @@
+"""Issue 16: recording the composed real-time loop through its telemetry ring (ehs_runtime.telemetry,
+ehs_record.tap): every sample in the bag whatever the loop's timing, the loop killed -> the bag still
+closed and readable, gaps never silent (the tap and ./ehs compare name them by sample number)."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+from conftest import executable, short_scenario, wait_for
+
+pytestmark = pytest.mark.ros
+
+
+def _rt(scn, *args):
+    return [executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file", str(scn), *args]
+
+
+def _bag_samples(bag):
+    from ehs_record import bagio
+    run = bagio.read_run(bag)
+    return run, bagio.custom_data(bag)
+
+
+def test_the_recorded_loop_puts_every_sample_in_the_bag(tmp_path):
+    """2 s of the composed loop recorded by its tap: samples 0..2000 on every per-sample topic, the
+    scenario in the bag, no gap - the record is written on every tick, late or not (the direct
+    telemetry sheds late ticks: telemetry_budget_us)."""
+    scn = short_scenario(tmp_path, duration=2.0, name="ch4_slow_desmo_bc.yaml")
+    bag = tmp_path / "bag"
+    r = subprocess.run(_rt(scn, "-p", "ehs_rt:telemetry:=ring", "-p", f"ehs_rt:record:={bag}",
+                           "-p", "ehs_rt:tap_publish:=false"), capture_output=True, text=True, timeout=120)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out[-3000:]
+    assert "none missing" in out and "tap_exit 0" in out, out[-3000:]
+    run, meta = _bag_samples(bag)
+    assert run.k == list(range(2001))
+    assert run.topics["ehs/sensor_state"] == run.topics["ehs/command"] == run.topics["ehs/truth"] == 2001
+    assert run.topics["ehs/estimate/desmo"] == 2001
+    assert meta["ehs.samples"] == "2001" and json.loads(meta["ehs.gaps"]) == []
+    assert "ch4_slow" in meta["ehs.scenario_yaml"]
+    # the recorded commands are the loop's: the controller's first command is the offline batch's
+    from ehs_runtime.runners import run_offline
+    from ehs_runtime.scenario import load_scenario
+    assert run.u[0] == run_offline(load_scenario(scn)).u[0]
+
+
+def test_a_killed_loop_leaves_a_closed_bag_without_gaps(tmp_path):
+    """kill -9 of the loop's process mid-run: the tap sees its producer gone, writes what the ring
+    holds and closes the bag: readable, samples 0..K contiguous."""
+    scn = short_scenario(tmp_path, duration=30.0, name="ch4_slow_desmo_bc.yaml")
+    bag = tmp_path / "bag"
+    log = open(tmp_path / "log.txt", "w+")
+    p = subprocess.Popen(_rt(scn, "-p", "ehs_rt:telemetry:=ring", "-p", f"ehs_rt:record:={bag}",
+                             "-p", "ehs_rt:tap_publish:=false"), stdout=log, stderr=subprocess.STDOUT)
+    try:
+        assert wait_for(lambda: (bag / "metadata.yaml").is_file() and "tap on ring" in
+                        (tmp_path / "log.txt").read_text(), timeout=60)
+        assert wait_for(lambda: _checkpointed(bag) >= 1500, timeout=60)
+        p.send_signal(signal.SIGKILL)
+        p.wait(timeout=30)
+        assert wait_for(lambda: "bag closed" in (tmp_path / "log.txt").read_text(), timeout=60), \
+            (tmp_path / "log.txt").read_text()[-3000:]
+    finally:
+        if p.poll() is None:
+            p.kill()
+        log.close()
+    text = (tmp_path / "log.txt").read_text()
+    assert "the loop's process is gone" in text and "none missing" in text, text[-3000:]
+    run, meta = _bag_samples(bag)
+    assert len(run.k) >= 1500 and run.k == list(range(len(run.k)))
+    assert json.loads(meta["ehs.gaps"]) == []
+
+
+def _checkpointed(bag) -> int:
+    """Samples the bag's last checkpoint holds (its metadata.yaml's controller_state count)."""
+    import yaml
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except Exception:  # noqa: BLE001 - being rewritten
+        return 0
+    for t in info.get("topics_with_message_count") or []:
+        if t["topic_metadata"]["name"] == "/ehs/controller_state":
+            return t["message_count"]
+    return 0
+
+
+TAP_PRODUCER = r"""
+import sys, time
+sys.path.insert(0, sys.argv[3])
+from test_telemetry_ring import _ticks
+from ehs_runtime.telemetry import MAX_LAYOUT, TelemetryRing, meta_for, pack
+import dataclasses
+ring = TelemetryRing.create(sys.argv[1], 1024, MAX_LAYOUT)
+skip = set(int(v) for v in sys.argv[2].split(","))
+for i, (m, out, tr) in enumerate(_ticks("ch4_slow_desmo_bc", 300)):
+    if i == 0:
+        ring.set_meta(meta_for(out, tr, "backstepping", "valve_voltage", 1e-3, "t"))
+        print("ready", flush=True)
+        sys.stdin.readline()
+    if i not in skip:
+        ring.write(pack(ring, m, out.reference, out.command, out.command.u, out.estimates[0], tr, 1.8e9 + i * 1e-3))
+ring.close()
+time.sleep(30)
+"""
+
+
+def test_the_tap_and_compare_name_the_missing_samples(tmp_path):
+    """A stream with holes (samples the loop never handed over): the tap's log and the bag's ehs.gaps
+    list them, and ./ehs compare warns with the same sample numbers."""
+    from pathlib import Path
+    name = "ehs_test_" + uuid.uuid4().hex[:10]
+    here = str(Path(__file__).resolve().parents[1] / "runtime")
+    prod = subprocess.Popen([sys.executable, "-c", TAP_PRODUCER, name, "0,1,57,200,201,202", here],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    bag = tmp_path / "gapped"
+    try:
+        assert prod.stdout.readline().strip() == "ready"
+        tap = subprocess.Popen([sys.executable, "-m", "ehs_record.tap", "--ros-args", "-p", f"ring:={name}",
+                                "-p", f"out:={bag}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        prod.stdin.write("\n")
+        prod.stdin.flush()
+        out, _ = tap.communicate(timeout=120)
+    finally:
+        prod.kill()
+    assert tap.returncode == 0, out[-3000:]
+    assert "samples missing from the stream (6): 0-1, 57, 200-202" in out, out[-3000:]
+    from ehs_record import bagio
+    assert json.loads(bagio.custom_data(bag)["ehs.gaps"]) == [[0, 1], [57, 57], [200, 202]]
+    r = subprocess.run([sys.executable, "-m", "ehs_tools.cli", "compare", str(bag), "--window", "0.1:0.29"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "6 samples missing from the bag: 0-1, 57, 200-202" in r.stderr
+    assert "Samples missing from the bags" in r.stdout
+
+
+def test_the_tap_publishes_the_topics_for_live_tools(ros, tmp_path):
+    """telemetry: ring with tap_publish (the default): the per-sample topics come from the tap's
+    process, as the loop published them before."""
+    from ehs_msgs.msg import ControllerState
+    from ehs_ros import topics
+    node = ros.node(f"ehs_test_tap_{uuid.uuid4().hex[:6]}")
+    got = []
+    node.create_subscription(ControllerState, topics.CONTROLLER_STATE, lambda m: got.append(m.sample),
+                             topics.TELEMETRY)
+    scn = short_scenario(tmp_path, duration=30.0, name="ch4_slow_desmo_bc.yaml")
+    p = subprocess.Popen(_rt(scn, "-p", "ehs_rt:telemetry:=ring"), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    try:
+        assert wait_for(lambda: len(got) >= 1000, timeout=90)
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=60)
+        ros.drop(node)
+    assert got == sorted(got) and len(set(got)) == len(got)

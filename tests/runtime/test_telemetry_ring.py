@@ -1,0 +1,233 @@
+"""Issue 16: the shared-memory telemetry ring (ehs_runtime.telemetry): records round-trip exactly,
+overruns are counted (never silent), the reader sees the loop end or die."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import uuid
+
+import pytest
+
+from ehs_core.files import find_config
+from ehs_runtime.plant import PlantSimulator
+from ehs_runtime.scenario import load_scenario
+from ehs_runtime.stack import ControlStack
+from ehs_runtime.telemetry import RingError, TelemetryRing, layout_for, meta_for, pack, unpack
+
+
+def _name():
+    return "ehs_test_" + uuid.uuid4().hex[:10]
+
+
+def _ticks(scenario, n):
+    scn = load_scenario(str(find_config(f"scenarios/{scenario}.yaml")))
+    plant, stack = PlantSimulator(scn.plant), ControlStack(scn.controller)
+    for _ in range(n):
+        m = plant.measure()
+        out = stack.step(m)
+        tr = plant.truth()
+        yield m, out, tr
+        plant.advance(out.command.u)
+
+
+@pytest.mark.parametrize("scenario", ["ch4_slow_desmo_bc", "ch7_case1_deso_ofrc", "ch5_slow_pid"])
+def test_records_round_trip_exactly(scenario):
+    """Every field the nodes' messages take comes back bit for bit (the estimate's extras, which no
+    message carries, excepted)."""
+    ring = rd = None
+    try:
+        for i, (m, out, tr) in enumerate(_ticks(scenario, 200)):
+            if ring is None:
+                ring = TelemetryRing.create(_name(), 64, layout_for(out, tr),
+                                            meta_for(out, tr, "ctrl", "valve_voltage", 1e-3, "r"))
+                rd = TelemetryRing.attach(ring.shm.name)
+                rd.read_meta()
+            c = out.command
+            ring.write(pack(ring, m, out.reference, c, c.u, out.estimates[0] if out.estimates else None,
+                            tr if i % 3 == 0 else None, 1.7e9 + i * 1e-3))
+            recs, lost = rd.read()
+            assert lost == 0 and len(recs) == 1
+            t = unpack(rd, recs[0])
+            assert t.m == m and t.command == c and t.applied == c.u and t.ref == out.reference
+            if out.estimates:
+                e = out.estimates[0]
+                assert (t.estimate.states, t.estimate.rates, t.estimate.state_names, t.estimate.observer) == \
+                       (tuple(e.states), tuple(e.rates), tuple(e.state_names), e.observer)
+                assert (t.estimate.d1, t.estimate.d2) == (e.d1, e.d2) or math.isnan(e.d1)
+            assert (t.truth == tr) if i % 3 == 0 else t.truth is None
+            assert t.stamp == 1.7e9 + i * 1e-3
+    finally:
+        for r in (rd, ring):
+            if r is not None:
+                r.release()
+
+
+def test_a_fault_reason_is_carried_as_text():
+    from ehs_core.signals import Command, Estimate, Measurement, Reference
+    from ehs_runtime.telemetry import RecordLayout
+    ring = TelemetryRing.create(_name(), 8, RecordLayout(0, 0, 0, 0), {"controller": "c", "observer": "none",
+                                "virtual_names": [], "state_names": [], "truth": None, "mode": "pump_speed"})
+    rd = TelemetryRing.attach(ring.shm.name)
+    rd.read_meta()
+    try:
+        m = Measurement(k=3, t=0.003, angle=0.1)
+        for reason in ("", "angle limit: 1.62 rad > 1.6 rad", "", "angle limit: 1.62 rad > 1.6 rad", "e-stop"):
+            c = Command(u=0.0, u_raw=math.nan, saturated=False, e1=math.nan, safe=bool(reason), reason=reason)
+            ring.write(pack(ring, m, Reference(0.003, 0.0), c, 0.0, Estimate(observer="none"), None, 0.0))
+        recs, _ = rd.read()
+        assert [unpack(rd, r).command.reason for r in recs] == ["", "angle limit: 1.62 rad > 1.6 rad", "",
+                                                                  "angle limit: 1.62 rad > 1.6 rad", "e-stop"]
+        assert len(ring.strings) == 2                       # interned once each
+    finally:
+        rd.release()
+        ring.release()
+
+
+def test_an_overrun_reader_counts_what_it_lost():
+    """A reader that falls more than the ring's length behind gets the newest records and the number
+    it lost; the sample numbers show the gap."""
+    from ehs_runtime.telemetry import RecordLayout
+    lay = RecordLayout(0, 0, 0, 0)
+    ring = TelemetryRing.create(_name(), 16, lay, {"controller": "c", "observer": "none", "virtual_names": [],
+                                                   "state_names": [], "truth": None, "mode": "pump_speed"})
+    rd = TelemetryRing.attach(ring.shm.name)
+    rd.read_meta()
+    try:
+        row = [0.0] * lay.width
+        for k in range(10):
+            row[0] = k
+            ring.write(row)
+        recs, lost = rd.read()
+        assert [r[0] for r in recs] == list(range(10)) and lost == 0
+        for k in range(10, 50):
+            row[0] = k
+            ring.write(row)
+        recs, lost = rd.read()
+        assert lost == 24 and [r[0] for r in recs] == list(range(34, 50))
+        recs, lost = rd.read()
+        assert recs == [] and lost == 0
+    finally:
+        rd.release()
+        ring.release()
+
+
+def test_attach_to_a_missing_ring_is_a_clear_error():
+    with pytest.raises(RingError, match="no telemetry ring"):
+        TelemetryRing.attach(_name())
+
+
+PRODUCER = r"""
+import sys, time
+from ehs_runtime.telemetry import RecordLayout, TelemetryRing
+ring = TelemetryRing.create(sys.argv[1], 32, RecordLayout(0, 0, 0, 0), {"controller": "c", "observer": "none",
+                            "virtual_names": [], "state_names": [], "truth": None, "mode": "pump_speed"})
+row = [0.0] * ring.width
+for k in range(5):
+    row[0] = k
+    ring.write(row)
+print("ready", flush=True)
+sys.stdin.readline()
+if sys.argv[2] == "close":
+    ring.close()
+    ring.release()
+else:
+    import os
+    os._exit(9)                     # dies without closing (kill -9 alike)
+"""
+
+
+@pytest.mark.parametrize("how", ["close", "die"])
+def test_the_reader_sees_the_loop_close_or_die(how):
+    name = _name()
+    p = subprocess.Popen([sys.executable, "-c", PRODUCER, name, how], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        rd = TelemetryRing.attach(name)
+        rd.read_meta()
+        assert not rd.closed and rd.producer_alive()
+        p.stdin.write("\n")
+        p.stdin.flush()
+        p.wait(timeout=30)
+        recs, lost = rd.read()
+        assert [r[0] for r in recs] == [0, 1, 2, 3, 4] and lost == 0
+        assert rd.closed if how == "close" else (not rd.closed and not rd.producer_alive())
+        rd.release()
+    finally:
+        if p.poll() is None:
+            p.kill()                          # its resource tracker removes the memory
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("scenario, mode", [("ch4_slow_desmo_bc", "valve_voltage"), ("ch7_case1_deso_ofrc", "pump_speed"),
+                                            ("ch5_slow_nnsmc", "valve_voltage"), ("ch6a_pid", "pump_speed")])
+@pytest.mark.parametrize("realtime", [True, False])
+def test_the_taps_cdr_is_the_bytes_rclpy_serializes(scenario, mode, realtime):
+    """ehs_record.cdr writes, byte for byte, what serialize_message makes of the messages the nodes
+    build (ehs_ros.convert) - for every per-sample topic, a fault reason, truth or none, NaNs."""
+    from rclpy.serialization import serialize_message as ser
+
+    from ehs_core.signals import Command
+    from ehs_record import cdr
+    from ehs_record.cdr import RecordEncoder
+
+    from rclpy.serialization import deserialize_message
+
+    def same(mine, msg):
+        """``mine`` == rclpy's bytes of ``msg`` except in the padding (uninitialised in rclpy's) and in
+        trailing bytes rclpy may append (8 after JointState's empty velocity); rclpy reads ``mine``
+        back into a message that serializes as ``msg`` does."""
+        theirs = bytearray(ser(msg))
+        back = ser(deserialize_message(bytes(mine), type(msg)))
+        if len(back) != len(theirs) or len(mine) > len(theirs) or len(theirs) - len(mine) > 8:
+            return False
+        theirs = theirs[:len(mine)]
+        a = bytearray(mine)
+        for i, j in cdr.PADS:
+            a[i:j] = theirs[i:j] = bytes(j - i)
+        return a == theirs
+
+    def check(fn, msg, *args):
+        cdr.PADS = []
+        try:
+            return same(fn(rec, *args), msg)
+        finally:
+            cdr.PADS = None
+    from ehs_ros import convert
+    ring = rd = enc = None
+    try:
+        for i, (m, out, tr) in enumerate(_ticks(scenario, 60)):
+            if ring is None:
+                from ehs_runtime.telemetry import MAX_LAYOUT
+                ring = TelemetryRing.create(_name(), 64, MAX_LAYOUT)
+                ring.set_meta(meta_for(out, tr, "ctrl_x", mode, 1e-3, "r", realtime=realtime))
+                rd = TelemetryRing.attach(ring.shm.name)
+                rd.read_meta()
+                enc = RecordEncoder(rd.meta, rd.layout, convert.MODES[mode])
+            c = out.command
+            if i == 7:                                   # a safe command with its reason, NaN command
+                c = Command(u=math.nan, u_raw=math.nan, saturated=False, e1=c.e1, virtual_names=c.virtual_names,
+                            virtual=c.virtual, safe=True, reason="guard: angle 1.9 rad outside [-0.2, 1.6] ü")
+            ring.write(pack(ring, m, out.reference, c, c.u, out.estimates[0] if out.estimates else None,
+                            tr if i % 2 else None, 1.8e9 + 0.0123456789 * i))
+            (rec,), _ = rd.read()
+            t = unpack(rd, rec)
+            from ehs_runtime.telemetry import FIXED
+            reason = rd.string(int(rec[FIXED.index("reason")])).encode()
+            s = convert.sensor_msg(t.m)
+            if realtime:
+                convert.set_stamp(s.header.stamp, t.stamp)
+            assert check(enc.sensor, s)
+            assert check(enc.command, convert.command_msg(t.command, t.m.k, t.m.t, mode), reason)
+            assert check(enc.controller_state, convert.controller_state_msg("ctrl_x", t.m.k, t.ref, t.command), reason)
+            assert check(enc.estimate, convert.estimate_msg(t.estimate, t.m.k, t.m.t))
+            assert check(enc.joint_state, convert.joint_state_msg(t.m))
+            if t.truth is None:
+                assert enc.truth(rec) is None
+            else:
+                assert check(enc.truth, convert.truth_msg(t.truth))
+    finally:
+        for r in (rd, ring):
+            if r is not None:
+                r.release()
