@@ -104,7 +104,7 @@ def test_an_overrun_reader_counts_what_it_lost():
             row[0] = k
             ring.write(row)
         recs, lost = rd.read()
-        assert lost == 24 and [r[0] for r in recs] == list(range(34, 50))
+        assert lost == 25 and [r[0] for r in recs] == list(range(35, 50))      # the newest nslots - 1
         recs, lost = rd.read()
         assert recs == [] and lost == 0
     finally:
@@ -231,3 +231,55 @@ def test_the_taps_cdr_is_the_bytes_rclpy_serializes(scenario, mode, realtime):
         for r in (rd, ring):
             if r is not None:
                 r.release()
+
+
+FAST_PRODUCER = r"""
+import sys
+from ehs_runtime.telemetry import RecordLayout, TelemetryRing
+ring = TelemetryRing.create(sys.argv[1], 4096, RecordLayout(0, 0, 0, 0), {"controller": "c", "observer": "none",
+                            "virtual_names": [], "state_names": [], "truth": None, "mode": "pump_speed"})
+print("ready", flush=True)
+sys.stdin.readline()
+row = [0.0] * ring.width
+for k in range(int(sys.argv[2])):
+    row[0] = k
+    ring.write(row)
+ring.close()
+sys.stdin.readline()
+ring.release()
+"""
+
+
+def test_a_reader_racing_the_writer_never_reads_a_record_twice():
+    """Producer and reader in two processes, as fast as they go: the sample numbers the reader gets
+    only grow (some may be lost to overruns, and are counted). Before the header became int64 words,
+    the head was stored byte by byte and a reader could load it half-written below its cursor: the
+    60-s recorded loop put ~33,000 duplicate messages into its bag."""
+    name = _name()
+    n = 300_000
+    p = subprocess.Popen([sys.executable, "-c", FAST_PRODUCER, name, str(n)], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        rd = TelemetryRing.attach(name)
+        p.stdin.write("\n")
+        p.stdin.flush()
+        last, got, lost = -1, 0, 0
+        while True:
+            closed = rd.closed
+            recs, lo = rd.read(512)
+            lost += lo
+            for r in recs:
+                assert r[0] > last, (r[0], last)
+                last = r[0]
+            got += len(recs)
+            if closed and not recs:
+                break
+        assert got + lost == n and last == n - 1
+        rd.release()
+        p.stdin.write("\n")
+        p.stdin.flush()
+        p.wait(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()

@@ -16,9 +16,11 @@ Layout (little-endian, 8-byte aligned):
     data     float64[nslots][width]
 
 ``head`` counts the records written; record i lives in slot i mod nslots.  The producer writes the
-slot, then stores head = i + 1 (one aligned 8-byte store).  The reader copies slot i and re-reads
-head: if the producer has since come round to slot i again (head - i > nslots), the copy may be torn
-and the record is counted as lost.  This relies on stores becoming visible in program order (x86-64's
+slot, then stores head = i + 1 (one aligned 8-byte store through an int64 view of the header).
+Record ``head`` may be in the middle of being written into the slot of record head - nslots, so the
+valid records are [head + 1 - nslots, head).  The reader copies its slots and re-reads head: a slot the
+producer has since come round to (i < head' + 1 - nslots) may be torn and its record is counted as
+lost.  This relies on stores becoming visible in program order (x86-64's
 TSO; the bench PC); the loss is reported, never silent: the reader sees the gap in the sample numbers.
 
 Plain Python: ``multiprocessing.shared_memory`` (Python 3.8+), no extra dependency.  The idea is
@@ -89,9 +91,12 @@ class TelemetryRing:
         if hdr[H_MAGIC] != MAGIC or hdr[H_VERSION] != VERSION:
             raise RingError(f"shared memory '{shm.name}' is not an ehs telemetry ring (version {VERSION})")
         self.nslots, self.width = hdr[H_NSLOTS], hdr[H_WIDTH]
+        # the header as int64 words: one aligned 8-byte load or store each (struct.pack_into writes byte
+        # by byte, and a reader could see a head half-written - it did: 2^15 -> a cursor moved back)
+        self._hdr_bytes = self.buf[:HEADER_WORDS * 8]
+        self._hdr = self._hdr_bytes.cast("q")
         self._meta_off, self._str_off, self._data_off, _ = _offsets(self.nslots, self.width)
         self._row = struct.Struct(f"<{self.width}d")
-        self._head = struct.Struct("<q")
         self.strings: dict[str, int] = {}
         self.head = hdr[H_HEAD]
         self.layout: RecordLayout | None = None
@@ -118,7 +123,7 @@ class TelemetryRing:
         if len(doc) > META_BYTES:
             raise RingError(f"telemetry metadata too large ({len(doc)} > {META_BYTES} bytes)")
         self.buf[self._meta_off:self._meta_off + len(doc)] = doc
-        struct.pack_into("<q", self.buf, H_META * 8, len(doc))
+        self._hdr[H_META] = len(doc)
         self.meta = meta
 
     @property
@@ -141,7 +146,7 @@ class TelemetryRing:
         off = self._str_off + n * STRING_BYTES
         struct.pack_into("<H", self.buf, off, len(raw))
         self.buf[off + 2:off + 2 + len(raw)] = raw
-        struct.pack_into("<q", self.buf, H_NSTR * 8, n)
+        self._hdr[H_NSTR] = n
         self.strings[text] = n
         return n
 
@@ -149,14 +154,19 @@ class TelemetryRing:
         i = self.head
         self._row.pack_into(self.buf, self._data_off + (i % self.nslots) * self.width * 8, *values)
         self.head = i + 1
-        self._head.pack_into(self.buf, H_HEAD * 8, i + 1)
+        self._hdr[H_HEAD] = i + 1
 
     def close(self) -> None:
         """Mark the stream ended (the tap drains it and exits); the owner unlinks the memory."""
         if self.owner:
-            struct.pack_into("<q", self.buf, H_CLOSED * 8, 1)
+            self._hdr[H_CLOSED] = 1
 
     def release(self) -> None:
+        """Unmap (the owner also unlinks); idempotent."""
+        if self.buf is None:
+            return
+        self._hdr.release()
+        self._hdr_bytes.release()
         self.buf = None
         self.shm.close()
         if self.owner:
@@ -164,6 +174,12 @@ class TelemetryRing:
                 self.shm.unlink()
             except FileNotFoundError:
                 pass
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:                     # noqa: BLE001 - interpreter shutdown
+            pass
 
     # ------------------------------------------------------------------ consumer
     @classmethod
@@ -184,7 +200,7 @@ class TelemetryRing:
         return ring
 
     def header(self, i: int) -> int:
-        return struct.unpack_from("<q", self.buf, i * 8)[0]
+        return self._hdr[i]
 
     def read_meta(self) -> dict:
         n = self.header(H_META)
@@ -216,20 +232,24 @@ class TelemetryRing:
     def read(self, max_n: int = 4096):
         """(records, lost): the records written since the last call (at most ``max_n``), oldest first;
         ``lost`` counts the records the producer overwrote before they were read."""
-        head = self.header(H_HEAD)
+        head = self._hdr[H_HEAD]
         lost = 0
         start = self.head
-        if head - start > self.nslots:
-            lost = head - self.nslots - start
-            start = head - self.nslots
+        if head < start:                       # never: the head only grows (guard against a torn load)
+            return [], 0
+        # record `head` may be being written, into the slot of record head - nslots: the valid records
+        # are [head + 1 - nslots, head)
+        if head - start > self.nslots - 1:
+            lost = head - self.nslots + 1 - start
+            start = head - self.nslots + 1
         end = min(head, start + max_n)
         out = []
         for i in range(start, end):
             row = self._row.unpack_from(self.buf, self._data_off + (i % self.nslots) * self.width * 8)
             out.append(row)
-        head2 = self.header(H_HEAD)
-        # slots the producer may have rewritten while we copied: [start, head2 - nslots)
-        torn = max(0, min(end, head2 - self.nslots) - start)
+        head2 = self._hdr[H_HEAD]
+        # slots the producer may have rewritten (or be rewriting) while we copied: [start, head2 + 1 - nslots)
+        torn = max(0, min(end, head2 + 1 - self.nslots) - start)
         if torn:
             out = out[torn:]
             lost += torn
