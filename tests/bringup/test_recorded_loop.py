@@ -158,3 +158,21 @@ def test_the_tap_publishes_the_topics_for_live_tools(ros, tmp_path):
         p.wait(timeout=60)
         ros.drop(node)
     assert got == sorted(got) and len(set(got)) == len(got)
+
+
+def test_the_stock_ros2_bag_record_gets_every_sample_of_the_loop():
+    """`ros2 bag record -a` beside the loop with telemetry: ring and tap_wait_for_readers (the settings
+    docs/realtime.md gives): the loop stays healthy and the bag holds the stream from sample 0; a sample
+    rosbag2's own short reader history dropped (it does, rarely, on this VM: the QoS override of
+    config/rosbag2_qos.yaml is the cure on a Jazzy PC) is named by sample number. Needs the ros2 CLI
+    with rosbag2 (a Jazzy PC, or tools/roskit here)."""
+    import shutil
+    if shutil.which("ros2") is None:
+        pytest.skip("the ros2 CLI with rosbag2 is not installed (a Jazzy PC has it; here: tools/roskit)")
+    from ehs_core.files import find_config
+    from ehs_tools.bench import DEFAULT, recorded
+    r = recorded(str(find_config(DEFAULT)), 5.0, 0, -1, stock=True)
+    assert "skipped" not in r, r
+    b = r["bag"]
+    assert r["ticks"] == 5001 and b["samples"] + b["missing"] == 5001 and b["samples"] >= 0.95 * 5001, b
+    assert (b["missing"] == 0) == (b["gaps"] == ""), b         # a missing sample is named

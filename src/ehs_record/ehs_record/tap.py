@@ -51,6 +51,12 @@ class TapParams(ParamSet):
                                     lo=0, runtime=False)
     scenario: str = pfield("", doc="scenario file stored in the bag's custom_data", runtime=False)
     label: str = pfield("", doc="label of the run in reports (default: the bag's folder name)", runtime=False)
+    wait_for_readers: float = pfield(0.0, doc="publish: hold the stream (the ring buffers it) until every published "
+                                     "topic has a reader, at most this long (for ros2 bag record -a, which "
+                                     "subscribes only once it has discovered the topics)", unit="s", lo=0.0,
+                                     runtime=False)
+    pace: int = pfield(8, doc="publish: at most this many records per 2-ms drain (4 kHz: a backlog is caught up "
+                       "at 4x real time, never in one burst; 0 = no limit)", lo=0, runtime=False)
     attach_timeout: float = pfield(10.0, doc="wait this long for the ring to appear", unit="s", lo=0.0,
                                    runtime=False)
 
@@ -84,7 +90,7 @@ class Gaps:
 
 
 class TapNode(EhsNode, Node):
-    POLL = 0.005
+    POLL = 0.002
 
     def __init__(self, name: str = "ehs_tap"):
         super().__init__(name)
@@ -142,6 +148,7 @@ class TapNode(EhsNode, Node):
         if cfg.publish:
             for topic, cls in types.items():
                 self.pubs[topic] = self.create_publisher(cls, topic, topics.TELEMETRY)
+        self._hold_until = 0.0 if cfg.publish and cfg.wait_for_readers > 0 else None
         self._readers_at = -10 ** 9
         self._live: set = set()
         self._timer = self.create_timer(self.POLL, self._drain)
@@ -214,6 +221,13 @@ class TapNode(EhsNode, Node):
 
     def _read_all(self) -> int:
         n = 0
+        if self.pubs and self.cfg.pace:
+            # publishing: at most `pace` records per drain (2 ms), so that a backlog reaches the readers at
+            # pace x 500 Hz rather than in one burst, which would overflow a short reader history
+            # (ros2 bag record subscribes with depth 10); the ring holds what waits
+            recs, lost = self.ring.read(self.cfg.pace)
+            self.lost += lost
+            return len(recs) if self._process(recs) else -1
         while True:
             recs, lost = self.ring.read(2048)
             self.lost += lost
@@ -227,6 +241,16 @@ class TapNode(EhsNode, Node):
         if self.done:
             return
         ring = self.ring
+        if self._hold_until is not None:
+            now = time.monotonic()
+            if self._hold_until == 0.0:
+                self._hold_until = now + self.cfg.wait_for_readers
+            if now < self._hold_until and not all(p.get_subscription_count() for p in self.pubs.values()) \
+                    and ring.producer_alive() and not ring.closed:
+                return
+            self.get_logger().info("readers matched: " + ", ".join(
+                f"{t} {p.get_subscription_count()}" for t, p in self.pubs.items()))
+            self._hold_until = None
         ended = ring.closed or not ring.producer_alive()     # read before draining: nothing comes after
         if self._read_all() < 0:
             return
@@ -236,7 +260,7 @@ class TapNode(EhsNode, Node):
             except BagFull as e:
                 self._failed(e)
                 return
-        if ended:
+        if ended and ring.head >= ring.header(4):          # and every record taken (pacing may leave some)
             why = "closed by the loop" if ring.closed else "the loop's process is gone"
             self.get_logger().info(f"ring {self.cfg.ring} {why}; {self.count} samples")
             self.done = True

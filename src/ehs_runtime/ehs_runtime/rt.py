@@ -96,6 +96,9 @@ class RtParams(ParamSet):
                                "ros2 bag record)", runtime=False)
     tap_publish_every: int = pfield(1, doc="telemetry ring: the tap publishes every N-th sample (its bag holds "
                                     "all)", lo=1, runtime=False)
+    tap_wait_for_readers: float = pfield(0.0, doc="telemetry ring: the tap holds the stream until every topic it "
+                                         "publishes has a reader, at most this long (ros2 bag record -a: 5)",
+                                         unit="s", lo=0.0, hi=15.0, runtime=False)
     ring_slots: int = pfield(16384, doc="telemetry ring: records it holds (16384 = 16 s at 1 kHz: how far the "
                              "tap may fall behind before samples are lost, and reported)", lo=256, hi=1 << 22,
                              runtime=False)

@@ -125,11 +125,10 @@ def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
             ros2 = shutil.which("ros2")
             if ros2 is None:
                 return {"skipped": "the ros2 CLI (rosbag2) is not installed here"}
-            extra = {"telemetry": "ring", "tap_publish": True}
+            extra = {"telemetry": "ring", "tap_publish": True, "tap_wait_for_readers": 10.0}
             rec = subprocess.Popen([ros2, "bag", "record", "-a", "-o", str(bag), "-s", "mcap"],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                    preexec_fn=_off_loop_cpu(cpu))
-            time.sleep(3.0)                       # ros2 bag discovers topics as they appear
         bare_proc = bare_beside(seconds, cpu)
         try:
             loop = composed(scenario, seconds, prio, cpu, source, rt_extra=extra)
