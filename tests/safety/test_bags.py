@@ -248,3 +248,44 @@ def test_ros2_bag_info_reads_a_killed_bag(ros, tmp_path):
         pub.close()
     r = subprocess.run(["ros2", "bag", "info", str(bag)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "controller_state" in r.stdout, r.stdout + r.stderr
+
+
+FULL_DISK_IN_A_CHUNK = r"""
+import resource, sys
+from pathlib import Path
+from ehs_msgs.msg import ControllerState
+from rclpy.serialization import serialize_message
+from ehs_record import bagio
+from ehs_record.bagwriter import BagFull, BagWriter
+resource.setrlimit(resource.RLIMIT_FSIZE, (256 * 1024, 256 * 1024))
+ts = bagio.typestore()
+w = BagWriter(Path(sys.argv[1]), "mcap", period=1e9)          # checkpoints only when asked
+w.open()
+conn = w.add_connection("/ehs/controller_state", "ehs_msgs/msg/ControllerState", ts)
+msg = ControllerState()
+for k in range(100):
+    msg.sample = k
+    w.write(conn, 1_000_000_000 + k, serialize_message(msg))
+w.checkpoint()
+msg.virtual_names = ["x" * 1000] * 100                        # ~100 kB each: the chunk passes 1 MiB
+try:
+    for k in range(100, 200):
+        msg.sample = k
+        w.write(conn, 1_000_000_000 + k, serialize_message(msg))
+except BagFull as e:
+    print("full:", e, flush=True)
+w.close()
+"""
+
+
+def test_a_disk_that_fills_while_a_chunk_is_written_leaves_the_last_checkpoint(tmp_path):
+    """The disk fills while the writer flushes a full (1 MiB) chunk between two checkpoints: the file
+    goes back to its last checkpoint and stays readable (before, the half-written chunk stayed as the
+    file's end: "File end magic is invalid"; seen under load in the recorder test above)."""
+    import subprocess
+    import sys
+    bag = tmp_path / "bag"
+    r = subprocess.run([sys.executable, "-c", FULL_DISK_IN_A_CHUNK, str(bag)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and "full:" in r.stdout, r.stdout + r.stderr[-3000:]
+    assert _bag_samples(bag) == list(range(100))

@@ -15,5 +15,6 @@ def test_the_performance_table_is_made_from_the_saved_bench_result():
 def test_the_report_marks_every_checked_target():
     res = json.loads((DOCS / "data" / "bench.json").read_text())
     table = report(res)
-    marks = table.count("| meets |") + table.count("| **misses** |") + table.count("meets / meets")
-    assert marks >= len(res["checks"]) - 1        # the two latency checks share one row
+    marks = sum(cell.strip().split(" / ").count("meets") + cell.strip().split(" / ").count("**misses**")
+                for cell in (row.split("|")[-2] for row in table.splitlines()[2:]))
+    assert marks == len(res["checks"])            # one mark per check (some rows hold several, " / ")

@@ -75,8 +75,17 @@ class CheckpointMcap(McapWriter):
             self.tail_at = None
 
     def close_chunk(self) -> None:
+        """Write the chunk over the provisional end.  If that write fails (a full disk), the file goes back
+        to the last checkpoint: the provisional end's position is kept for that before it is cut (it was
+        lost before, and a chunk that failed half-written stayed as the file's end: "File end magic is
+        invalid" - seen when the disk filled between two checkpoints)."""
+        good = self.tail_at
         self._cut_tail()
-        super().close_chunk()
+        try:
+            super().close_chunk()
+        except OSError:
+            self.rescue(good)
+            raise
 
     def checkpoint(self) -> None:
         good = self.tail_at
