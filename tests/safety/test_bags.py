@@ -157,7 +157,13 @@ def test_a_recorder_that_fails_does_not_stop_a_lockstep_run(tmp_path):
     finally:
         stop_all(rec, ctrl, plant)
     assert "samples" in (tmp_path / "plant.log").read_text()
-    assert len(_bag_samples(bag)) > 0
+    assert "recording stopped" in (tmp_path / "rec.log").read_text()
+    # readable, and what it holds is contiguous up to the last checkpoint that fitted (how much depends on
+    # how many samples arrived between two checkpoints: possibly none, under load; the amount is
+    # test_a_disk_that_fills_while_a_chunk_is_written_leaves_the_last_checkpoint's business; where it
+    # starts is issue 17's: this recorder can miss the first samples of a lockstep run)
+    ks = _bag_samples(bag)
+    assert ks == list(range(ks[0], ks[0] + len(ks))) if ks else True
 
 
 @pytest.mark.parametrize("out, why", [("/proc/ehs_bag", "cannot create the bag"),
