@@ -91,7 +91,7 @@ def _checkpointed(bag) -> int:
 
 
 TAP_PRODUCER = r"""
-import sys, time
+import sys
 sys.path.insert(0, sys.argv[3])
 from test_telemetry_ring import _ticks
 from ehs_runtime.telemetry import MAX_LAYOUT, TelemetryRing, meta_for, pack
@@ -106,7 +106,7 @@ for i, (m, out, tr) in enumerate(_ticks("ch4_slow_desmo_bc", 300)):
     if i not in skip:
         ring.write(pack(ring, m, out.reference, out.command, out.command.u, out.estimates[0], tr, 1.8e9 + i * 1e-3))
 ring.close()
-time.sleep(30)
+sys.stdin.readline()                # alive until the test is done: the tap must see "closed", not "gone"
 """
 
 

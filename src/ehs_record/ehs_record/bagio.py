@@ -147,14 +147,57 @@ def custom_data(p: Path) -> dict:
     return dict(info.get("custom_data") or {})
 
 
+def run_custom_data(label: str, recorded_by: str, scenario: str = "") -> dict:
+    """The ``custom_data`` an ehs bag starts with (the recorder's and the tap's): label, writer, time,
+    git commit, and the scenario's text and resolved parameters when one is given."""
+    import subprocess
+    import time
+    out = {"ehs.label": label, "ehs.recorded_by": recorded_by, "ehs.created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent).stdout.strip()
+    except Exception:  # noqa: BLE001
+        rev = ""
+    if rev:
+        out["ehs.git_commit"] = rev
+    if scenario:
+        from ehs_runtime.scenario import load_scenario
+        p = Path(scenario)
+        out["ehs.scenario_file"] = str(p)
+        out["ehs.scenario_yaml"] = p.read_text()
+        out["ehs.parameters"] = json.dumps(scenario_parameters(load_scenario(str(p))))
+    return out
+
+
+class Gaps:
+    """The sample numbers missing from a stream due to hold every sample from ``first`` on, counted as
+    the samples come (the tap's running count) or over a finished list (:func:`gaps`)."""
+
+    def __init__(self, first: int = 0):
+        self.next = first
+        self.ranges: list = []
+        self.count = 0
+
+    def see(self, k: int) -> None:
+        if k > self.next:
+            self.ranges.append((self.next, k - 1))
+        if k >= self.next:
+            self.next = k + 1
+        self.count += 1
+
+    def missing(self) -> int:
+        return sum(b - a + 1 for a, b in self.ranges)
+
+    def text(self) -> str:
+        return gaps_text(self.ranges)
+
+
 def gaps(ks, first: int = 0) -> list:
     """The missing sample numbers of the sorted samples ``ks`` (from ``first``), as (a, b) ranges."""
-    out, nxt = [], first
+    g = Gaps(first)
     for k in ks:
-        if k > nxt:
-            out.append((nxt, k - 1))
-        nxt = max(nxt, k + 1)
-    return out
+        g.see(k)
+    return g.ranges
 
 
 def gaps_text(ranges, limit: int = 20) -> str:

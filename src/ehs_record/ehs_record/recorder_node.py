@@ -22,8 +22,6 @@ cannot start before the recorder can see every stream.
 """
 from __future__ import annotations
 
-import json
-import subprocess
 import time
 from pathlib import Path
 
@@ -114,23 +112,9 @@ class RecorderNode(EhsNode, Node):
 
     # --- set-up -----------------------------------------------------------------------------
     def _metadata(self):
-        w = self.writer
-        w.set_custom_data("ehs.label", self.label or self.path.name)
-        w.set_custom_data("ehs.recorded_by", "ehs_record/recorder_node (rosbags, checkpointed)")
-        w.set_custom_data("ehs.created", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-        try:
-            rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                                 cwd=Path(__file__).resolve().parent).stdout.strip()
-        except Exception:  # noqa: BLE001
-            rev = ""
-        if rev:
-            w.set_custom_data("ehs.git_commit", rev)
-        if self.scenario:
-            from ehs_runtime.scenario import load_scenario
-            p = Path(self.scenario)
-            w.set_custom_data("ehs.scenario_file", str(p))
-            w.set_custom_data("ehs.scenario_yaml", p.read_text())
-            w.set_custom_data("ehs.parameters", json.dumps(bagio.scenario_parameters(load_scenario(str(p)))))
+        for k, v in bagio.run_custom_data(self.label or self.path.name,
+                                          "ehs_record/recorder_node (rosbags, checkpointed)", self.scenario).items():
+            self.writer.set_custom_data(k, v)
 
     def _msg_classes(self):
         from diagnostic_msgs.msg import DiagnosticArray

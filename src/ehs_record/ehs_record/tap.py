@@ -31,12 +31,10 @@ from ehs_ros import convert, topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_runtime.telemetry import FIXED, H_HEAD, RingError, TelemetryRing
 
 from . import bagio
 from .bagwriter import BagFull, BagWriter
-
-MODES = {"valve_voltage": "valve_voltage", "pump_speed": "pump_speed"}
-
 
 @dataclass(frozen=True)
 class TapParams(ParamSet):
@@ -67,34 +65,11 @@ class TapParams(ParamSet):
             raise ConfigError("out", "nothing to do: give out (a bag) and/or publish: true")
 
 
-class Gaps:
-    """Sample numbers missing from a stream that should hold every sample from 0."""
-
-    def __init__(self):
-        self.next = 0
-        self.ranges: list = []
-        self.count = 0
-
-    def see(self, k: int) -> None:
-        if k > self.next:
-            self.ranges.append((self.next, k - 1))
-        if k >= self.next:
-            self.next = k + 1
-        self.count += 1
-
-    def missing(self) -> int:
-        return sum(b - a + 1 for a, b in self.ranges)
-
-    def text(self) -> str:
-        return bagio.gaps_text(self.ranges)
-
-
 class TapNode(EhsNode, Node):
     POLL = 0.002
 
     def __init__(self, name: str = "ehs_tap"):
         super().__init__(name)
-        from ehs_runtime.telemetry import RingError, TelemetryRing
         self.binder = ParamBinder(self, lambda d: from_mapping(TapParams, d, ""), lambda c: specs(TapParams, "", c))
         cfg = self.cfg = self.binder.config
         t_end = time.monotonic() + cfg.attach_timeout
@@ -112,14 +87,13 @@ class TapNode(EhsNode, Node):
             time.sleep(0.01)
         self.meta = self.ring.read_meta()
         self.mode = self.meta["mode"]
-        self.gaps = Gaps()
+        self.gaps = bagio.Gaps()
         self.lost = 0
         self.count = 0
         self.writer = None
         self.conns: dict = {}
         self.pubs: dict = {}
         self.est_topic = f"{topics.ESTIMATE}/{self.meta['observer']}"
-        from ehs_runtime.telemetry import FIXED
         from .cdr import RecordEncoder
         self.enc = RecordEncoder(self.meta, self.ring.layout, convert.MODES[self.mode])
         self._i_reason, self._i_stamp = FIXED.index("reason"), FIXED.index("stamp")
@@ -158,17 +132,11 @@ class TapNode(EhsNode, Node):
 
     def _metadata(self, path: Path) -> None:
         w, cfg = self.writer, self.cfg
-        w.set_custom_data("ehs.label", cfg.label or path.name)
-        w.set_custom_data("ehs.recorded_by", "ehs_record/tap (the real-time loop's telemetry ring)")
-        w.set_custom_data("ehs.created", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        for k, v in bagio.run_custom_data(cfg.label or path.name, "ehs_record/tap (the real-time loop's telemetry "
+                                          "ring)", cfg.scenario).items():
+            w.set_custom_data(k, v)
         w.set_custom_data("ehs.run", json.dumps({k: self.meta[k] for k in ("run", "dt", "mode", "controller",
                                                                             "observer")}))
-        if cfg.scenario:
-            from ehs_runtime.scenario import load_scenario
-            p = Path(cfg.scenario)
-            w.set_custom_data("ehs.scenario_file", str(p))
-            w.set_custom_data("ehs.scenario_yaml", p.read_text())
-            w.set_custom_data("ehs.parameters", json.dumps(bagio.scenario_parameters(load_scenario(str(p)))))
 
     # ------------------------------------------------------------------ per record
     def _encoded(self, rec):
@@ -260,7 +228,7 @@ class TapNode(EhsNode, Node):
             except BagFull as e:
                 self._failed(e)
                 return
-        if ended and ring.head >= ring.header(4):          # and every record taken (pacing may leave some)
+        if ended and ring.head >= ring.header(H_HEAD):     # and every record taken (pacing may leave some)
             why = "closed by the loop" if ring.closed else "the loop's process is gone"
             self.get_logger().info(f"ring {self.cfg.ring} {why}; {self.count} samples")
             self.done = True

@@ -216,35 +216,30 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}" if abs(v) >= 1e3 or abs(v) < 1e-3 else f"{v:.4f}"
 
 
-def print_side_by_side(res: dict) -> None:
+def _print_grid(res: dict, legend: str, width: int, cell) -> None:
+    """Each table of ``res`` as a text grid: one row per controller, ``cell(x)`` per column."""
     for table, rows in res.items():
         cols = list(next(iter(rows.values())).keys())
-        print(f"\n{table}   [sampled at the scenario's dt; each cell: continuous | sampled-explicit | "
-              f"sampled-best (best / continuous)]")
+        print(f"\n{table}   [{legend}]")
         w = max(len(c) for c in rows) + 2
-        print(" " * w + "".join(f"{c:>40s}" for c in cols))
+        print(" " * w + "".join(f"{c:>{width}s}" for c in cols))
         for ctrl, cells in rows.items():
-            line = f"{ctrl:<{w}s}"
-            for c in cols:
-                x = cells[c]
-                r = f"{x['ratio_to_continuous']:.2f}x" if math.isfinite(x["ratio_to_continuous"]) else "-"
-                line += f"{_fmt(x['continuous']) + ' | ' + _fmt(x['explicit']) + ' | ' + _fmt(x['project']) + ' (' + r + ')':>40s}"
-            print(line)
+            print(f"{ctrl:<{w}s}" + "".join(f"{cell(cells[c]):>{width}s}" for c in cols))
+
+
+def print_side_by_side(res: dict) -> None:
+    def cell(x):
+        r = f"{x['ratio_to_continuous']:.2f}x" if math.isfinite(x["ratio_to_continuous"]) else "-"
+        return f"{_fmt(x['continuous'])} | {_fmt(x['explicit'])} | {_fmt(x['project'])} ({r})"
+    _print_grid(res, "sampled at the scenario's dt; each cell: continuous | sampled-explicit | sampled-best "
+                     "(best / continuous)", 40, cell)
 
 
 def print_tables(res: dict, sem: str) -> None:
-    for table, rows in res.items():
-        cols = list(next(iter(rows.values())).keys())
-        print(f"\n{table}   [{sem}; each cell: thesis | project (difference)]")
-        w = max(len(c) for c in rows) + 2
-        print(" " * w + "".join(f"{c:>34s}" for c in cols))
-        for ctrl, cells in rows.items():
-            line = f"{ctrl:<{w}s}"
-            for c in cols:
-                x = cells[c]
-                d = f"{100 * x['rel_diff']:+.0f}%" if math.isfinite(x["rel_diff"]) else ""
-                line += f"{_fmt(x['thesis']) + ' | ' + _fmt(x['project']) + ' (' + d + ')':>34s}"
-            print(line)
+    def cell(x):
+        d = f"{100 * x['rel_diff']:+.0f}%" if math.isfinite(x["rel_diff"]) else ""
+        return f"{_fmt(x['thesis'])} | {_fmt(x['project'])} ({d})"
+    _print_grid(res, f"{sem}; each cell: thesis | project (difference)", 34, cell)
 
 
 def main(argv=None) -> int:
