@@ -194,3 +194,34 @@ def test_loop_statistics_memory_does_not_grow_with_the_run():
     assert grown < 1_000_000, grown
     tot = st.totals()
     assert tot["ticks"] == 305_000 and 40.0 <= tot["jitter_p50_us"] <= 41.0 * 1.01
+
+
+def _pm_qos_now(path="/dev/cpu_dma_latency") -> int:
+    """The kernel's current CPU wake-up latency target [us] (reading the device gives it)."""
+    with open(path, "rb") as f:
+        return int.from_bytes(f.read(4), "little", signed=True)
+
+
+def test_the_cpu_latency_request_holds_while_open_and_ends_with_it():
+    import os
+
+    from ehs_runtime.rt import CpuLatencyRequest
+    path = CpuLatencyRequest.PATH
+    if not (os.path.exists(path) and os.access(path, os.R_OK | os.W_OK)):
+        pytest.skip(f"{path} is not writable here (needs root or a udev rule)")
+    before = _pm_qos_now()
+    if before == 0:
+        pytest.skip("another process holds a 0-us request already: nothing to observe")
+    with CpuLatencyRequest(0) as pm:
+        assert pm.held and not pm.warning
+        assert _pm_qos_now() == 0
+    assert not pm.held and _pm_qos_now() == before
+    with CpuLatencyRequest(-1) as pm:                  # -1: leave the system's setting
+        assert not pm.held and _pm_qos_now() == before
+
+
+def test_a_cpu_latency_request_that_cannot_be_made_warns_and_the_loop_goes_on(tmp_path):
+    from ehs_runtime.rt import CpuLatencyRequest
+    with CpuLatencyRequest(0, path=str(tmp_path / "no_such_device")) as pm:
+        assert not pm.held
+        assert "cpu_dma_latency 0 us not applied" in pm.warning and "No such file" in pm.warning

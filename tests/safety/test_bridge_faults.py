@@ -344,12 +344,13 @@ def test_a_valve_voltage_on_the_pump_bridge_trips_at_node_level(bridge):
     node, board = bridge(composed=False)
     _read_standalone = board.sample
     _read_standalone()
+    from rclpy.serialization import serialize_message
     msg = ActuatorCommand()
     msg.mode, msg.value = ActuatorCommand.MODE_VALVE_VOLTAGE, 5.0
-    node.on_command(msg)
+    node.on_command(serialize_message(msg))                  # the command subscription is raw
     assert node.io.core.state == FAULT and "mode" in node.io.core.fault
     msg.mode, msg.value = ActuatorCommand.MODE_PUMP_SPEED, 50.0
-    node.on_command(msg)
+    node.on_command(serialize_message(msg))
     frames = board.motor_frames()
     assert frames and all(is_stop(f) for f in frames)
 
@@ -409,10 +410,16 @@ def test_the_controller_freezes_while_the_actuator_is_stopped(in_process, tmp_pa
     node = in_process(ControllerNode, scenario_copy(tmp_path, scenario))
     cmds = []
     pub = node.pub_cmd.publish
-    node.pub_cmd.publish = lambda msg: (cmds.append((msg.value, msg.safe_state, msg.reason)), pub(msg))
+    from ehs_ros.wire import CommandWire, SensorWire
+
+    def seen(raw):                                           # the node publishes CDR bytes (ehs_ros.wire)
+        _k, _t, _mode, value, _sat, safe, reason = CommandWire.decode(raw)
+        cmds.append((value, safe, reason))
+        pub(raw)
+    node.pub_cmd.publish = seen
 
     def feed(k):                                             # the actuator does not move: a growing error
-        node.on_sensor(convert.sensor_msg(Measurement(k=k, t=k * 1e-3, angle=0.0, p1=4.0e6, p2=3.0e6)))
+        node.on_sensor(SensorWire().encode(Measurement(k=k, t=k * 1e-3, angle=0.0, p1=4.0e6, p2=3.0e6), k * 1e-3))
 
     def frozen():
         c = node.stack.controller
@@ -447,6 +454,8 @@ def test_the_real_time_sim_plant_stops_like_the_bridge_when_commands_stop(in_pro
     import threading
 
     from conftest import scenario_copy, wait_for
+    from rclpy.serialization import serialize_message
+
     from ehs_hw_bridge.core import SafetyParams as BridgeSafety
     from ehs_msgs.msg import ActuatorCommand, ActuatorStatus
     from ehs_plant_sim.plant_node import PlantNode
@@ -466,7 +475,7 @@ def test_the_real_time_sim_plant_stops_like_the_bridge_when_commands_stop(in_pro
         msg.mode, msg.value = ActuatorCommand.MODE_PUMP_SPEED, 100.0
         for k in range(30):
             msg.sample = node.sim.k
-            node.on_command(msg)
+            node.on_command(serialize_message(msg))          # the plant's command subscription is raw
             time.sleep(0.002)
         assert wait_for(lambda: node.latched, timeout=20.0)
         assert "command watchdog" in node.latched
@@ -474,7 +483,7 @@ def test_the_real_time_sim_plant_stops_like_the_bridge_when_commands_stop(in_pro
         n = len(applied)
         assert wait_for(lambda: len(applied) > n + 20, timeout=20.0)
         assert set(applied[n:]) == {0.0}
-        node.on_command(msg)                                  # a late command does not re-arm it
+        node.on_command(serialize_message(msg))               # a late command does not re-arm it
         n = len(applied)
         assert wait_for(lambda: len(applied) > n + 20, timeout=20.0) and set(applied[n + 2:]) == {0.0}
         r = node.on_reset(_trigger("Request"), _trigger("Response"))
@@ -500,8 +509,9 @@ def test_every_latch_is_logged_when_it_happens(bridge, in_process, tmp_path, cap
     _read(node, board, mA=(25.0, 6.0))                     # a short: the transmitter's current too high
     c = in_process(ControllerNode, scenario_copy(tmp_path, "ch6a_esmobc.yaml"))
     good = Measurement(k=0, t=0.0, angle=0.1, p1=4.0e6, p2=3.0e6)
-    c.on_sensor(convert.sensor_msg(good))
-    c.on_sensor(convert.sensor_msg(dataclasses.replace(good, k=1, t=1e-3, angle=math.nan)))
+    from rclpy.serialization import serialize_message
+    c.on_sensor(serialize_message(convert.sensor_msg(good)))
+    c.on_sensor(serialize_message(convert.sensor_msg(dataclasses.replace(good, k=1, t=1e-3, angle=math.nan))))
     text = ""
     for _ in range(50):                                    # rcutils writes stderr itself
         text += capfd.readouterr().err

@@ -19,11 +19,14 @@ def _good(k, scn_dt=1e-3):
 
 
 def _msg(m, stamp_s=None):
+    """The CDR bytes of the SensorState (the controller's loop subscription is raw)."""
+    from rclpy.serialization import serialize_message
+
     from ehs_ros import convert
     msg = convert.sensor_msg(m)
     if stamp_s is not None:
         convert.set_stamp(msg.header.stamp, stamp_s)
-    return msg
+    return serialize_message(msg)
 
 
 class Capture:
@@ -33,9 +36,13 @@ class Capture:
         self.cmds = []
         pub = node.pub_cmd.publish
 
-        def publish(msg):
+        def publish(raw):
+            from rclpy.serialization import deserialize_message
+
+            from ehs_msgs.msg import ActuatorCommand
+            msg = deserialize_message(raw, ActuatorCommand)      # the node publishes CDR bytes (ehs_ros.wire)
             self.cmds.append((msg.sample, msg.value, msg.safe_state, msg.reason))
-            pub(msg)
+            pub(raw)
         node.pub_cmd.publish = publish
 
     @property

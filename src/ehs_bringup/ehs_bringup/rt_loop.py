@@ -32,7 +32,7 @@ import signal
 import sys
 import time
 
-from ehs_runtime.rt import RtLoop, RtParams, apply_rt
+from ehs_runtime.rt import CpuLatencyRequest, RtLoop, RtParams, apply_rt
 
 RT_NODE = "ehs_rt"
 
@@ -196,7 +196,11 @@ class Composed:
             self.ex.spin_once(timeout_sec=0.05)
 
     def run(self) -> dict:
-        warn = apply_rt(self.rt)
+        with CpuLatencyRequest(self.rt.cpu_dma_latency_us) as pm:
+            return self._run(pm)
+
+    def _run(self, pm) -> dict:
+        warn = "; ".join(filter(None, (apply_rt(self.rt), pm.warning)))
         if warn:
             self.rt_node.get_logger().warn(warn)
         io = self.io

@@ -29,14 +29,22 @@ from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
 from ehs_core.schema import controller_config, controller_specs
-from ehs_core.signals import Reference, safe_command
+from ehs_core.signals import Measurement, Reference, safe_command
 from ehs_msgs.msg import ActuatorCommand, ActuatorStatus, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, diag, topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_ros.wire import CommandWire, SensorWire
 from ehs_runtime.scenario import CONTROLLER_NODE
 from ehs_runtime.stack import ControlStack, StackOutput
+
+
+def _measurement(fields: tuple, t: float) -> Measurement:
+    """SensorWire.decode's fields at sample time ``t``."""
+    k, _stamp, angle, p1, p2, enc, av, p1v, p2v = fields
+    return Measurement(k=k, t=t, angle=angle, p1=p1, p2=p2, encoder_counts=enc, angle_valid=av, p1_valid=p1v,
+                       p2_valid=p2v)
 
 
 class ControllerNode(EhsNode, Node):
@@ -58,7 +66,7 @@ class ControllerNode(EhsNode, Node):
         self.last_arrival = None        # monotonic time of the last sample (real time: the sensor timeout)
         self.silent = False
         self._log = []                  # (level, text) of this sample, written after its command
-        self._cmd_msg = ActuatorCommand()
+        self._mode_code = convert.MODES[self.mode]
         self._state_msg = ControllerState()      # telemetry, refilled too
         self.pub_cmd = self.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP_PUB)
         self.pub_state = self.create_publisher(ControllerState, topics.CONTROLLER_STATE, topics.TELEMETRY)
@@ -70,7 +78,7 @@ class ControllerNode(EhsNode, Node):
         if not composed:
             # taken on the runner's main thread (ehs_ros.loopsub); on_reset shares loop_lock
             self.sub_sensor = self.create_loop_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor,
-                                                            topics.LOOP)
+                                                            topics.LOOP, raw=True)
             self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
             # the actuator's own state (bridge, real-time sim): hold and freeze while it is stopped
             self.create_subscription(ActuatorStatus, topics.ACTUATOR_STATUS, self.on_actuator_status, topics.LATCHED)
@@ -126,8 +134,9 @@ class ControllerNode(EhsNode, Node):
                 else:
                     logger.info(text)
 
-    def publish_command(self, out: StackOutput, m) -> ActuatorCommand:
-        cmd = convert.command_msg(out.command, m.k, m.t, self.mode, self._cmd_msg)   # refilled every sample
+    def publish_command(self, out: StackOutput, m) -> bytes:
+        """The command as CDR bytes (ehs_ros.wire: no message object on the loop's path)."""
+        cmd = CommandWire.command(out.command, m.k, m.t, self._mode_code)
         self.pub_cmd.publish(cmd)
         return cmd
 
@@ -148,10 +157,12 @@ class ControllerNode(EhsNode, Node):
             self.silent = False
             self._say("warn", f"sensor samples again (sample {m.k})")
 
-    def on_sensor(self, msg: SensorState):
-        if self.last_k is not None and msg.sample == self.last_k and self.last_cmd_msg is not None:
+    def on_sensor(self, raw: bytes):
+        """One SensorState, as CDR bytes (a raw loop subscription: ehs_ros.wire decodes it)."""
+        k, stamp, *_ = fields = SensorWire.decode(raw)
+        if self.last_k is not None and k == self.last_k and self.last_cmd_msg is not None:
             # a lockstep resend: answer it again without stepping - once the guard has checked it
-            m = convert.measurement(msg, t=msg.sample * self.dt if self.lockstep else 0.0)
+            m = _measurement(fields, k * self.dt if self.lockstep else 0.0)
             reason = self.stack.guard.check_resend(m)
             if reason:
                 out = StackOutput(safe_command(self.stack.safe_value, math.nan, reason), Reference(m.t, math.nan),
@@ -165,14 +176,13 @@ class ControllerNode(EhsNode, Node):
             self.pub_cmd.publish(self.last_cmd_msg)
             return
         if self.lockstep:
-            m = convert.measurement(msg, t=msg.sample * self.dt)   # canonical sample time t_k = k dt
+            m = _measurement(fields, k * self.dt)       # canonical sample time t_k = k dt
             age = None
         else:
             # real time: samples carry the sensor's clock; the run starts at the first sample
-            stamp = convert.stamp_to_s(msg.header.stamp)
             if self.t0_stamp is None:
                 self.t0_stamp = stamp
-            m = convert.measurement(msg, t=stamp - self.t0_stamp)
+            m = _measurement(fields, stamp - self.t0_stamp)
             age = self.get_clock().now().nanoseconds * 1e-9 - stamp
         out = self.step(m, age)
         self.last_cmd_msg = self.publish_command(out, m)
@@ -242,7 +252,7 @@ class ControllerNode(EhsNode, Node):
         """Leave the actuator in its safe state: send the safe value once more."""
         c = safe_command(self.stack.safe_value, 0.0, reason)
         k = (self.last_k + 1) if self.last_k is not None else 0
-        self.pub_cmd.publish(convert.command_msg(c, k, k * self.dt, self.mode))
+        self.pub_cmd.publish(CommandWire.command(c, k, k * self.dt, self._mode_code))
         # deliver it (and the telemetry a recorder may still be draining) before the participant goes
         for pub in filter(None, (self.pub_cmd, self.pub_state, self.pub_est)):
             pub.wait_for_all_acked(Duration(seconds=2.0))

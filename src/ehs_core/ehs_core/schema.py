@@ -101,6 +101,10 @@ class LockstepParams(ParamSet):
     command_timeout: float = pfield(0.02, doc="real time: no command for this long holds the input at 0 and "
                                     "latches until ~/reset, as the bridge's command watchdog does", unit="s",
                                     lo=0.0, lo_open=True, hi=5.0)
+    cpu_dma_latency_us: int = pfield(-1, doc="real time: hold a PM QoS request for this CPU wake-up latency while "
+                                     "the plant runs (/dev/cpu_dma_latency; 0 = CPUs never enter an idle state; "
+                                     "-1 = leave the system's setting)", unit="us", lo=-1, hi=2000000000,
+                                     runtime=False)
 
 
 @dataclass(frozen=True)

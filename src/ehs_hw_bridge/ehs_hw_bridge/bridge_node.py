@@ -34,11 +34,12 @@ from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
 from ehs_msgs.msg import ActuatorCommand, ActuatorStatus, SensorState
-from ehs_ros import convert, diag, topics
+from ehs_ros import diag, topics
 from ehs_ros.node import EhsNode
 from ehs_ros.rclpy_compat import lifecycle_state
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_ros.wire import CommandWire, SensorWire
 from ehs_runtime.scenario import BRIDGE_NODE, load_scenario
 
 from .bridge_config import bridge_config, bridge_specs
@@ -69,7 +70,7 @@ class BridgeNode(EhsNode, LifecycleNode):
         self.emu_thread = None
         self.reset_hooks = []                # more latches the ~/reset service clears (the composed loop's)
         self.state_hooks = []                # called with (running, reason) when the actuator starts/stops
-        self._sensor_msg = SensorState()
+        self._wire = SensorWire()        # samples go out as CDR bytes (ehs_ros.wire): no message objects
         self.pub_sensor = self.create_publisher(SensorState, topics.SENSOR_STATE, topics.LOOP_PUB)
         self.pub_done = self.create_publisher(UInt64, topics.RUN_DONE, topics.LATCHED)
         self.pub_diag = self.create_publisher(diag.DiagnosticArray, topics.DIAGNOSTICS, 10)
@@ -77,7 +78,7 @@ class BridgeNode(EhsNode, LifecycleNode):
         self._status_sent = None
         self._transition = threading.RLock()     # lifecycle transitions: supervise() and ~/reset
         if not composed:
-            self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+            self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP, raw=True)
         self.create_service(Trigger, "~/estop", self.on_estop)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
@@ -187,7 +188,7 @@ class BridgeNode(EhsNode, LifecycleNode):
     def publish_telemetry(self, m) -> None:
         """The sample as ``ehs/sensor_state`` (stamped with its sample time k dt)."""
         if not self.composed or self.pub_sensor.get_subscription_count():
-            self.pub_sensor.publish(convert.sensor_msg(m, msg=self._sensor_msg))
+            self.pub_sensor.publish(self._wire.encode(m, m.t))
 
     # --- the standalone node ---------------------------------------------------------------------
     def _apply_pending(self) -> None:
@@ -204,15 +205,16 @@ class BridgeNode(EhsNode, LifecycleNode):
             m = io.read(time.monotonic() + 0.05)
             if m is None:
                 continue
-            out = convert.sensor_msg(m)
-            if not self.lockstep:
-                out.header.stamp = self.get_clock().now().to_msg()   # real time: the PC's clock
-            self.pub_sensor.publish(out)
+            # real time: stamped with the PC's clock
+            stamp = m.t if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
+            self.pub_sensor.publish(self._wire.encode(m, stamp))
 
-    def on_command(self, msg: ActuatorCommand):
+    def on_command(self, raw: bytes):
+        """One ActuatorCommand, as CDR bytes (a raw subscription: ehs_ros.wire decodes it)."""
         if self.io is not None:
-            self.io.write(msg.value, None, msg.sample if self.lockstep else None,
-                          pump_speed=msg.mode == ActuatorCommand.MODE_PUMP_SPEED)
+            sample, _stamp, mode, value, _sat, _safe, _reason = CommandWire.decode(raw)
+            self.io.write(value, None, sample if self.lockstep else None,
+                          pump_speed=mode == ActuatorCommand.MODE_PUMP_SPEED)
 
     def supervise(self):
         """50 Hz, on the executor's thread: the lifecycle follows the core (a latched fault leaves

@@ -35,7 +35,9 @@ from ehs_ros import convert, diag, topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_ros.wire import CommandWire, SensorWire
 from ehs_runtime.plant import PlantSimulator
+from ehs_runtime.rt import CpuLatencyRequest, Sleeper
 from ehs_runtime.scenario import PLANT_NODE
 from ehs_runtime.timing import StreamingQuantiles
 from sensor_msgs.msg import JointState
@@ -63,7 +65,7 @@ class PlantNode(EhsNode, Node):
         self.pub_status = self.create_publisher(ActuatorStatus, topics.ACTUATOR_STATUS, topics.LATCHED)
         self.latched = ""           # real time: the command watchdog's latch (the bridge's reflex)
         self.t_command = None       # real time: when the last command arrived
-        self._sensor_msg = SensorState()      # refilled by convert.sensor_msg every sample
+        self._wire = SensorWire()             # the sample as CDR bytes: no message object on the loop's path
         self._clock_msg = Clock()
         self._truth_msg = PlantTruth()
         self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
@@ -72,7 +74,7 @@ class PlantNode(EhsNode, Node):
         if not composed:
             # taken on the runner's main thread (ehs_ros.loopsub); poll/on_progress share loop_lock
             self.sub_cmd = self.create_loop_subscription(ActuatorCommand, topics.COMMAND, self.on_command,
-                                                         topics.LOOP)
+                                                         topics.LOOP, raw=True)
             self.sub_progress = self.create_subscription(UInt64, topics.RECORDER_PROGRESS, self.on_progress, 10)
         self.started = False
         self.last_pub = 0.0
@@ -138,11 +140,12 @@ class PlantNode(EhsNode, Node):
             self.pub_js.publish(convert.joint_state_msg(m))
 
     def _publish_sensor(self, m) -> None:
-        msg = convert.sensor_msg(m, msg=self._sensor_msg)      # one message, refilled every sample
         if self.mode != "lockstep":
-            msg.header.stamp = self.get_clock().now().to_msg()   # real time: the wall clock's stamp
+            raw = self._wire.encode(m, self.get_clock().now().nanoseconds * 1e-9)   # real time: the wall clock
             self.sent = (m.k, time.monotonic())
-        self.pub_sensor.publish(msg)
+        else:
+            raw = self._wire.encode(m, m.t)
+        self.pub_sensor.publish(raw)
         self.last_pub = time.monotonic()
 
     # ------------------------------------------------------------------ the standalone node
@@ -196,27 +199,29 @@ class PlantNode(EhsNode, Node):
         which the plant prepares while the controller computes."""
         self.publish_telemetry(self.read())
 
-    def on_command(self, msg: ActuatorCommand):
-        if msg.safe_state:
+    def on_command(self, raw: bytes):
+        """One ActuatorCommand, as CDR bytes (a raw loop subscription: ehs_ros.wire decodes it)."""
+        sample, _stamp, _mode, value, _sat, safe, _reason = CommandWire.decode(raw)
+        if safe:
             self.safe_commands += 1
         if self.mode != "lockstep":
             now = time.monotonic()
             with self.lock:
-                self.u_hold = msg.value
-                self.answered = msg.sample
+                self.u_hold = value
+                self.answered = sample
                 self.t_command = now
                 k_sent, t_sent = self.sent
-                if msg.sample == k_sent:              # the answer to the sample last published
+                if sample == k_sent:                  # the answer to the sample last published
                     self.round_trips.add(now - t_sent)
             return
-        if not self.started or self.done or msg.sample != self.sim.k:
+        if not self.started or self.done or sample != self.sim.k:
             self.stale_commands += 1
             return
         self.resends = 0
         if self.sim.k >= self.n:          # samples 0..n are published, as in run_offline
             self.finish(0)
             return
-        self.write(msg.value, self.sim.measure())
+        self.write(value, self.sim.measure())
         if self._recorder_behind():
             self.held = True        # published by on_progress once the recorder has caught up
             self.holds += 1
@@ -245,7 +250,16 @@ class PlantNode(EhsNode, Node):
         (the controller could not answer them).  The simulated time still advances by
         dt per sample.
         """
+        with CpuLatencyRequest(self.ls.cpu_dma_latency_us) as pm:
+            if pm.warning:
+                self.get_logger().warn(pm.warning)
+            elif pm.held:
+                self.get_logger().info(f"cpu_dma_latency {pm.us} us held while the plant runs")
+            self._realtime_loop()
+
+    def _realtime_loop(self):
         dt = self.cfg.run.dt
+        sleeper = Sleeper()               # absolute deadlines, 1 ns timer slack (this thread's)
         anchor, n0 = time.monotonic(), 0
         self.publish_sample()
         while not self.done and self.sim.k < self.n:
@@ -255,7 +269,7 @@ class PlantNode(EhsNode, Node):
                 self.overruns += 1
                 anchor, n0 = now, self.sim.k + 1
             elif deadline > now:
-                time.sleep(deadline - now)
+                sleeper.until(int(deadline * 1e9))
             with self.lock:
                 u, answered, t_cmd = self.u_hold, self.answered, self.t_command
             if answered != self.sim.k:

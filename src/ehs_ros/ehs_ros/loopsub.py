@@ -16,6 +16,10 @@ main thread and calls the callback under ``node.loop_lock``, while the executor 
 everything else (timers, services, parameters, the other subscriptions) on a second thread;
 the node's slow callbacks that touch the loop's state take the same lock.
 
+A loop subscription may be ``raw``: its callback gets the CDR bytes of each message, which the
+node decodes with :mod:`ehs_ros.wire` (no rclpy message object is built: the take costs a few
+microseconds instead of tens; docs/realtime.md).
+
 ``EHS_LOOP_TAKE=executor`` creates a normal executor subscription instead (for comparison, or
 should a future rclpy change the private wait-set API this relies on).
 """
@@ -41,8 +45,9 @@ def direct_take_enabled() -> bool:
 class LoopSubscription:
     """An rcl subscription of ``node`` that no executor sees (taken by the runner)."""
 
-    def __init__(self, node, msg_type, topic: str, callback, qos):
+    def __init__(self, node, msg_type, topic: str, callback, qos, raw: bool = False):
         self.msg_type = msg_type
+        self.raw = raw
         self.topic = topic
         self.callback = callback
         self.qos_profile = qos
@@ -54,19 +59,19 @@ class LoopSubscription:
             return self.handle.get_publisher_count()
 
     def take(self):
-        """The next message of the reader's history, or None."""
+        """The next message of the reader's history (its CDR bytes if ``raw``), or None."""
         with self.handle:
-            r = self.handle.take_message(self.msg_type, False)
+            r = self.handle.take_message(self.msg_type, self.raw)
         return None if r is None else r[0]
 
     def destroy(self):
         self.handle.destroy_when_not_in_use()
 
 
-def loop_subscription(node, msg_type, topic: str, callback, qos):
+def loop_subscription(node, msg_type, topic: str, callback, qos, raw: bool = False):
     """The loop subscription of ``node`` (an :class:`ehs_ros.node.EhsNode`): direct take (default)
     or, with EHS_LOOP_TAKE=executor, a normal one.  Both return an object with
-    ``get_publisher_count()``.  A node may have one or more; ``node.loop_lock`` serialises their
+    ``get_publisher_count()``; ``raw``: the callback gets each message's CDR bytes.  A node may have one or more; ``node.loop_lock`` serialises their
     callbacks with the node's executor callbacks."""
     if not direct_take_enabled():
         lock = node.loop_lock
@@ -74,8 +79,8 @@ def loop_subscription(node, msg_type, topic: str, callback, qos):
         def locked(msg):
             with lock:
                 callback(msg)
-        return node.create_subscription(msg_type, topic, locked, qos)
-    sub = LoopSubscription(node, msg_type, topic, callback, qos)
+        return node.create_subscription(msg_type, topic, locked, qos, raw=raw)
+    sub = LoopSubscription(node, msg_type, topic, callback, qos, raw)
     node.loop_subscriptions.append(sub)
     return sub
 

@@ -26,12 +26,12 @@ class EhsNode:
         self.done = False
         self.exit_code = 0
 
-    def create_loop_subscription(self, msg_type, topic: str, callback, qos):
+    def create_loop_subscription(self, msg_type, topic: str, callback, qos, raw: bool = False):
         """The node's loop subscription (ehs_ros.loopsub): taken directly on the runner's main thread
         (default) or, with ``EHS_LOOP_TAKE=executor``, an ordinary one.  Its callback runs under
-        ``loop_lock`` either way."""
+        ``loop_lock`` either way.  ``raw``: the callback gets the message's CDR bytes (ehs_ros.wire)."""
         from .loopsub import loop_subscription
-        return loop_subscription(self, msg_type, topic, callback, qos)
+        return loop_subscription(self, msg_type, topic, callback, qos, raw)
 
     def start(self) -> None:
         """Called once, after the node joined the executor."""

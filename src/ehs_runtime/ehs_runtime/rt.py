@@ -69,6 +69,50 @@ class Sleeper:
             pass                                         # EINTR: sleep on to the same deadline
 
 
+class CpuLatencyRequest:
+    """A PM QoS request for the CPUs' wake-up latency (Linux ``/dev/cpu_dma_latency``), held while
+    the loop runs, as cyclictest and the RT-Linux tuning guides do (docs/realtime.md).
+
+    An idle CPU enters an idle state whose exit costs wake-up latency: on a VM, the vCPU halts and
+    the hypervisor must resume it.  Every hop of a loop that sleeps between ticks pays it - the
+    separate-process graph here four times per tick (measured: round trip p50 249 -> 135 us, p99
+    654 -> 300 us with the request at 0 us).  The kernel keeps the request only while the file is
+    open, so it ends with the process however it ends (also on SIGKILL).  It is machine-wide: every
+    CPU polls instead of sleeping while it is held (power, heat - a bench PC's choice, off by default).
+    """
+
+    PATH = "/dev/cpu_dma_latency"
+
+    def __init__(self, us: int, path: str = PATH):
+        self.us = us
+        self.fd = None
+        self.warning = ""
+        if us < 0:
+            return
+        try:
+            self.fd = os.open(path, os.O_WRONLY)
+            os.write(self.fd, int(us).to_bytes(4, "little", signed=True))
+        except OSError as e:
+            self.close()
+            self.warning = (f"cpu_dma_latency {us} us not applied ({e.strerror}: {path}; needs root or a udev "
+                            "rule giving the bench user write access): CPUs keep their idle states")
+
+    @property
+    def held(self) -> bool:
+        return self.fd is not None
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 @dataclass(frozen=True)
 class RtParams(ParamSet):
     seconds: float = pfield(0.0, doc="run length [s]; 0 = the scenario's run.duration", unit="s", lo=0.0,
@@ -76,6 +120,9 @@ class RtParams(ParamSet):
     fifo_priority: int = pfield(0, doc="SCHED_FIFO priority of the loop (0 = normal scheduling)", lo=0, hi=99,
                                 runtime=False)
     cpu: int = pfield(-1, doc="pin the process to this CPU (-1 = no pinning)", lo=-1, hi=1023, runtime=False)
+    cpu_dma_latency_us: int = pfield(-1, doc="hold a PM QoS request for this CPU wake-up latency while the loop "
+                                     "runs (/dev/cpu_dma_latency; 0 = CPUs never enter an idle state; -1 = leave "
+                                     "the system's setting)", unit="us", lo=-1, hi=2000000000, runtime=False)
     telemetry_budget_us: float = pfield(500.0, doc="direct telemetry: publish only if the tick has used less "
                                         "than this (the ring's record is always written)", unit="us", lo=0.0)
     spin_every: int = pfield(20, doc="service the executor (parameters, services) every N ticks", lo=1)
@@ -111,7 +158,8 @@ class RtParams(ParamSet):
 
 
 def apply_rt(p: RtParams) -> str:
-    """CPU affinity and SCHED_FIFO for the calling thread; returns a warning ('' when all applied)."""
+    """CPU affinity and SCHED_FIFO for the calling thread; returns a warning ('' when all applied).
+    The PM QoS request (``cpu_dma_latency_us``) is :class:`CpuLatencyRequest`, held by the caller."""
     warn = []
     if p.cpu >= 0:
         try:

@@ -195,12 +195,11 @@ def bridge_cases(repeats: int, tmp: Path) -> dict:
     cmd = {"on": True, "mode": ActuatorCommand.MODE_PUMP_SPEED}
 
     def commands():
-        msg = ActuatorCommand()
+        from ehs_ros.wire import CommandWire
         t_next = time.monotonic()
         while not stop.is_set():
             if cmd["on"]:
-                msg.mode, msg.value = cmd["mode"], 100.0
-                node.on_command(msg)
+                node.on_command(CommandWire.encode(0, 0.0, cmd["mode"], 100.0, False, False))   # raw, as subscribed
                 cmd["last"] = time.monotonic()
             t_next = pace(t_next)
     commander = threading.Thread(target=commands, daemon=True)
@@ -346,6 +345,7 @@ def controller_cases(repeats: int, tmp: Path) -> dict:
     from ehs_core.yamlio import safe_load
     from ehs_msgs.msg import ActuatorStatus
     from ehs_ros import convert
+    from ehs_ros.wire import CommandWire
     from std_srvs.srv import Trigger
     with open(find_config("scenarios/ch6a_esmobc.yaml")) as fh:
         doc = safe_load(fh)
@@ -360,7 +360,7 @@ def controller_cases(repeats: int, tmp: Path) -> dict:
         node = ControllerNode(context=ctx)
         got = []
         pub = node.pub_cmd.publish
-        node.pub_cmd.publish = lambda msg: (got.append((time.monotonic(), msg.safe_state)), pub(msg))
+        node.pub_cmd.publish = lambda raw: (got.append((time.monotonic(), CommandWire.decode(raw)[5])), pub(raw))
         return ctx, node, got
 
     def now_s(node):
@@ -448,9 +448,9 @@ def controller_cases(repeats: int, tmp: Path) -> dict:
 
 
 def _stamped(convert, m, stamp_s):
-    msg = convert.sensor_msg(m)
-    convert.set_stamp(msg.header.stamp, stamp_s)
-    return msg
+    """The SensorState CDR bytes a raw loop subscription hands to ControllerNode.on_sensor."""
+    from ehs_ros.wire import SensorWire
+    return SensorWire().encode(m, stamp_s)
 
 
 # ------------------------------------------------------------------------------- the real-time plant
@@ -461,6 +461,7 @@ def plant_cases(repeats: int, tmp: Path) -> dict:
     from ehs_core.yamlio import safe_load
     from ehs_msgs.msg import ActuatorCommand
     from ehs_plant_sim.plant_node import PlantNode
+    from rclpy.serialization import serialize_message
     from std_srvs.srv import Trigger
     import rclpy
     with open(find_config("scenarios/ch6a_esmobc.yaml")) as fh:
@@ -483,7 +484,7 @@ def plant_cases(repeats: int, tmp: Path) -> dict:
             node.on_reset(Trigger.Request(), Trigger.Response())
             for _ in range(30):
                 msg.sample = node.sim.k
-                node.on_command(msg)
+                node.on_command(serialize_message(msg))
                 time.sleep(0.001)
             t0 = node.t_command
             if not _wait(lambda: node.latched, 10.0):
