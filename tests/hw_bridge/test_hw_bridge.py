@@ -34,6 +34,42 @@ def test_codec_round_trips_on_byte_fixtures(name, values, hexbytes):
     assert got == pytest.approx(values)
 
 
+def test_the_fast_codec_is_cantools_for_every_frame():
+    """protocol.FastFrame (the loop's path) against cantools' own encode/decode, both ways, for every
+    frame of the DBC: random in-range values, random payloads, the range limits, and out-of-range
+    values that strict cantools refuses."""
+    import random
+
+    from cantools.database import EncodeError
+    rnd = random.Random(5)
+    assert set(CODEC.fast) == set(CODEC.msgs)                   # every frame of ehs_bench.dbc takes the fast path
+    for name, msg in CODEC.msgs.items():
+        fast = CODEC.fast[name]
+        for i in range(300):
+            vals = {}
+            for sig in msg.signals:
+                lo, hi = sig.minimum, sig.maximum
+                if i < 2:
+                    v = lo if i == 0 else hi
+                else:
+                    v = rnd.uniform(lo, hi)
+                raw = sig.conversion.scaled_to_raw(v)
+                vals[sig.name] = sig.conversion.raw_to_scaled(raw, False)   # a value the field can hold
+            assert fast.encode(vals) == bytes(msg.encode(vals, scaling=True, padding=True, strict=True)), (name, vals)
+            payload = bytes(rnd.randrange(256) for _ in range(msg.length))
+            assert fast.decode(payload) == msg.decode(payload, decode_choices=False, scaling=True), (name, payload)
+        for sig in msg.signals:
+            for bad in (sig.minimum - 1, sig.maximum + 1):
+                vals = {x.name: x.minimum for x in msg.signals}
+                vals[sig.name] = bad
+                with pytest.raises(EncodeError):
+                    msg.encode(vals, scaling=True, padding=True, strict=True)
+                with pytest.raises(EncodeError):
+                    fast.encode(vals)
+        with pytest.raises(EncodeError):
+            fast.encode({})
+
+
 def test_ids_come_from_yaml():
     c = Codec(CanParams(id_command=0x210, id_encoder=0x211))
     arb, _ = c.encode("MotorCommand", {"Direction": 0, "Speed": 0, "Acceleration": 0, "Sequence": 0})

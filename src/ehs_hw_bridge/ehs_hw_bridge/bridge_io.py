@@ -20,7 +20,6 @@ thread and the command callback of the bridge node run concurrently).
 """
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 
@@ -34,7 +33,7 @@ class BridgeIO:
     def __init__(self, bridge: BridgeParams, codec: Codec, bus, dt: float, can_log=None):
         import can
         self._Message = can.Message
-        self.core = BridgeCore(bridge, codec)
+        self.core = BridgeCore(bridge, codec, dt)       # samples at t = k dt, the board's sample clock
         self.codec = codec
         self.bus = bus
         self.dt = dt
@@ -174,7 +173,7 @@ class BridgeIO:
                 self._latched(was)
             if m is not None:
                 self.arrival = t
-                return dataclasses.replace(m, t=m.k * self.dt)
+                return m
         return None
 
     def flush(self) -> int:

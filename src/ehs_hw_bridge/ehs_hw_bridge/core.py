@@ -72,9 +72,11 @@ class BridgeParams:
 
 
 class BridgeCore:
-    def __init__(self, p: BridgeParams, codec: Codec):
+    def __init__(self, p: BridgeParams, codec: Codec, dt: float | None = None):
+        """``dt``: samples are stamped t = k dt (the board's sample clock); None: with their arrival."""
         self.p = p
         self.codec = codec
+        self.dt = dt
         self.cpr = p.encoder.counts_per_rad
         self.state = INACTIVE
         self.fault = ""
@@ -290,5 +292,5 @@ class BridgeCore:
             return None
         k, t, angle, counts = self.pending
         self.pending = None
-        return Measurement(k=k, t=t, angle=angle, p1=self.p1, p2=self.p2, encoder_counts=counts,
+        return Measurement(k=k, t=t if self.dt is None else k * self.dt, angle=angle, p1=self.p1, p2=self.p2, encoder_counts=counts,
                            angle_valid=True, p1_valid=self.p_valid[0], p2_valid=self.p_valid[1])

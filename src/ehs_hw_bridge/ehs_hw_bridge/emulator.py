@@ -1,6 +1,7 @@
 """Bench emulator: answers on the bench's CAN protocol with the EHA plant model behind it.
 
     ros2 run ehs_hw_bridge bench_emulator SCENARIO.yaml [--interface socketcan --channel vcan0] [--realtime]
+        [--seconds S]
 
 ROS-free.  It plays the I/O board: every sample it sends EncoderCounts and Pressures
 (4-20 mA currents of the transmitters, with the scenario's pressure noise), every
@@ -14,9 +15,9 @@ encoder counts are the floor of the true angle, i.e. 5000 ppr x4 quantization).
 * ``--realtime``: 1 kHz on the wall clock, the last command held, and the board's own
   safety: no HeartbeatPC for 200 ms stops the motor.
 
-On this machine the whole hardware path runs in one process on python-can's
-``virtual`` interface (the bridge node starts the emulator as a thread with
-``emulator.enabled: true``); on a Linux PC, on vcan between processes.
+In one process it runs on python-can's ``virtual`` interface (the bridge node starts the
+emulator as a thread with ``emulator.enabled: true``); between processes, on vcan on a Linux
+PC, or on ``--interface loopcan`` (ehs_hw_bridge.loopcan: Unix sockets, any machine).
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from ehs_core.files import find_config
 from ehs_core.params import ConfigError
 from ehs_core.schema import PlantConfig
 from ehs_runtime.plant import PlantSimulator
+from ehs_runtime.rt import Sleeper
 from ehs_runtime.scenario import load_scenario
 
 from .calibration import MD03Params, TransmitterParams, current_from_pressure, md03_speed
@@ -97,6 +99,7 @@ def run_bus(core: EmulatorCore, bus, n_samples: int, dt: float, lockstep: bool, 
         for arb_id, data in frames:
             bus.send(can.Message(arbitration_id=arb_id, data=data, is_extended_id=False))
 
+    sleeper = Sleeper()          # real time: absolute CLOCK_MONOTONIC deadlines, 1 ns timer slack
     send(core.sample_frames() + core.status_frames())
     t_sent = time.monotonic()
     next_status = t_sent + 0.1
@@ -116,14 +119,14 @@ def run_bus(core: EmulatorCore, bus, n_samples: int, dt: float, lockstep: bool, 
                 send(core.sample_frames())       # unanswered: resend the sample
                 t_sent = now
         else:
-            deadline = anchor + (core.sim.k + 1) * dt
+            # as the board's timer interrupt: sleep to the absolute deadline, then take what the
+            # CAN receive queue holds (the last MotorCommand is the one applied over the next sample)
+            sleeper.until(int((anchor + (core.sim.k + 1) * dt) * 1e9))
             while True:
-                rem = deadline - time.monotonic()
-                if rem <= 0:
+                msg = bus.recv(timeout=0.0)
+                if msg is None:
                     break
-                msg = bus.recv(timeout=rem)
-                if msg is not None:
-                    core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+                core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
             if core.t_hb is not None and time.monotonic() - core.t_hb > 0.2:
                 core.u = 0.0                     # the board's own heartbeat watchdog
             core.advance()
@@ -166,6 +169,8 @@ def main(argv=None) -> int:
     ap.add_argument("--interface", default="socketcan")
     ap.add_argument("--channel", default="vcan0")
     ap.add_argument("--realtime", action="store_true", help="1 kHz on the wall clock instead of lockstep")
+    ap.add_argument("--seconds", type=float, default=0.0,
+                    help="samples to emulate, in seconds (default: the scenario's run.duration)")
     a = ap.parse_args(argv)
     try:
         scn = load_scenario(str(find_config(a.scenario)))
@@ -184,8 +189,10 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
-        k = run_bus(EmulatorCore(scn.plant, codec), bus, scn.plant.run.n_samples, scn.plant.run.dt,
-                    not a.realtime, stop)
+        n = int(round(a.seconds / scn.plant.run.dt)) if a.seconds > 0 else scn.plant.run.n_samples
+        print(f"bench_emulator: {n} samples on {a.interface}:{a.channel}"
+              f" ({'real time' if a.realtime else 'lockstep'})", file=sys.stderr, flush=True)
+        k = run_bus(EmulatorCore(scn.plant, codec), bus, n, scn.plant.run.dt, not a.realtime, stop)
     finally:
         bus.shutdown()
     print(f"bench_emulator: {k} samples", file=sys.stderr)

@@ -18,8 +18,9 @@ FRAMES = ("MotorCommand", "EncoderCounts", "Pressures", "BoardStatus", "Heartbea
 
 @dataclass(frozen=True)
 class CanParams(ParamSet):
-    interface: str = pfield("virtual", doc="python-can interface: socketcan, virtual (in-process), udp_multicast, "
-                            "pcan, kvaser, ...", runtime=False)
+    interface: str = pfield("virtual", doc="python-can interface: socketcan, virtual (in-process), loopcan "
+                            "(between processes of this machine, ehs_hw_bridge.loopcan), pcan, kvaser, ...",
+                            runtime=False)
     channel: str = pfield("ehs_bench", doc="python-can channel (e.g. can0, vcan0)", runtime=False)
     bitrate: int = pfield(1000000, doc="CAN bitrate (ignored by virtual/socketcan: set with ip link)", lo=10000,
                           hi=1000000, runtime=False)
@@ -49,7 +50,7 @@ def open_bus(c: CanParams):
     """The python-can bus of ``c`` (bitrate passed where the interface takes one; virtual and
     socketcan set it outside: ``ip link``).  Raises what python-can raises."""
     import can
-    kw = {} if c.interface in ("virtual", "socketcan") else {"bitrate": c.bitrate}
+    kw = {} if c.interface in ("virtual", "socketcan", "loopcan") else {"bitrate": c.bitrate}
     return can.Bus(interface=c.interface, channel=c.channel, receive_own_messages=False, **kw)
 
 
@@ -59,6 +60,62 @@ class FrameError(ValueError):
     def __init__(self, kind: str, message: str):
         self.kind = kind
         super().__init__(message)
+
+
+class FastFrame:
+    """cantools' ``encode(scaling=True, padding=True, strict=True)`` and ``decode(decode_choices=False,
+    scaling=True)`` of one frame, without its per-call machinery: the loop handles three frames a
+    millisecond, and cantools' generic path cost ~25 us of each tick's CPU here.  For frames whose
+    signals are all little-endian (Intel) integers, not multiplexed - every frame of ehs_bench.dbc.
+    The values go through each signal's own cantools conversion (the same arithmetic, so the same
+    floats), the range checks are strict's (DBC minimum/maximum), unused bits are 1 as cantools pads.
+    tests/hw_bridge/test_hw_bridge.py checks both directions against cantools for every frame."""
+
+    def __init__(self, msg):
+        self.name = msg.name
+        self.length = msg.length
+        self.sigs = [(s.name, s.start, s.length, (1 << s.length) - 1, s.is_signed, s.conversion, s.minimum,
+                      s.maximum) for s in msg.signals]
+        used = 0
+        for _n, start, _length, mask, *_ in self.sigs:
+            used |= mask << start
+        self.padding = ((1 << (8 * self.length)) - 1) & ~used
+
+    @staticmethod
+    def supports(msg) -> bool:
+        return not msg.is_multiplexed() and all(s.byte_order == "little_endian" and not s.is_float
+                                                 and not s.multiplexer_ids for s in msg.signals)
+
+    def encode(self, values: dict) -> bytes:
+        from cantools.database import EncodeError
+        v = self.padding
+        for name, start, n, mask, signed, conv, lo, hi in self.sigs:
+            try:
+                x = values[name]
+            except KeyError:
+                raise EncodeError(f"{self.name}: signal {name} missing") from None
+            if (lo is not None and x < lo) or (hi is not None and x > hi):
+                raise EncodeError(f'Expected signal "{name}" value greater than or equal to {lo} and less than '
+                                  f'or equal to {hi} in message "{self.name}", but got {x}.')
+            raw = conv.scaled_to_raw(x)
+            if signed:
+                if not -(1 << (n - 1)) <= raw < (1 << (n - 1)):
+                    raise EncodeError(f"{self.name}: {name} raw value {raw} does not fit {n} signed bits")
+                raw &= mask
+            elif not 0 <= raw <= mask:
+                raise EncodeError(f"{self.name}: {name} raw value {raw} does not fit {n} bits")
+            v |= raw << start
+        return v.to_bytes(self.length, "little")
+
+    def decode(self, data: bytes) -> dict:
+        v = int.from_bytes(data, "little")
+        out = {}
+        for name, start, n, mask, signed, conv, _lo, _hi in self.sigs:
+            raw = (v >> start) & mask
+            if signed and raw >> (n - 1):
+                raw -= 1 << n
+            out[name] = conv.raw_to_scaled(raw, False)
+        return out
 
 
 class Codec:
@@ -77,8 +134,12 @@ class Codec:
                 raise ConfigError("can.dbc", f"{path}: no frame '{name}'") from None
         self.id_of = p.ids()
         self.name_of = {i: n for n, i in self.id_of.items()}
+        self.fast = {n: FastFrame(m) for n, m in self.msgs.items() if FastFrame.supports(m)}
 
     def encode(self, name: str, values: dict) -> tuple[int, bytes]:
+        f = self.fast.get(name)
+        if f is not None:
+            return self.id_of[name], f.encode(values)
         m = self.msgs[name]
         return self.id_of[name], bytes(m.encode(values, scaling=True, padding=True, strict=True))
 
@@ -90,6 +151,9 @@ class Codec:
         if len(data) != m.length:
             raise FrameError("wrong_dlc", f"{name} ({arb_id:#x}) with DLC {len(data)}, expected {m.length}")
         try:
+            f = self.fast.get(name)
+            if f is not None:
+                return name, f.decode(data)
             return name, m.decode(bytes(data), decode_choices=False, scaling=True)
         except Exception as e:  # noqa: BLE001
             raise FrameError("undecodable", f"{name} ({arb_id:#x}): {e}") from None
