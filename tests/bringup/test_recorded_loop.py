@@ -162,10 +162,9 @@ def test_the_tap_publishes_the_topics_for_live_tools(ros, tmp_path):
 
 def test_the_stock_ros2_bag_record_gets_every_sample_of_the_loop():
     """`ros2 bag record -a` beside the loop with telemetry: ring and tap_wait_for_readers (the settings
-    docs/realtime.md gives): the loop stays healthy and the bag holds the stream from sample 0; a sample
-    rosbag2's own short reader history dropped (it does, rarely, on this VM: the QoS override of
-    config/rosbag2_qos.yaml is the cure on a Jazzy PC) is named by sample number. Needs the ros2 CLI
-    with rosbag2 (a Jazzy PC, or tools/roskit here)."""
+    docs/realtime.md gives): the loop stays healthy and the bag holds every sample from sample 0 - the
+    per-sample topics may lose some at rosbag2's own short reader history, ehs/loop_batch does not, and
+    bagio reads the bag whole. Needs the ros2 CLI with rosbag2 (a Jazzy PC, or tools/roskit here)."""
     import shutil
     if shutil.which("ros2") is None:
         pytest.skip("the ros2 CLI with rosbag2 is not installed (a Jazzy PC has it; here: tools/roskit)")
@@ -174,5 +173,75 @@ def test_the_stock_ros2_bag_record_gets_every_sample_of_the_loop():
     r = recorded(str(find_config(DEFAULT)), 5.0, 0, -1, stock=True)
     assert "skipped" not in r, r
     b = r["bag"]
-    assert r["ticks"] == 5001 and b["samples"] + b["missing"] == 5001 and b["samples"] >= 0.95 * 5001, b
-    assert (b["missing"] == 0) == (b["gaps"] == ""), b         # a missing sample is named
+    assert r["ticks"] == 5001 and b["complete"] and b["samples"] == 5001, b
+    assert b["topics"].get("ehs/loop_batch", 0) >= 5001 // 20, b
+
+
+def test_the_taps_loop_batches_hold_every_sample_and_compare_reads_them(ros, tmp_path):
+    """ehs/loop_batch (ehs_msgs/LoopBatch, 20 samples a message): what a recorder with a short history
+    keeps complete. Every sample the tap streams is in exactly one batch, in order, and a bag holding
+    the batches but only some per-sample messages (ros2 bag record's drops) reads as the tap's own bag."""
+    from pathlib import Path
+
+    from rclpy.serialization import serialize_message
+
+    from ehs_msgs.msg import (ActuatorCommand, ControllerState, LoopBatch, PlantTruth, SensorState,
+                              StateEstimate)
+    from ehs_record import bagio
+    from ehs_record.bagwriter import BagWriter
+    from ehs_ros import topics
+    from sensor_msgs.msg import JointState
+    node = ros.node(f"ehs_test_batch_{uuid.uuid4().hex[:6]}")
+    batches = []
+    node.create_subscription(LoopBatch, topics.LOOP_BATCH, batches.append, topics.TELEMETRY)
+    for cls, topic in ((SensorState, topics.SENSOR_STATE), (ActuatorCommand, topics.COMMAND),
+                       (ControllerState, topics.CONTROLLER_STATE), (StateEstimate, f"{topics.ESTIMATE}/desmo"),
+                       (PlantTruth, topics.TRUTH), (JointState, topics.JOINT_STATES)):
+        node.create_subscription(cls, topic, lambda m: None, topics.TELEMETRY)   # as ros2 bag record -a
+    name = "ehs_test_" + uuid.uuid4().hex[:10]
+    here = str(Path(__file__).resolve().parents[1] / "runtime")
+    prod = subprocess.Popen([sys.executable, "-c", TAP_PRODUCER, name, "-1", here],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    own = tmp_path / "own"
+    try:
+        assert prod.stdout.readline().strip() == "ready"
+        tap = subprocess.Popen([sys.executable, "-m", "ehs_record.tap", "--ros-args", "-p", f"ring:={name}",
+                                "-p", f"out:={own}", "-p", "publish:=true", "-p", "wait_for_readers:=15.0"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        prod.stdin.write("\n")
+        prod.stdin.flush()
+        out, _ = tap.communicate(timeout=120)
+        assert tap.returncode == 0, out[-3000:]
+        assert wait_for(lambda: sum(b.count for b in batches) >= 300, timeout=30), out[-3000:]
+    finally:
+        prod.kill()
+        ros.drop(node)
+    ks = [b.first_sample + i for b in batches for i in range(b.count)]
+    assert ks == list(range(300)) and len(batches) == 15, [(b.first_sample, b.count) for b in batches]
+    assert "published 15 batches of 20" in out
+    # a bag as ros2 bag record -a might leave it: every batch, but the per-sample topics with holes
+    from rosbags.rosbag2 import Reader
+    ts = bagio.typestore()
+    partial = tmp_path / "partial"
+    w = BagWriter(partial, "mcap")
+    w.open()
+    conn_b = w.add_connection("/" + topics.LOOP_BATCH, bagio.TOPICS[topics.LOOP_BATCH], typestore=ts)
+    for b in batches:
+        w.write(conn_b, b.header.stamp.sec * 10**9 + b.header.stamp.nanosec, serialize_message(b))
+    r = Reader(own)
+    r.open()
+    try:
+        conns = {}
+        for c, t, raw in r.messages():
+            if c.topic not in conns:
+                conns[c.topic] = w.add_connection(c.topic, c.msgtype, typestore=ts)
+            if (t // 10**6) % 7:                     # drop a seventh of every per-sample topic
+                w.write(conns[c.topic], t, raw)
+    finally:
+        r.close()
+    w.close()
+    a, b = bagio.read_run(own), bagio.read_run(partial)
+    assert a.k == b.k == list(range(300))
+    for f in ("t", "r", "e_meas", "u", "u_raw", "saturated", "safe", "sensors", "estimates", "truth"):
+        assert getattr(a, f) == getattr(b, f), f
+    assert a.controller == b.controller == "backstepping"

@@ -196,6 +196,7 @@ def test_the_taps_cdr_is_the_bytes_rclpy_serializes(scenario, mode, realtime):
             cdr.PADS = None
     from ehs_ros import convert
     ring = rd = enc = None
+    batch = []
     try:
         for i, (m, out, tr) in enumerate(_ticks(scenario, 60)):
             if ring is None:
@@ -227,6 +228,32 @@ def test_the_taps_cdr_is_the_bytes_rclpy_serializes(scenario, mode, realtime):
                 assert enc.truth(rec) is None
             else:
                 assert check(enc.truth, convert.truth_msg(t.truth))
+            batch.append((tuple(rec), reason, t))
+        # ehs_msgs/LoopBatch of those records: rclpy reads it, and each column is what its name says
+        from ehs_msgs.msg import LoopBatch
+        b = deserialize_message(enc.batch([r for r, _, _ in batch], [x for _, x, _ in batch]), LoopBatch)
+        cols = list(b.columns)
+        assert b.count == len(batch) and b.first_sample == batch[0][2].m.k and len(b.values) == len(cols) * b.count
+        assert b.controller == "ctrl_x" and b.observer == batch[0][2].estimate.observer
+        assert list(b.reasons) == [t.command.reason for _, _, t in batch]
+
+        def same(a, x):
+            return (math.isnan(a) and math.isnan(x)) or a == x
+        for i, (_, _, t) in enumerate(batch):
+            row = dict(zip(cols, b.values[i * len(cols):(i + 1) * len(cols)]))
+            expect = {"k": t.m.k, "t": t.m.t, "angle": t.m.angle, "p1": t.m.p1, "encoder_counts": t.m.encoder_counts,
+                      "r": t.ref.r, "r_ddd": t.ref.r_ddd, "u": t.command.u, "u_raw": t.command.u_raw,
+                      "e1": t.command.e1, "safe": float(t.command.safe), "applied": t.applied,
+                      "d1": t.estimate.d1, "d2": t.estimate.d2,
+                      **{f"virtual.{n}": v for n, v in zip(t.command.virtual_names, t.command.virtual)},
+                      **{f"state.{n}": v for n, v in zip(t.estimate.state_names, t.estimate.states)}}
+            if t.truth is not None:
+                expect.update({"truth.x1": t.truth.x1, "truth.d2": t.truth.d2,
+                               **{f"truth_state.{n}": v for n, v in zip(t.truth.state_names, t.truth.states)}})
+            missing = set(expect) - set(row)
+            assert not missing, missing
+            bad = {n: (row[n], v) for n, v in expect.items() if not same(row[n], float(v))}
+            assert not bad, (i, bad)
     finally:
         for r in (rd, ring):
             if r is not None:

@@ -99,6 +99,7 @@ class Composed:
         args = [sys.executable, "-m", "ehs_record.tap", "--ros-args", "-p", f"ring:={name}",
                 "-p", f"publish:={'true' if rt.tap_publish else 'false'}",
                 "-p", f"publish_every:={rt.tap_publish_every}",
+                "-p", f"batch:={rt.tap_batch}",
                 "-p", f"wait_for_readers:={float(rt.tap_wait_for_readers)}",
                 "-p", f"joint_state_every:={getattr(getattr(self.io, 'ls', None), 'joint_state_every', 1)}"]
         if rt.record:

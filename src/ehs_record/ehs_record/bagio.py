@@ -26,6 +26,7 @@ TOPICS = {  # topic -> message type (the estimates are ehs/estimate/<label>)
     "ehs/controller_state": "ehs_msgs/msg/ControllerState",
     "ehs/truth": "ehs_msgs/msg/PlantTruth",
     "ehs/joint_states": "sensor_msgs/msg/JointState",
+    "ehs/loop_batch": "ehs_msgs/msg/LoopBatch",
     "ehs/run_done": "std_msgs/msg/UInt64",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",
@@ -222,21 +223,26 @@ def read_run(path: str | Path) -> BagRun:
     try:
         conns = [c for c in reader.connections
                  if rel(c.topic) in REL_TOPICS or rel(c.topic).startswith(ESTIMATE_PREFIX)]
-        if not any(rel(c.topic) == "ehs/controller_state" for c in conns):
+        have = {rel(c.topic) for c in conns}
+        if "ehs/controller_state" not in have and "ehs/loop_batch" not in have:
             raise BagError(f"{p}: no ehs/controller_state topic: not an ehs run "
                            f"(topics: {', '.join(sorted({c.topic for c in reader.connections})) or 'none'})")
         custom = custom_data(p)
-        cs: dict = {}
+        cs: dict = {}          # k -> (t, r, e1, u, u_raw, saturated, safe)
         truth: dict = {}
         est: dict = {}
         sens: dict = {}
         counts: dict = {}
+        batches = []
+        controller = None
         for c, _t, raw in reader.messages(connections=conns):
             topic = rel(c.topic)
             counts[topic] = counts.get(topic, 0) + 1
             if topic == "ehs/controller_state":
                 m = ts.deserialize_cdr(raw, c.msgtype)
-                cs[m.sample] = m
+                cs[m.sample] = (_stamp(m.header), m.reference, m.tracking_error, m.command, m.command_raw,
+                                bool(m.saturated), bool(m.safe_state))
+                controller = controller or m.controller
             elif topic == "ehs/truth":
                 m = ts.deserialize_cdr(raw, c.msgtype)
                 truth[m.sample] = (m.x1, m.x2, m.d1, m.d2)
@@ -248,13 +254,17 @@ def read_run(path: str | Path) -> BagRun:
             elif topic == "ehs/sensor_state":
                 m = ts.deserialize_cdr(raw, c.msgtype)
                 sens[m.sample] = (m.angle, m.p1, m.p2)
+            elif topic == "ehs/loop_batch":
+                batches.append(ts.deserialize_cdr(raw, c.msgtype))
     finally:
         reader.close()
+    for b in batches:           # every sample the per-sample topics lack (ros2 bag record's drops)
+        controller = controller or b.controller
+        _from_batch(b, cs, truth, est, sens)
     ks = sorted(cs)
     if not ks:
         raise BagError(f"{p}: ehs/controller_state holds no message")
-    t0 = _stamp(cs[ks[0]].header)
-    first = cs[ks[0]]
+    t0 = cs[ks[0]][0]
     label = custom.get("ehs.label") or p.name
     meta = dict(custom)
     if "ehs.parameters" in meta:
@@ -262,10 +272,42 @@ def read_run(path: str | Path) -> BagRun:
             meta["ehs.parameters"] = json.loads(meta["ehs.parameters"])
         except ValueError:
             pass
+    cols = list(zip(*(cs[k] for k in ks)))
     return BagRun(
-        path=str(p), label=label, metadata=meta,
-        t=[_stamp(cs[k].header) - t0 for k in ks], k=ks,
-        r=[cs[k].reference for k in ks], e_meas=[cs[k].tracking_error for k in ks],
-        u=[cs[k].command for k in ks], u_raw=[cs[k].command_raw for k in ks],
-        saturated=[bool(cs[k].saturated) for k in ks], safe=[bool(cs[k].safe_state) for k in ks],
-        controller=first.controller, truth=truth or None, estimates=est, sensors=sens, topics=counts)
+        path=str(p), label=label, metadata=meta, t=[v - t0 for v in cols[0]], k=ks, r=list(cols[1]),
+        e_meas=list(cols[2]), u=list(cols[3]), u_raw=list(cols[4]), saturated=list(cols[5]), safe=list(cols[6]),
+        controller=controller, truth=truth or None, estimates=est, sensors=sens, topics=counts)
+
+
+def _as_stamp(t: float) -> float:
+    """``t`` [s] as a message header carries it (whole nanoseconds) and _stamp reads it back."""
+    ns = int(round(t * 1e9))
+    return ns // 1_000_000_000 + 1e-9 * (ns % 1_000_000_000)
+
+
+def _from_batch(b, cs: dict, truth: dict, est: dict, sens: dict) -> None:
+    """The samples of one ehs_msgs/LoopBatch into read_run's tables, where they are not already."""
+    cols = list(b.columns)
+    n = len(cols)
+    ix = {c: i for i, c in enumerate(cols)}
+    vals = b.values
+
+    def col(row, name, default=math.nan):
+        i = ix.get(name)
+        return float(row[i]) if i is not None else default
+    x2_name = "state.x2" if "state.x2" in ix else None
+    e = est.setdefault(b.observer, {}) if b.observer and b.observer != "none" else None
+    for i in range(int(b.count)):
+        row = vals[i * n:(i + 1) * n]
+        k = int(row[ix["k"]])
+        if k not in cs:
+            cs[k] = (_as_stamp(col(row, "t")), col(row, "r"), col(row, "e1"), col(row, "u"), col(row, "u_raw"),
+                     bool(col(row, "saturated", 0.0)), bool(col(row, "safe", 0.0)))
+        if k not in sens:
+            sens[k] = (col(row, "angle"), col(row, "p1"), col(row, "p2"))
+        if e is not None and k not in e:
+            e[k] = (col(row, x2_name) if x2_name else math.nan, col(row, "d1"), col(row, "d2"))
+        if col(row, "truth", 0.0):
+            tk = int(col(row, "truth_k"))
+            if tk not in truth:
+                truth[tk] = (col(row, "truth.x1"), col(row, "truth.x2"), col(row, "truth.d1"), col(row, "truth.d2"))

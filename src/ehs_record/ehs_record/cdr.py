@@ -16,6 +16,7 @@ count, then its elements.
 from __future__ import annotations
 
 import math
+import operator
 import struct
 
 from ehs_runtime.telemetry import FIXED, TRUTH_FIXED
@@ -100,6 +101,50 @@ class RecordEncoder:
         truth = meta.get("truth")
         self.model = truth["model"].encode() if truth else b""
         self.tnames = [n.encode() for n in truth["state_names"]] if truth else []
+        self._batch_columns(layout)
+
+    def _batch_columns(self, layout) -> None:
+        """ehs_msgs/LoopBatch's columns: the record's fixed part (but the reason's string index: the
+        reasons go as strings) and the used part of each variable part, in record order."""
+        meta = self.meta
+        names, idx = [], []
+        for i, n in enumerate(FIXED):
+            if n != "reason":
+                names.append(n)
+                idx.append(i)
+        i = len(FIXED)
+        for prefix, used, room in (("virtual.", meta["virtual_names"], layout.n_virtual),
+                                   ("state.", meta["state_names"], layout.n_states),
+                                   ("rate.", [f"{j}" for j in range(meta.get("n_rates", 0))], layout.n_rates)):
+            names += [prefix + n for n in used]
+            idx += range(i, i + len(used))
+            i += room
+        if meta.get("truth"):
+            names += ["truth." + n for n in TRUTH_FIXED]
+            idx += range(i, i + len(TRUTH_FIXED))
+            tn = meta["truth"]["state_names"]
+            names += ["truth_state." + n for n in tn]
+            idx += range(i + len(TRUTH_FIXED), i + len(TRUTH_FIXED) + len(tn))
+        self.batch_columns = tuple(names)
+        self._batch_raw = [n.encode() for n in names]
+        self._batch_get = operator.itemgetter(*idx)
+
+    def batch(self, recs, reasons) -> bytes:
+        """ehs_msgs/LoopBatch of the records ``recs`` (consecutive samples; ``reasons``: each one's
+        reason text as UTF-8 bytes), stamped with the first one's clock."""
+        w = _W()
+        first = recs[0]
+        w.stamp(first[_IDX["stamp"]] if self.realtime else first[_IDX["t"]])
+        w.string(b"")
+        w.string(self.controller)
+        w.string(self.observer)
+        w.fmt(8, "<QI", int(first[0]), len(recs))
+        w.strseq(self._batch_raw)
+        get = self._batch_get
+        values = [v for rec in recs for v in get(rec)]
+        w.f64seq(values)
+        w.strseq(reasons)
+        return bytes(w.b)
 
     def sensor(self, rec) -> bytes:
         w = _W()

@@ -53,6 +53,9 @@ class TapParams(ParamSet):
                                      "topic has a reader, at most this long (for ros2 bag record -a, which "
                                      "subscribes only once it has discovered the topics)", unit="s", lo=0.0,
                                      runtime=False)
+    batch: int = pfield(20, doc="publish: also ehs/loop_batch (ehs_msgs/LoopBatch) with this many samples per "
+                        "message, every sample (20: 50 messages/s, what a recorder with a short history keeps "
+                        "complete; 0 = none)", lo=0, hi=1000, runtime=False)
     pace: int = pfield(8, doc="publish: at most this many records per 2-ms drain (4 kHz: a backlog is caught up "
                        "at 4x real time, never in one burst; 0 = no limit)", lo=0, runtime=False)
     attach_timeout: float = pfield(10.0, doc="wait this long for the ring to appear", unit="s", lo=0.0,
@@ -63,6 +66,9 @@ class TapParams(ParamSet):
             raise ConfigError("ring", "the name of the loop's telemetry ring (ehs_rt prints it)")
         if not self.out and not self.publish:
             raise ConfigError("out", "nothing to do: give out (a bag) and/or publish: true")
+
+
+_BATCH_TOPIC = frozenset((topics.LOOP_BATCH,))
 
 
 class TapNode(EhsNode, Node):
@@ -122,6 +128,11 @@ class TapNode(EhsNode, Node):
         if cfg.publish:
             for topic, cls in types.items():
                 self.pubs[topic] = self.create_publisher(cls, topic, topics.TELEMETRY)
+        self._batch: list = []
+        self.batches = 0
+        if cfg.publish and cfg.batch:
+            from ehs_msgs.msg import LoopBatch
+            self.pubs[topics.LOOP_BATCH] = self.create_publisher(LoopBatch, topics.LOOP_BATCH, topics.TELEMETRY)
         self._hold_until = 0.0 if cfg.publish and cfg.wait_for_readers > 0 else None
         self._readers_at = -10 ** 9
         self._live: set = set()
@@ -153,16 +164,33 @@ class TapNode(EhsNode, Node):
             out.append((topics.JOINT_STATES, enc.joint_state(rec)))
         return out
 
+    def _batched(self, rec, k: int) -> None:
+        """Collect the record for ehs/loop_batch; publish a full batch."""
+        i = self._i_reason
+        self._batch.append((rec, self.ring.string(int(rec[i])).encode() if rec[i] else b""))
+        if len(self._batch) >= self.cfg.batch:
+            self._flush_batch(k)
+
+    def _flush_batch(self, k: int) -> None:
+        if self._batch and topics.LOOP_BATCH in self._readers(k):
+            self.pubs[topics.LOOP_BATCH].publish(self.enc.batch([r for r, _ in self._batch],
+                                                                [x for _, x in self._batch]))
+            self.batches += 1
+        self._batch = []
+
     def _process(self, recs) -> bool:
         """Write / publish the records; False once the bag has failed."""
         writer, conns = self.writer, self.conns
         every = self.cfg.publish_every
         i_stamp = self._i_stamp
+        batching = topics.LOOP_BATCH in self.pubs
         for rec in recs:
             k = int(rec[0])
             self.gaps.see(k)
             self.count += 1
-            live = self.pubs and k % every == 0 and self._readers(k)
+            if batching:
+                self._batched(rec, k)
+            live = self.pubs and k % every == 0 and (self._readers(k) - _BATCH_TOPIC)
             if writer is None and not live:
                 continue                                  # nobody to hand it to: not even encoded
             msgs = self._encoded(rec)
@@ -229,6 +257,8 @@ class TapNode(EhsNode, Node):
                 self._failed(e)
                 return
         if ended and ring.head >= ring.header(H_HEAD):     # and every record taken (pacing may leave some)
+            if self._batch:
+                self._flush_batch(self.gaps.next)        # the last, shorter batch
             why = "closed by the loop" if ring.closed else "the loop's process is gone"
             self.get_logger().info(f"ring {self.cfg.ring} {why}; {self.count} samples")
             self.done = True
@@ -241,7 +271,7 @@ class TapNode(EhsNode, Node):
 
     def summary(self) -> dict:
         return {"samples": self.count, "first_missing": self.gaps.ranges[:1], "missing": self.gaps.missing(),
-                "gaps": self.gaps.ranges, "lost_in_ring": self.lost}
+                "gaps": self.gaps.ranges, "lost_in_ring": self.lost, "batches": self.batches}
 
     def on_exit(self) -> None:
         s = self.summary()
@@ -258,6 +288,11 @@ class TapNode(EhsNode, Node):
             self.get_logger().info(f"bag closed: {self.cfg.out} ({self.count} samples"
                                    + (f", {s['missing']} missing: {self.gaps.text()}" if self.gaps.ranges else
                                       ", none missing") + ")")
+        if self.pubs:
+            from rclpy.duration import Duration
+            for pub in self.pubs.values():          # let the recorders take the last messages before we go
+                pub.wait_for_all_acked(Duration(seconds=5.0))
+            self.get_logger().info(f"published {self.batches} batches of {self.cfg.batch} on {topics.LOOP_BATCH}")
         self.ring.release()
 
 

@@ -7,6 +7,7 @@ JOINT_STATES = "ehs/joint_states"
 TRUTH = "ehs/truth"
 CONTROLLER_STATE = "ehs/controller_state"
 ESTIMATE = "ehs/estimate"
+LOOP_BATCH = "ehs/loop_batch"                 # LoopBatch: the real-time loop's samples, N per message (the tap)
 RUN_DONE = "ehs/run_done"
 RECORDER_PROGRESS = "ehs/recorder/progress"   # UInt64: samples a recorder holds completely
 ACTUATOR_STATUS = "ehs/actuator_status"       # ActuatorStatus: the bridge's (or the real-time sim's) state

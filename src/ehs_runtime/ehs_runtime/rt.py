@@ -143,6 +143,9 @@ class RtParams(ParamSet):
                                "ros2 bag record)", runtime=False)
     tap_publish_every: int = pfield(1, doc="telemetry ring: the tap publishes every N-th sample (its bag holds "
                                     "all)", lo=1, runtime=False)
+    tap_batch: int = pfield(20, doc="telemetry ring: the tap also publishes ehs/loop_batch, every sample in messages "
+                            "of this many (what ros2 bag record -a keeps complete; 0 = none)", lo=0, hi=1000,
+                            runtime=False)
     tap_wait_for_readers: float = pfield(0.0, doc="telemetry ring: the tap holds the stream until every topic it "
                                          "publishes has a reader, at most this long (ros2 bag record -a: 5)",
                                          unit="s", lo=0.0, hi=15.0, runtime=False)
