@@ -49,9 +49,10 @@ def test_bench_runs_end_to_end_and_writes_strict_json():
     d = json.loads(r.stdout, parse_constant=no_nan)
     rec = d["recorded"]
     stock = rec["composed_ros2_bag_record"]
-    assert len(d["checks"]) == 8 + 4 * (2 if "skipped" in stock else 3)
+    # 8 + the tuned separate-process graph + 4 per checked recorded run (the in-process bridge is shown only)
+    assert len(d["checks"]) == 9 + 4 * (2 if "skipped" in stock else 3)
     assert all(isinstance(v["meets_target"], bool) for v in d["checks"].values())
-    for name in ("composed", "bridge"):                     # issue 16: every sample in the recorded bag
+    for name in ("composed", "bridge", "bridge_board_process"):   # issue 16: every sample in the recorded bag
         assert rec[name]["bag"]["complete"] and rec[name]["ticks"] == 1001, rec[name]   # every sample the loop had
         assert rec[name]["tap_exit"] == 0 and rec[name]["bare"]["ticks"] == 1000
     import shutil
@@ -62,8 +63,10 @@ def test_bench_runs_end_to_end_and_writes_strict_json():
     assert got["ehs/sensor_state"] == got["ehs/controller_state"] == got["ehs/truth"] == sent
     assert got["ehs/command"] == sent + 1                    # + the safe command on the way out
     assert d["composed_loop"]["ticks"] == 1001 and d["bare_loop"]["ticks"] == 1000
-    b = d["bridge_loop"]
-    assert b["ticks"] == 1001 and b["bridge"]["state"] == "inactive" and b["bridge"]["stop_frames_sent"] >= 3
+    for b in (d["bridge_loop"], d["bridge_loop_board_process"]):
+        assert b["ticks"] == 1001 and b["bridge"]["state"] == "inactive" and b["bridge"]["stop_frames_sent"] >= 3
+    for sep in (d["separate_processes_realtime"], d["separate_processes_realtime_tuned"]):
+        assert sep["samples"] is not None and sep["round_trip_p99_us"] > 0, sep
     assert d["offline"]["bit_identical"] in (True, None) and d["offline_eha_ch7"]["bit_identical"] in (True, None)
 
 

@@ -24,6 +24,7 @@ command; pass ``--rt-priority 80 --cpu 1`` to measure the loop at SCHED_FIFO.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import re
@@ -43,22 +44,56 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
            "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
 
 
+# recorded runs reported but not checked: the in-process emulator (a thread with 8 RK4 sub-steps a sample
+# beside the loop, sharing its GIL) is no rig; its board-process twin is checked
+UNCHECKED_RECORDED = ("bridge",)
+
+
 def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False,
-             rt_extra: dict | None = None) -> dict:
+             rt_extra: dict | None = None, board_process: bool = False) -> dict:
     """ehs_bringup.rt_loop on ``scenario`` in a fresh process (each run starts from a clean DDS
     state; a second composed run in the same process measured up to 2x slower telemetry here).
     ``reader``: another process subscribes to the loop's telemetry meanwhile, as a bag recorder
-    would; its message counts come back under ``telemetry_received``."""
+    would; its message counts come back under ``telemetry_received``.  ``board_process`` (source
+    bridge): the emulated board runs as its own process (bench_emulator) on a ``loopcan`` channel,
+    as a real board is its own computer, instead of a thread of the loop's process."""
     import json
     import subprocess
     code = ("import json, sys; from ehs_tools.bench import composed_here; from ehs_core import jsonio; "
             "print(jsonio.dumps(composed_here(*json.loads(sys.argv[1]))))")
-    r = subprocess.run([sys.executable, "-c", code, json.dumps([scenario, seconds, prio, cpu, source, reader,
-                                                                rt_extra or {}])],
-                       stdout=subprocess.PIPE, text=True, timeout=seconds + 120)     # its log: our stderr
+    with _board(scenario, seconds, cpu, board_process) as nodes_extra:
+        r = subprocess.run([sys.executable, "-c", code, json.dumps([scenario, seconds, prio, cpu, source, reader,
+                                                                    rt_extra or {}, nodes_extra])],
+                           stdout=subprocess.PIPE, text=True, timeout=seconds + 120)     # its log: our stderr
     if r.returncode != 0:
         raise RuntimeError(f"composed loop run on {scenario} failed (exit {r.returncode}; its log is above)")
     return _last_json(r.stdout)
+
+
+@contextlib.contextmanager
+def _board(scenario: str, seconds: float, cpu: int, enabled: bool):
+    """The emulated board as its own process on a fresh loopcan channel (``enabled``), for as long as
+    the block runs; yields the parameter overrides that point the loop's bridge at it."""
+    if not enabled:
+        yield {}
+        return
+    import subprocess
+    import uuid
+
+    from . import procs
+    channel = f"bench_{uuid.uuid4().hex[:8]}"
+    # it streams from its start: long enough to outlast the loop's start-up and run
+    p = subprocess.Popen([procs.executable("ehs_hw_bridge", "bench_emulator"), scenario, "--interface", "loopcan",
+                          "--channel", channel, "--realtime", "--seconds", str(seconds + 120.0)],
+                         preexec_fn=_off_loop_cpu(cpu))
+    try:
+        yield {"ehs_bridge": {"can": {"interface": "loopcan", "channel": channel}, "emulator": {"enabled": False}}}
+    finally:
+        p.terminate()
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
 
 
 def _last_json(out: str):
@@ -75,9 +110,12 @@ def _off_loop_cpu(loop_cpu: int):
 
 
 def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim",
-                  reader: bool = False, rt_extra: dict | None = None) -> dict:
-    """The composed loop in this process (rclpy initialised and shut down here)."""
+                  reader: bool = False, rt_extra: dict | None = None, nodes_extra: dict | None = None) -> dict:
+    """The composed loop in this process (rclpy initialised and shut down here).  ``nodes_extra``:
+    parameter overrides of the other nodes ({node: {parameter tree}})."""
     import json
+
+    import yaml
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -91,7 +129,8 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
         f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
                 f"    source: {source}\n" + "".join(f"    {k}: {json.dumps(v)}\n" for k, v in (rt_extra or {}).items())
-                + (f"/**:\n  ros__parameters:\n    run:\n      duration: {seconds}\n" if longer else ""))
+                + (f"/**:\n  ros__parameters:\n    run:\n      duration: {seconds}\n" if longer else "")
+                + (yaml.safe_dump({n: {"ros__parameters": v} for n, v in nodes_extra.items()}) if nodes_extra else ""))
         rt_file = f.name
     rd = start_reader(cpu) if reader else None
     counts = None
@@ -110,10 +149,12 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     return res
 
 
-def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", stock: bool = False) -> dict:
+def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", stock: bool = False,
+             board_process: bool = False) -> dict:
     """The composed loop recorded to an MCAP bag through its telemetry ring, with the bare loop beside
     it; the bag is read back afterwards and its samples counted.  ``stock``: the stock ``ros2 bag
-    record -a`` records the topics the tap publishes, instead of the tap's own bag."""
+    record -a`` records the topics the tap publishes, instead of the tap's own bag.  ``board_process``:
+    see :func:`composed`."""
     import shutil
     import subprocess
     from ehs_record import bagio
@@ -131,7 +172,7 @@ def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
                                    preexec_fn=_off_loop_cpu(cpu))
         bare_proc = bare_beside(seconds, cpu)
         try:
-            loop = composed(scenario, seconds, prio, cpu, source, rt_extra=extra)
+            loop = composed(scenario, seconds, prio, cpu, source, rt_extra=extra, board_process=board_process)
         finally:
             if rec is not None:
                 rec.send_signal(2)
@@ -295,9 +336,11 @@ def step_costs(n: int = 1000) -> list:
     return rows
 
 
-def _two_processes(seconds: float, mode: str, cpu: int | None = None) -> str:
+def _two_processes(seconds: float, mode: str, cpu: int | None = None, tuned: bool = False) -> str:
     """plant_node + controller_node as ``ros2 run`` starts them, on ch5_slow_pid cut to ``seconds``
-    in ``mode`` (lockstep | realtime), on a private ROS domain; returns the plant's log."""
+    in ``mode`` (lockstep | realtime), on a private ROS domain; returns the plant's log.
+    ``tuned`` (real time): the bench PC's settings of docs/realtime.md - plant on CPU 0 and
+    controller on CPU 1 at SCHED_FIFO 80, the plant holding cpu_dma_latency 0 us."""
     import yaml
 
     from . import procs
@@ -306,14 +349,19 @@ def _two_processes(seconds: float, mode: str, cpu: int | None = None) -> str:
     doc = yaml.safe_load(open(find_config("scenarios/ch5_slow_pid.yaml")))
     doc["/**"]["ros__parameters"]["run"].update(duration=seconds, window_t0=seconds / 2, window_t1=seconds,
                                                 mode=mode)
+    popts = copts = procs.RtOptions()
+    if cpu is not None:
+        # co-located: one CPU and SCHED_BATCH (procs.RtOptions: no wake-up preemption mid-publish)
+        popts = copts = procs.RtOptions(cpus=(cpu,), batch=True)
+    elif tuned:
+        popts, copts = _tuned_options()
+        doc["ehs_plant"]["ros__parameters"].setdefault("lockstep", {})["cpu_dma_latency_us"] = 0
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "s.yaml"
         f.write_text(yaml.safe_dump(doc))
         args = ["--ros-args", "--params-file", str(f)]
-        # co-located: one CPU and SCHED_BATCH (procs.RtOptions: no wake-up preemption mid-publish)
-        opts = procs.RtOptions(cpus=(cpu,), batch=True) if cpu is not None else procs.RtOptions()
-        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log", opts)
-        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log", opts)
+        p = procs.start("ehs_plant_sim", "plant_node", args, Path(d) / "p.log", popts)
+        c = procs.start("ehs_controllers", "controller_node", args, Path(d) / "c.log", copts)
         p.wait(timeout=120)
         if mode != "lockstep":
             c.send_signal(2)              # in real time the controller does not end the run itself
@@ -329,16 +377,33 @@ def lockstep_rate(seconds: float = 5.0, cpu: int | None = None) -> float:
     return float(m[-1]) if m else math.nan
 
 
-def separate_processes_realtime(seconds: float = 5.0) -> dict:
+def _tuned_options():
+    """(plant, controller) scheduling of the tuned separate-process run (docs/realtime.md)."""
+    from . import procs
+    return (procs.RtOptions(cpus=(0,), fifo_priority=80), procs.RtOptions(cpus=(1,), fifo_priority=80))
+
+
+def separate_processes_realtime(seconds: float = 5.0, tuned: bool = False) -> dict:
     """The same two processes in real time at 1 kHz: the share of samples whose command came
-    later than the next tick (the plant holds the last one)."""
-    log = _two_processes(seconds, "realtime")
+    later than the next tick (the plant holds the last one).  ``tuned``: as a bench PC runs them
+    (:func:`_two_processes`); what could not be applied here is in ``warning``."""
+    from . import procs
+    warning = ""
+    if tuned:
+        from ehs_runtime.rt import CpuLatencyRequest
+        with CpuLatencyRequest(0) as pm:
+            warnings = [procs.rt_check(o) for o in _tuned_options()] + [pm.warning]
+        warning = "; ".join(dict.fromkeys(w for w in warnings if w))
+    log = _two_processes(seconds, "realtime", tuned=tuned)
     m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", log)
+    out = {"settings": ("plant CPU 0 / controller CPU 1, SCHED_FIFO 80, cpu_dma_latency 0 us" if tuned
+                        else "normal scheduling, no pinning"), "warning": warning,
+           "latched": "input held at 0" in log}
     if not m:
-        return {"samples": None, "late_pct": math.nan, "overruns": None}
+        return {**out, "samples": None, "late_pct": math.nan, "overruns": None}
     n, missed, over = map(int, m.groups())
     rt = re.search(r"round trip sample->command p50 (\d+) / p99 (\d+) us", log)
-    return {"samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over,
+    return {**out, "samples": n, "late_commands": missed, "late_pct": 100.0 * missed / max(n, 1), "overruns": over,
             "round_trip_p50_us": float(rt.group(1)) if rt else math.nan,
             "round_trip_p99_us": float(rt.group(2)) if rt else math.nan}
 
@@ -412,13 +477,19 @@ def report(res: dict) -> str:
                      f"{rd['cpu_pct']:.1f} %; {rd['missed_pct']:.2f} %; {min(got.values()) if got else '-'}-"
                      f"{max(got.values()) if got else '-'} of {rd['ticks'] - rd['telemetry_skipped']} per topic",
                      "shown", ""))
-    if br is not None:
-        rows.append(("bridge + emulator loop: sample -> command p50 / p99 [us]; missed; CPU loop thread / process",
-                     f"{_f(br['latency_p50_us'], '{:.0f}')} / {_f(br['latency_p99_us'], '{:.0f}')}; "
-                     f"{br['missed_pct']:.2f} %; {br['loop_thread_cpu_pct']:.0f} / {br['cpu_pct']:.0f} %", "shown", ""))
+    for what, r in (("bridge + emulator thread in one process", br),
+                    ("bridge loop, the emulated board its own process (loopcan)", res.get("bridge_loop_board_process"))):
+        if r is not None:
+            rows.append((f"{what}: sample -> command p50 / p99 [us]; missed; CPU loop thread / process",
+                         f"{_f(r['latency_p50_us'], '{:.0f}')} / {_f(r['latency_p99_us'], '{:.0f}')}; "
+                         f"{r['missed_pct']:.2f} %; {r['loop_thread_cpu_pct']:.0f} / {r['cpu_pct']:.0f} %", "shown",
+                         ""))
     for name, r in (res.get("recorded") or {}).items():
         what = {"composed": "composed loop recorded (MCAP through the telemetry ring)",
-                "bridge": "bridge + emulator loop recorded (the same)",
+                "bridge": "bridge + emulator thread in the loop's process, recorded (the same; shown: the emulated "
+                          "board and its plant share the loop's process and GIL)",
+                "bridge_board_process": "bridge loop recorded, the emulated board its own process on loopcan "
+                                        "(as a real board)",
                 "composed_ros2_bag_record": "composed loop recorded by the stock `ros2 bag record -a`"}.get(name, name)
         if "skipped" in r:
             rows.append((what, f"skipped: {r['skipped']}", "", ""))
@@ -433,7 +504,7 @@ def report(res: dict) -> str:
                      + (f" (missing {b['missing']})" if b.get("missing") else "")
                      + f"; {r['missed_pct']:.2f} % ({r['bare']['missed_pct']:.2f} %); "
                      f"{r['loop_thread_cpu_pct']:.0f} / {r['cpu_pct']:.0f} / {_f(r.get('tap_cpu_pct'), '{:.0f}')} %",
-                     "all; <= 1 % and <= 2x bare; <= 20 / 40 %",
+                     "shown" if name in UNCHECKED_RECORDED else "all; <= 1 % and <= 2x bare; <= 20 / 40 %",
                      " / ".join("meets" if v else "**misses**" for v in ok if v is not None)))
     rows += [
         (f"observer + controller step, worst non-NN pair ({worst['controller']} + {worst['observer']}), median",
@@ -444,9 +515,17 @@ def report(res: dict) -> str:
         ("lockstep over topics, 2 processes (ch5_slow_pid): unpinned / both on one CPU at SCHED_BATCH, median",
          f"{lock['unpinned_median']:,.0f} / {lock['colocated_median']:,.0f} steps/s",
          f">= {t['lockstep_steps_per_s']:,.0f} steps/s (best placement)", met("lockstep_steps_per_s")),
-        ("real time, 2 processes: round trip p50 / p99; commands later than the next tick",
+        ("real time, 2 processes, normal scheduling: round trip p50 / p99; commands later than the next tick",
          f"{_f(sep.get('round_trip_p50_us'), '{:.0f}')} / {_f(sep.get('round_trip_p99_us'), '{:.0f}')} us; "
          f"{_f(sep.get('late_pct'), '{:.1f}')} %", "shown", ""),
+    ]
+    tuned = res.get("separate_processes_realtime_tuned")
+    if tuned is not None:
+        rows.append(("real time, 2 processes as a bench PC runs them (one CPU each, SCHED_FIFO 80, "
+                     "cpu_dma_latency 0): round trip p50 / p99; late",
+                     f"{_f(tuned.get('round_trip_p50_us'), '{:.0f}')} / {_f(tuned.get('round_trip_p99_us'), '{:.0f}')}"
+                     f" us; {_f(tuned.get('late_pct'), '{:.2f}')} %", "p99 <= 500 us; <= 1 %", met("separate")))
+    rows += [
         (f"offline batch, 8 ESO scenarios of Ch. 3-5, {best['interpreter']} (CPython)",
          f"{best['steps_per_s']:,.0f} ({off['cpython']['steps_per_s']:,.0f}) steps/s",
          f">= {t['offline_steps_per_s']:,.0f} steps/s", met("offline_steps_per_s")),
@@ -502,14 +581,18 @@ def main(argv=None) -> int:
     with_reader = None
     if a.reader_seconds > 0:
         with_reader = composed(scenario, a.reader_seconds, a.rt_priority, a.cpu, reader=True)
-    bridge = None
+    bridge = bridge_bp = None
     if a.bridge_seconds > 0:
         bridge = composed(str(find_config(a.bridge_scenario)), a.bridge_seconds, a.rt_priority, a.cpu, "bridge")
+        bridge_bp = composed(str(find_config(a.bridge_scenario)), a.bridge_seconds, a.rt_priority, a.cpu, "bridge",
+                             board_process=True)
     rec = None
     if a.recorded_seconds > 0:
         rec = {"composed": recorded(scenario, a.recorded_seconds, a.rt_priority, a.cpu),
                "bridge": recorded(str(find_config(a.bridge_scenario)), a.recorded_seconds, a.rt_priority, a.cpu,
                                   "bridge"),
+               "bridge_board_process": recorded(str(find_config(a.bridge_scenario)), a.recorded_seconds,
+                                                a.rt_priority, a.cpu, "bridge", board_process=True),
                "composed_ros2_bag_record": recorded(scenario, a.recorded_seconds, a.rt_priority, a.cpu, stock=True)}
     steps = step_costs()
     lock_free = [lockstep_rate() for _ in range(a.lockstep_runs)]
@@ -518,6 +601,7 @@ def main(argv=None) -> int:
             "unpinned_median": percentile(lock_free, 50), "colocated_median": percentile(lock_pinned, 50)}
     best_ls = max(lock["unpinned_median"], lock["colocated_median"])
     sep = separate_processes_realtime()
+    sep_tuned = separate_processes_realtime(tuned=True)
     off = offline_rates()
     off_eha = offline_rates(OFFLINE_BATCH_EHA)
     best_off = off["pypy"] or off["cpython"]
@@ -538,9 +622,13 @@ def main(argv=None) -> int:
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
             and off["bit_identical"] is not False),
     }
+    checks["separate processes, tuned: round trip p99 <= 500 us, <= 1 % late, no trip"] = (
+        sep_tuned.get("round_trip_p99_us", math.nan),
+        sep_tuned.get("round_trip_p99_us", math.inf) <= 500.0 and sep_tuned.get("late_pct", math.inf) <= 1.0
+        and not sep_tuned.get("latched"))
     if rec is not None:
         for name, r in rec.items():
-            if "skipped" in r:
+            if "skipped" in r or name in UNCHECKED_RECORDED:
                 continue
             checks[f"recorded {name}: every sample in the bag"] = (r["bag"].get("samples", 0),
                                                                    bool(r["bag"].get("complete")))
@@ -550,8 +638,10 @@ def main(argv=None) -> int:
                                                                          r["loop_thread_cpu_pct"] <= 20.0)
             checks[f"recorded {name}: process cpu_pct (<= 40 %)"] = (r["cpu_pct"], r["cpu_pct"] <= 40.0)
     res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge,
+           "bridge_loop_board_process": bridge_bp,
            "recorded": rec,
            "step_costs": steps, "lockstep": lock, "separate_processes_realtime": sep,
+           "separate_processes_realtime_tuned": sep_tuned,
            "offline": off, "offline_eha_ch7": off_eha, "targets": TARGETS,
            "checks": {k: {"value": v, "meets_target": ok} for k, (v, ok) in checks.items()}}
     if a.json:
@@ -578,16 +668,19 @@ def main(argv=None) -> int:
               f"{w['missed']} ({w['missed_pct']:.2f} %); CPU {w['cpu_pct']:.1f} %; telemetry p50 "
               f"{w.get('telemetry_p50_us', math.nan):.0f} / p99 {w.get('telemetry_p99_us', math.nan):.0f} us, "
               f"skipped {w['telemetry_skipped']}")
-    if bridge is not None:
+    for bridge, where in ((bridge, "the emulator a thread of the loop's process"),
+                          (bridge_bp, "the emulated board its own process on loopcan")):
+        if bridge is None:
+            continue
         b = bridge.get("bridge", {})
-        print(f"bridge + emulator loop ({bridge['seconds']:.0f} s, {Path(a.bridge_scenario).stem}; the board's "
+        print(f"bridge loop ({where}; {bridge['seconds']:.0f} s, {Path(a.bridge_scenario).stem}; the board's "
               f"samples clock it): sample->command p50 {bridge['latency_p50_us']:.0f} / p99 "
               f"{bridge['latency_p99_us']:.0f} us (p50 read {bridge.get('read_p50_us', math.nan):.0f}, estimate+control "
               f"{bridge.get('estimate_control_p50_us', math.nan):.0f}, write {bridge.get('write_p50_us', math.nan):.0f});"
               f" arrival jitter "
               f"p50 {bridge['jitter_p50_us']:.0f} / p99 {bridge['jitter_p99_us']:.0f} us; missed {bridge['missed']} "
               f"({bridge['missed_pct']:.2f} %); CPU: loop thread {bridge['loop_thread_cpu_pct']:.1f} %, process "
-              f"{bridge['cpu_pct']:.1f} % (the emulator thread included); bridge {b.get('state')}"
+              f"{bridge['cpu_pct']:.1f} %; bridge {b.get('state')}"
               + (f" ({b.get('fault')})" if b.get("fault") else "")
               + (f", loop latched: {bridge['latched']}" if bridge.get("latched") else "") + ", "
               f"{b.get('frames_in')} frames in, bad {sum(v for k, v in b.items() if k.startswith('bad_'))}"
@@ -603,9 +696,12 @@ def main(argv=None) -> int:
     print(f"\nlockstep over topics, 2 processes (ch5_slow_pid, 5 s), median of {a.lockstep_runs}: "
           f"{lock['unpinned_median']:.0f} steps/s unpinned {[int(v) for v in lock_free]}, "
           f"{lock['colocated_median']:.0f} steps/s both on CPU {ls_cpu} {[int(v) for v in lock_pinned]}")
-    print(f"real time, 2 processes (plant_node + controller_node, 5 s): sample -> command round trip p50 "
-          f"{sep.get('round_trip_p50_us', math.nan):.0f} / p99 {sep.get('round_trip_p99_us', math.nan):.0f} us; "
-          f"{sep['late_pct']:.1f} % of commands later than the next tick, {sep['overruns']} overruns")
+    for r in (sep, sep_tuned):
+        print(f"real time, 2 processes (plant_node + controller_node, 5 s; {r['settings']}): sample -> command "
+              f"round trip p50 {r.get('round_trip_p50_us', math.nan):.0f} / p99 "
+              f"{r.get('round_trip_p99_us', math.nan):.0f} us; {r['late_pct']:.2f} % of commands later than the "
+              f"next tick, {r['overruns']} overruns" + ("; the plant's watchdog tripped" if r.get("latched") else "")
+              + (f"\n  warning: {r['warning']}" if r.get("warning") else ""))
     print(f"\noffline batch: the {len(OFFLINE_BATCH)} ESO-based scenarios of Ch. 3-5 back to back in one process")
     for key in ("cpython", "pypy"):
         b = off[key]
