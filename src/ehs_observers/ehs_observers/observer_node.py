@@ -33,6 +33,7 @@ from ehs_runtime.scenario import OBSERVER_NODE
 
 class ObserverNode(EhsNode, Node):
     SETTLE = 0.5   # s
+    DRAIN = 2.0    # s: after the run ended, give up on samples that do not come
 
     def __init__(self, name: str = OBSERVER_NODE, **node_options):
         super().__init__(name, **node_options)
@@ -64,6 +65,9 @@ class ObserverNode(EhsNode, Node):
         self._match_timer = self.create_timer(0.01, self._subscribe_when_matched)
         from std_msgs.msg import UInt64
         self.create_subscription(UInt64, topics.RUN_DONE, self.on_done, topics.LATCHED)
+        self.final = None                      # the run's last sample, once the plant said it ended
+        self.t_last_sample = time.monotonic()
+        self.create_timer(0.1, self._check_done)
         self.get_logger().info(f"shadow observer {cfg.observer_type} -> {topics.ESTIMATE}/{self.label}")
 
     def _subscribe_when_matched(self):
@@ -97,6 +101,7 @@ class ObserverNode(EhsNode, Node):
         self._drain()
 
     def on_sensor(self, msg: SensorState):
+        self.t_last_sample = time.monotonic()
         if self.last_k is not None and msg.sample <= self.last_k:
             return                                    # a lockstep resend: already estimated
         if not self.lockstep:
@@ -141,8 +146,19 @@ class ObserverNode(EhsNode, Node):
         e.observer = self.label
         self.pub.publish(e)
 
-    def on_done(self, _msg):
-        self.done = True
+    def on_done(self, msg):
+        """The plant ended the run at sample ``msg.data``: finish once that sample is estimated (the
+        samples before it may still wait in our reader's history - a shadow observer is off the
+        lockstep, so it can lag), or after DRAIN seconds without a new sample (one was lost)."""
+        self.final = int(msg.data)
+        self._check_done()
+
+    def _check_done(self):
+        if self.final is None or self.done:
+            return
+        if (self.last_k is not None and self.last_k >= self.final) or \
+                time.monotonic() - self.t_last_sample > self.DRAIN:
+            self.done = True
 
     def on_exit(self):
         from rclpy.duration import Duration

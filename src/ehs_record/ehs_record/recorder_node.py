@@ -118,14 +118,15 @@ class RecorderNode(EhsNode, Node):
 
     def _msg_classes(self):
         from diagnostic_msgs.msg import DiagnosticArray
-        from ehs_msgs.msg import ActuatorCommand, ControllerState, PlantTruth, SensorState, StateEstimate
+        from ehs_msgs.msg import ActuatorCommand, ControllerState, LoopBatch, PlantTruth, SensorState, StateEstimate
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
         from std_msgs.msg import UInt64
         return {"sensor_msgs/msg/JointState": JointState, "ehs_msgs/msg/SensorState": SensorState, "ehs_msgs/msg/ActuatorCommand": ActuatorCommand,
                 "ehs_msgs/msg/ControllerState": ControllerState, "ehs_msgs/msg/PlantTruth": PlantTruth,
                 "ehs_msgs/msg/StateEstimate": StateEstimate, "std_msgs/msg/UInt64": UInt64,
-                "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray, "rosgraph_msgs/msg/Clock": Clock}
+                "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray, "rosgraph_msgs/msg/Clock": Clock,
+                "ehs_msgs/msg/LoopBatch": LoopBatch}
 
     def _subscribe(self, topic: str, msgtype: str, qos):
         if topic in self.subs:
