@@ -4,6 +4,7 @@
 #   ros2 run ehs_controllers controller_node --ros-args --params-file THIS
 # Or composed in one process, the loop clocked by the board's samples (docs/realtime.md):
 #   ros2 run ehs_bringup rt_loop --ros-args --params-file THIS -p ehs_rt:fifo_priority:=80 -p ehs_rt:cpu:=3
+# (cpu_dma_latency below needs write access to /dev/cpu_dma_latency: root or a udev rule, docs/realtime.md)
 # Calibrate md03/encoder/transmitter/safety for the rig before the first run (docs/can_protocol.md).
 /**:
   ros__parameters:
@@ -36,3 +37,4 @@ ehs_bridge:
 ehs_rt:
   ros__parameters:
     source: bridge      # rt_loop only; bridge_node and controller_node ignore this section
+    cpu_dma_latency_us: 0   # CPUs never halt while the loop runs (docs/realtime.md); warns if not permitted

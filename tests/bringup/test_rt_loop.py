@@ -49,8 +49,8 @@ def test_bench_runs_end_to_end_and_writes_strict_json():
     d = json.loads(r.stdout, parse_constant=no_nan)
     rec = d["recorded"]
     stock = rec["composed_ros2_bag_record"]
-    # 8 + the tuned separate-process graph + 4 per checked recorded run (the in-process bridge is shown only)
-    assert len(d["checks"]) == 9 + 4 * (2 if "skipped" in stock else 3)
+    # 9 (the composed loop's trip among them) + the tuned separate-process graph + 5 per recorded run
+    assert len(d["checks"]) == 10 + 5 * (3 if "skipped" in stock else 4)
     assert all(isinstance(v["meets_target"], bool) for v in d["checks"].values())
     for name in ("composed", "bridge", "bridge_board_process"):   # issue 16: every sample in the recorded bag
         assert rec[name]["bag"]["complete"] and rec[name]["ticks"] == 1001, rec[name]   # every sample the loop had

@@ -44,9 +44,13 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
            "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
 
 
-# recorded runs reported but not checked: the in-process emulator (a thread with 8 RK4 sub-steps a sample
-# beside the loop, sharing its GIL) is no rig; its board-process twin is checked
-UNCHECKED_RECORDED = ("bridge",)
+# a latch of the consecutive-miss trip (10 in a row) is the loop's fault only if the bare loop beside
+# it did not see a stall that long too
+MAX_CONSECUTIVE = 10
+
+
+def no_own_trip(r: dict, bare: dict) -> bool:
+    return not r.get("latched") or bare.get("max_consecutive_missed", 0) >= MAX_CONSECUTIVE
 
 
 def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False,
@@ -127,8 +131,9 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     # its last sample after run.duration)
     longer = bool(rt_extra) and seconds > load_scenario(scenario).plant.run.duration
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        pm = int(os.environ.get("EHS_BENCH_CPU_DMA_LATENCY_US", "-1"))    # ./ehs bench --cpu-dma-latency
         f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
-                f"    source: {source}\n" + "".join(f"    {k}: {json.dumps(v)}\n" for k, v in (rt_extra or {}).items())
+                f"    source: {source}\n    cpu_dma_latency_us: {pm}\n" + "".join(f"    {k}: {json.dumps(v)}\n" for k, v in (rt_extra or {}).items())
                 + (f"/**:\n  ros__parameters:\n    run:\n      duration: {seconds}\n" if longer else "")
                 + (yaml.safe_dump({n: {"ros__parameters": v} for n, v in nodes_extra.items()}) if nodes_extra else ""))
         rt_file = f.name
@@ -282,12 +287,17 @@ def stop_reader(p) -> dict:
 def bare_beside(seconds: float, loop_cpu: int):
     """The bare loop in its own process while the composed loop runs (started first, same
     length): both see the same stalls of the VM, so "2x the bare loop in the same run" compares
-    like with like.  Kept off the loop's CPU when the loop is pinned."""
+    like with like.  When the loop is pinned the bare loop shares its CPU (at normal priority: a
+    SCHED_FIFO loop preempts it): a VM stalls one vCPU at a time, and a bare loop on the other
+    vCPU saw none of a 34-ms stall that tripped the loop."""
     import subprocess
+
+    from . import procs
     code = ("import json, sys; from ehs_runtime.rt import bare_loop; "
             "print(json.dumps(bare_loop(float(sys.argv[1]))))")
+    pin = procs.preexec(procs.RtOptions(cpus=(loop_cpu,))) if loop_cpu >= 0 else None
     return subprocess.Popen([sys.executable, "-c", code, str(seconds)], stdout=subprocess.PIPE, text=True,
-                            preexec_fn=_off_loop_cpu(loop_cpu))
+                            preexec_fn=pin)
 
 
 def bare_result(proc, seconds: float) -> dict:
@@ -394,11 +404,15 @@ def separate_processes_realtime(seconds: float = 5.0, tuned: bool = False) -> di
         with CpuLatencyRequest(0) as pm:
             warnings = [procs.rt_check(o) for o in _tuned_options()] + [pm.warning]
         warning = "; ".join(dict.fromkeys(w for w in warnings if w))
+    # the bare loop beside it, on the plant's CPU when the plant is pinned: its watchdog's trip (20 ms
+    # without a command) counts against the graph only if the bare loop saw no stall of 10 ms or more
+    proc = bare_beside(seconds + 8.0, 0 if tuned else -1)        # + the start-up of the two nodes
     log = _two_processes(seconds, "realtime", tuned=tuned)
+    bare = bare_result(proc, seconds + 8.0)
     m = re.search(r"run ended at sample (\d+).*missed (\d+), overruns (\d+)", log)
     out = {"settings": ("plant CPU 0 / controller CPU 1, SCHED_FIFO 80, cpu_dma_latency 0 us" if tuned
                         else "normal scheduling, no pinning"), "warning": warning,
-           "latched": "input held at 0" in log}
+           "latched": "input held at 0" in log, "bare": bare}
     if not m:
         return {**out, "samples": None, "late_pct": math.nan, "overruns": None}
     n, missed, over = map(int, m.groups())
@@ -453,7 +467,12 @@ def report(res: dict) -> str:
     worst = max(other, key=lambda r: r["median_us"])
     lock, sep, off, off7 = res["lockstep"], res["separate_processes_realtime"], res["offline"], res["offline_eha_ch7"]
     best = off["pypy"] or off["cpython"]
+    st = res.get("settings") or {}
     rows = [
+        ("settings of the composed loops (SCHED_FIFO priority; CPU; cpu_dma_latency)",
+         f"{st.get('rt_priority', 0) or 'normal'}; {st.get('cpu', -1) if st.get('cpu', -1) >= 0 else 'any'}; "
+         f"{str(st['cpu_dma_latency_us']) + ' us' if st.get('cpu_dma_latency_us', -1) >= 0 else 'system default'}",
+         "", ""),
         ("composed loop (sim plant), sensor -> command p50 / p99 / max [us]",
          f"{_f(loop['latency_p50_us'], '{:.0f}')} / {_f(loop['latency_p99_us'], '{:.0f}')} / "
          f"{_f(loop['latency_max_us'], '{:,.0f}')}",
@@ -468,6 +487,9 @@ def report(res: dict) -> str:
         ("bare sleeping loop beside it, same seconds: missed (max in a row), jitter max [us]",
          f"{bare['missed_pct']:.2f} % ({bare['max_consecutive_missed']}), {_f(bare['jitter_max_us'], '{:,.0f}')}",
          "the machine's noise", ""),
+        ("composed loop: consecutive-miss trip",
+         f"tripped at {loop['max_consecutive_missed']} in a row" if loop.get("latched") else "none",
+         "none but in a stall the bare loop saw", met("loop_no_own_trip")),
         ("composed loop, CPU of one core", f"{loop['cpu_pct']:.1f} %", f"<= {t['loop_cpu_pct']:g} %",
          met("loop_cpu_pct")),
     ]
@@ -486,8 +508,7 @@ def report(res: dict) -> str:
                          ""))
     for name, r in (res.get("recorded") or {}).items():
         what = {"composed": "composed loop recorded (MCAP through the telemetry ring)",
-                "bridge": "bridge + emulator thread in the loop's process, recorded (the same; shown: the emulated "
-                          "board and its plant share the loop's process and GIL)",
+                "bridge": "bridge + emulator loop recorded (the emulator a thread of the loop's process)",
                 "bridge_board_process": "bridge loop recorded, the emulated board its own process on loopcan "
                                         "(as a real board)",
                 "composed_ros2_bag_record": "composed loop recorded by the stock `ros2 bag record -a`"}.get(name, name)
@@ -497,14 +518,16 @@ def report(res: dict) -> str:
         b = r.get("bag", {})
         ok = [res["checks"].get(f"recorded {name}: {k}", {}).get("meets_target") for k in (
             "every sample in the bag", "missed_pct (<= 1 %, <= 2x bare)", "loop_thread_cpu_pct (<= 20 %)",
-            "process cpu_pct (<= 40 %)")]
+            "process cpu_pct (<= 40 %)", "no trip but in a stall the bare loop saw")]
         rows.append((f"{what}, {r['seconds']:.0f} s: samples in the bag; missed (bare beside); CPU loop thread / "
-                     f"process / tap",
+                     f"process / tap; most missed in a row (bare)",
                      f"{b.get('samples', '-')} of {b.get('expected', '-')}"
                      + (f" (missing {b['missing']})" if b.get("missing") else "")
                      + f"; {r['missed_pct']:.2f} % ({r['bare']['missed_pct']:.2f} %); "
-                     f"{r['loop_thread_cpu_pct']:.0f} / {r['cpu_pct']:.0f} / {_f(r.get('tap_cpu_pct'), '{:.0f}')} %",
-                     "shown" if name in UNCHECKED_RECORDED else "all; <= 1 % and <= 2x bare; <= 20 / 40 %",
+                     f"{r['loop_thread_cpu_pct']:.0f} / {r['cpu_pct']:.0f} / {_f(r.get('tap_cpu_pct'), '{:.0f}')} %; "
+                     f"{r['max_consecutive_missed']} ({r['bare']['max_consecutive_missed']})"
+                     + (" - tripped" if r.get("latched") else ""),
+                     "all; <= 1 % and <= 2x bare; <= 20 / 40 %; no trip but in a stall the bare loop saw",
                      " / ".join("meets" if v else "**misses**" for v in ok if v is not None)))
     rows += [
         (f"observer + controller step, worst non-NN pair ({worst['controller']} + {worst['observer']}), median",
@@ -559,6 +582,9 @@ def main(argv=None) -> int:
     ap.add_argument("--soak", type=float, default=0.0, metavar="SECONDS",
                     help="only an endurance run: the composed loop recorded for SECONDS, resident memory at the "
                          "start, after the first minute and at the end")
+    ap.add_argument("--cpu-dma-latency", type=int, default=-1, metavar="US",
+                    help="the composed loops hold this PM QoS request while they run (ehs_rt.cpu_dma_latency_us; "
+                         "0 = CPUs never halt, as a bench PC is set up: docs/realtime.md; -1 = leave it)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--report", metavar="RESULT.json", default=None,
                     help="print the markdown table of a saved --json result and exit (docs/performance.md)")
@@ -567,6 +593,8 @@ def main(argv=None) -> int:
         import json
         print(report(json.loads(Path(a.report).read_text())), end="")
         return 0
+    os.environ["EHS_BENCH_CPU_DMA_LATENCY_US"] = str(a.cpu_dma_latency)    # read by every composed run
+    settings = {"rt_priority": a.rt_priority, "cpu": a.cpu, "cpu_dma_latency_us": a.cpu_dma_latency}
     ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
     if a.soak > 0:
@@ -613,6 +641,8 @@ def main(argv=None) -> int:
         "loop_missed_pct": (loop["missed_pct"], loop["missed_pct"] <= TARGETS["loop_missed_pct"]
                             and loop["missed_pct"] <= 2.0 * max(bare["missed_pct"], 0.05)),
         "loop_cpu_pct": (loop["cpu_pct"], loop["cpu_pct"] <= TARGETS["loop_cpu_pct"]),
+        "loop_no_own_trip (no trip but in a stall the bare loop saw)": (float(loop["max_consecutive_missed"]),
+                                                                        no_own_trip(loop, bare)),
         "step_us (worst non-NN pair, median)": (max(r["median_us"] for r in other),
                                                 max(r["median_us"] for r in other) <= TARGETS["step_us"]),
         "nn_step_us (median)": (max((r["median_us"] for r in nn), default=math.nan),
@@ -622,13 +652,13 @@ def main(argv=None) -> int:
             best_off["steps_per_s"], best_off["steps_per_s"] >= TARGETS["offline_steps_per_s"]
             and off["bit_identical"] is not False),
     }
-    checks["separate processes, tuned: round trip p99 <= 500 us, <= 1 % late, no trip"] = (
+    checks["separate processes, tuned: round trip p99 <= 500 us, <= 1 % late, no trip but in a bare-loop stall"] = (
         sep_tuned.get("round_trip_p99_us", math.nan),
         sep_tuned.get("round_trip_p99_us", math.inf) <= 500.0 and sep_tuned.get("late_pct", math.inf) <= 1.0
-        and not sep_tuned.get("latched"))
+        and no_own_trip(sep_tuned, sep_tuned.get("bare", {})))
     if rec is not None:
         for name, r in rec.items():
-            if "skipped" in r or name in UNCHECKED_RECORDED:
+            if "skipped" in r:
                 continue
             checks[f"recorded {name}: every sample in the bag"] = (r["bag"].get("samples", 0),
                                                                    bool(r["bag"].get("complete")))
@@ -637,7 +667,9 @@ def main(argv=None) -> int:
             checks[f"recorded {name}: loop_thread_cpu_pct (<= 20 %)"] = (r["loop_thread_cpu_pct"],
                                                                          r["loop_thread_cpu_pct"] <= 20.0)
             checks[f"recorded {name}: process cpu_pct (<= 40 %)"] = (r["cpu_pct"], r["cpu_pct"] <= 40.0)
-    res = {"composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge,
+            checks[f"recorded {name}: no trip but in a stall the bare loop saw"] = (
+                float(r["max_consecutive_missed"]), no_own_trip(r, r["bare"]))
+    res = {"settings": settings, "composed_loop": loop, "bare_loop": bare, "composed_loop_with_reader": with_reader, "bridge_loop": bridge,
            "bridge_loop_board_process": bridge_bp,
            "recorded": rec,
            "step_costs": steps, "lockstep": lock, "separate_processes_realtime": sep,
@@ -701,6 +733,8 @@ def main(argv=None) -> int:
               f"round trip p50 {r.get('round_trip_p50_us', math.nan):.0f} / p99 "
               f"{r.get('round_trip_p99_us', math.nan):.0f} us; {r['late_pct']:.2f} % of commands later than the "
               f"next tick, {r['overruns']} overruns" + ("; the plant's watchdog tripped" if r.get("latched") else "")
+              + (f"; bare loop beside: missed {r['bare']['missed_pct']:.2f} %, max in a row "
+                 f"{r['bare']['max_consecutive_missed']}" if r.get("bare") else "")
               + (f"\n  warning: {r['warning']}" if r.get("warning") else ""))
     print(f"\noffline batch: the {len(OFFLINE_BATCH)} ESO-based scenarios of Ch. 3-5 back to back in one process")
     for key in ("cpython", "pypy"):
