@@ -110,14 +110,19 @@ sys.stdin.readline()                # alive until the test is done: the tap must
 """
 
 
-def test_the_tap_and_compare_name_the_missing_samples(tmp_path):
-    """A stream with holes (samples the loop never handed over): the tap's log and the bag's ehs.gaps
-    list them, and ./ehs compare warns with the same sample numbers."""
+def _producer(skip: str):
+    """TAP_PRODUCER on a fresh ring, leaving out the samples ``skip`` ("-1": none); (ring name, process)."""
     from pathlib import Path
     name = "ehs_test_" + uuid.uuid4().hex[:10]
     here = str(Path(__file__).resolve().parents[1] / "runtime")
-    prod = subprocess.Popen([sys.executable, "-c", TAP_PRODUCER, name, "0,1,57,200,201,202", here],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    return name, subprocess.Popen([sys.executable, "-c", TAP_PRODUCER, name, skip, here],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+
+def test_the_tap_and_compare_name_the_missing_samples(tmp_path):
+    """A stream with holes (samples the loop never handed over): the tap's log and the bag's ehs.gaps
+    list them, and ./ehs compare warns with the same sample numbers."""
+    name, prod = _producer("0,1,57,200,201,202")
     bag = tmp_path / "gapped"
     try:
         assert prod.stdout.readline().strip() == "ready"
@@ -181,8 +186,6 @@ def test_the_taps_loop_batches_hold_every_sample_and_compare_reads_them(ros, tmp
     """ehs/loop_batch (ehs_msgs/LoopBatch, 20 samples a message): what a recorder with a short history
     keeps complete. Every sample the tap streams is in exactly one batch, in order, and a bag holding
     the batches but only some per-sample messages (ros2 bag record's drops) reads as the tap's own bag."""
-    from pathlib import Path
-
     from rclpy.serialization import serialize_message
 
     from ehs_msgs.msg import (ActuatorCommand, ControllerState, LoopBatch, PlantTruth, SensorState,
@@ -198,10 +201,7 @@ def test_the_taps_loop_batches_hold_every_sample_and_compare_reads_them(ros, tmp
                        (ControllerState, topics.CONTROLLER_STATE), (StateEstimate, f"{topics.ESTIMATE}/desmo"),
                        (PlantTruth, topics.TRUTH), (JointState, topics.JOINT_STATES)):
         node.create_subscription(cls, topic, lambda m: None, topics.TELEMETRY)   # as ros2 bag record -a
-    name = "ehs_test_" + uuid.uuid4().hex[:10]
-    here = str(Path(__file__).resolve().parents[1] / "runtime")
-    prod = subprocess.Popen([sys.executable, "-c", TAP_PRODUCER, name, "-1", here],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    name, prod = _producer("-1")
     own = tmp_path / "own"
     try:
         assert prod.stdout.readline().strip() == "ready"
@@ -216,8 +216,11 @@ def test_the_taps_loop_batches_hold_every_sample_and_compare_reads_them(ros, tmp
     finally:
         prod.kill()
         ros.drop(node)
+    # ours only: the producer stamps its records 1.8e9 + k ms (another test's loop, in the same domain and
+    # maybe still draining, stamps the wall clock)
+    batches = [b for b in batches if 1_800_000_000 <= b.header.stamp.sec < 1_800_000_001]
     ks = [b.first_sample + i for b in batches for i in range(b.count)]
-    assert ks == list(range(300)) and len(batches) == 15, [(b.first_sample, b.count) for b in batches]
+    assert ks == list(range(300)) and len(batches) == 15, ([(b.first_sample, b.count) for b in batches], out[-3000:])
     assert "published 15 batches of 20" in out
     # a bag as ros2 bag record -a might leave it: every batch, but the per-sample topics with holes
     from rosbags.rosbag2 import Reader

@@ -41,6 +41,8 @@ from pathlib import Path
 
 import can
 
+from ehs_runtime.rt import pid_alive
+
 HOST = "127.0.0.1"
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)     # Linux: the socket's count of datagrams dropped
 _OVFL = struct.Struct("=I")
@@ -72,16 +74,6 @@ def decode(b: bytes, channel: str, timestamp: float) -> can.Message:
                        is_fd=bool(flags & _FD), bitrate_switch=bool(flags & _BRS),
                        error_state_indicator=bool(flags & _ESI), dlc=dlc, data=b[_HDR.size:],
                        channel=channel, check=False)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class LoopCanBus(can.BusABC):
@@ -145,7 +137,7 @@ class LoopCanBus(can.BusABC):
                 continue
             if f == self.path:
                 continue
-            if not _alive(pid):                      # its process died without shutting the bus
+            if not pid_alive(pid):                      # its process died without shutting the bus
                 try:
                     f.unlink()
                 except FileNotFoundError:

@@ -69,6 +69,17 @@ class Sleeper:
             pass                                         # EINTR: sleep on to the same deadline
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (one of another user counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 class CpuLatencyRequest:
     """A PM QoS request for the CPUs' wake-up latency (Linux ``/dev/cpu_dma_latency``), held while
     the loop runs, as cyclictest and the RT-Linux tuning guides do (docs/realtime.md).

@@ -220,14 +220,8 @@ class TelemetryRing:
         return bool(self.header(H_CLOSED))
 
     def producer_alive(self) -> bool:
-        pid = self.header(H_PID)
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        except PermissionError:
-            return True
-        return True
+        from .rt import pid_alive
+        return pid_alive(self.header(H_PID))
 
     def read(self, max_n: int = 4096):
         """(records, lost): the records written since the last call (at most ``max_n``), oldest first;
