@@ -29,7 +29,7 @@ from std_msgs.msg import UInt64
 from std_srvs.srv import Trigger
 
 from ehs_core.schema import controller_config, controller_specs
-from ehs_core.signals import Measurement, Reference, safe_command
+from ehs_core.signals import Reference, safe_command
 from ehs_msgs.msg import ActuatorCommand, ActuatorStatus, ControllerState, SensorState, StateEstimate
 from ehs_ros import convert, diag, topics
 from ehs_ros.node import EhsNode
@@ -38,13 +38,6 @@ from ehs_ros.runner import run
 from ehs_ros.wire import CommandWire, SensorWire
 from ehs_runtime.scenario import CONTROLLER_NODE
 from ehs_runtime.stack import ControlStack, StackOutput
-
-
-def _measurement(fields: tuple, t: float) -> Measurement:
-    """SensorWire.decode's fields at sample time ``t``."""
-    k, _stamp, angle, p1, p2, enc, av, p1v, p2v = fields
-    return Measurement(k=k, t=t, angle=angle, p1=p1, p2=p2, encoder_counts=enc, angle_valid=av, p1_valid=p1v,
-                       p2_valid=p2v)
 
 
 class ControllerNode(EhsNode, Node):
@@ -162,7 +155,7 @@ class ControllerNode(EhsNode, Node):
         k, stamp, *_ = fields = SensorWire.decode(raw)
         if self.last_k is not None and k == self.last_k and self.last_cmd_msg is not None:
             # a lockstep resend: answer it again without stepping - once the guard has checked it
-            m = _measurement(fields, k * self.dt if self.lockstep else 0.0)
+            m = SensorWire.to_measurement(fields, k * self.dt if self.lockstep else 0.0)
             reason = self.stack.guard.check_resend(m)
             if reason:
                 out = StackOutput(safe_command(self.stack.safe_value, math.nan, reason), Reference(m.t, math.nan),
@@ -176,13 +169,13 @@ class ControllerNode(EhsNode, Node):
             self.pub_cmd.publish(self.last_cmd_msg)
             return
         if self.lockstep:
-            m = _measurement(fields, k * self.dt)       # canonical sample time t_k = k dt
+            m = SensorWire.to_measurement(fields, k * self.dt)     # canonical sample time t_k = k dt
             age = None
         else:
             # real time: samples carry the sensor's clock; the run starts at the first sample
             if self.t0_stamp is None:
                 self.t0_stamp = stamp
-            m = _measurement(fields, stamp - self.t0_stamp)
+            m = SensorWire.to_measurement(fields, stamp - self.t0_stamp)
             age = self.get_clock().now().nanoseconds * 1e-9 - stamp
         out = self.step(m, age)
         self.last_cmd_msg = self.publish_command(out, m)

@@ -292,5 +292,5 @@ class BridgeCore:
             return None
         k, t, angle, counts = self.pending
         self.pending = None
-        return Measurement(k=k, t=t if self.dt is None else k * self.dt, angle=angle, p1=self.p1, p2=self.p2, encoder_counts=counts,
-                           angle_valid=True, p1_valid=self.p_valid[0], p2_valid=self.p_valid[1])
+        return Measurement(k=k, t=t if self.dt is None else k * self.dt, angle=angle, p1=self.p1, p2=self.p2,
+                           encoder_counts=counts, angle_valid=True, p1_valid=self.p_valid[0], p2_valid=self.p_valid[1])

@@ -17,7 +17,7 @@ encoder counts are the floor of the true angle, i.e. 5000 ppr x4 quantization).
 
 In one process it runs on python-can's ``virtual`` interface (the bridge node starts the
 emulator as a thread with ``emulator.enabled: true``); between processes, on vcan on a Linux
-PC, or on ``--interface loopcan`` (ehs_hw_bridge.loopcan: Unix sockets, any machine).
+PC, or on ``--interface loopcan`` (ehs_hw_bridge.loopcan: UDP on 127.0.0.1, any machine).
 """
 from __future__ import annotations
 

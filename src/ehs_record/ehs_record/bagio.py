@@ -281,8 +281,9 @@ def read_run(path: str | Path) -> BagRun:
 
 def _as_stamp(t: float) -> float:
     """``t`` [s] as a message header carries it (whole nanoseconds) and _stamp reads it back."""
-    ns = int(round(t * 1e9))
-    return ns // 1_000_000_000 + 1e-9 * (ns % 1_000_000_000)
+    from ehs_ros.wire import split_ns
+    sec, nsec = split_ns(t)
+    return sec + 1e-9 * nsec
 
 
 def _from_batch(b, cs: dict, truth: dict, est: dict, sens: dict) -> None:

@@ -19,6 +19,7 @@ import math
 import operator
 import struct
 
+from ehs_ros.wire import split_ns
 from ehs_runtime.telemetry import FIXED, TRUTH_FIXED
 
 _HDR = b"\x00\x01\x00\x00"
@@ -60,9 +61,8 @@ class _W:
         self.b.append(0)
 
     def stamp(self, t: float) -> None:
-        ns = int(round(t * 1e9))
         self.pad(4)
-        self.b += _I32U32.pack(ns // 1_000_000_000, ns % 1_000_000_000)
+        self.b += _I32U32.pack(*split_ns(t))
 
     def fmt(self, align: int, fmt: str, *values) -> None:
         self.pad(align)

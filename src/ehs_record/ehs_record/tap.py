@@ -152,8 +152,8 @@ class TapNode(EhsNode, Node):
     # ------------------------------------------------------------------ per record
     def _encoded(self, rec):
         """(topic, CDR bytes) of one record: the messages the nodes publish (ehs_record.cdr)."""
-        enc, ring = self.enc, self.ring
-        reason = ring.string(int(rec[self._i_reason])).encode() if rec[self._i_reason] else b""
+        enc = self.enc
+        reason = self._reason(rec)
         out = [(topics.SENSOR_STATE, enc.sensor(rec)), (topics.COMMAND, enc.command(rec, reason)),
                (topics.CONTROLLER_STATE, enc.controller_state(rec, reason)), (self.est_topic, enc.estimate(rec))]
         tr = enc.truth(rec)
@@ -164,10 +164,14 @@ class TapNode(EhsNode, Node):
             out.append((topics.JOINT_STATES, enc.joint_state(rec)))
         return out
 
+    def _reason(self, rec) -> bytes:
+        """The record's fault reason as UTF-8 (b"" for none)."""
+        i = int(rec[self._i_reason])
+        return self.ring.string(i).encode() if i else b""
+
     def _batched(self, rec, k: int) -> None:
         """Collect the record for ehs/loop_batch; publish a full batch."""
-        i = self._i_reason
-        self._batch.append((rec, self.ring.string(int(rec[i])).encode() if rec[i] else b""))
+        self._batch.append((rec, self._reason(rec)))
         if len(self._batch) >= self.cfg.batch:
             self._flush_batch(k)
 
@@ -292,7 +296,8 @@ class TapNode(EhsNode, Node):
             from rclpy.duration import Duration
             for pub in self.pubs.values():          # let the recorders take the last messages before we go
                 pub.wait_for_all_acked(Duration(seconds=5.0))
-            self.get_logger().info(f"published {self.batches} batches of {self.cfg.batch} on {topics.LOOP_BATCH}")
+            if topics.LOOP_BATCH in self.pubs:
+                self.get_logger().info(f"published {self.batches} batches of {self.cfg.batch} on {topics.LOOP_BATCH}")
         self.ring.release()
 
 

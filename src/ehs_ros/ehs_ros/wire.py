@@ -24,8 +24,8 @@ import struct
 from ehs_core.signals import Measurement
 
 _HDR = b"\x00\x01\x00\x00"
-_U32 = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
+_HEAD = struct.Struct("<4xiII")            # stamp, then the frame id's length
+_SENSOR_BODY = struct.Struct("<Q3dq3?")
 
 
 def _pad(n: int, align: int) -> int:
@@ -33,9 +33,17 @@ def _pad(n: int, align: int) -> int:
     return (-n) % align
 
 
-def _split_ns(t: float) -> tuple:
+def split_ns(t: float) -> tuple:
+    """``t`` [s] as builtin_interfaces/Time's (sec, nanosec), whole nanoseconds (as convert.set_stamp)."""
     ns = int(round(t * 1e9))
     return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def _head(b: bytes) -> tuple:
+    """(stamp [s], offset of the 8-aligned field after the header's frame id) of a message with a Header."""
+    sec, nsec, n = _HEAD.unpack_from(b, 0)
+    at = 4 + 12 + n                                 # payload offset 12 + n, plus the 4-byte encapsulation
+    return sec + nsec * 1e-9, at + _pad(at - 4, 8)
 
 
 class SensorWire:
@@ -55,28 +63,29 @@ class SensorWire:
 
     def encode(self, m: Measurement, stamp: float) -> bytes:
         """CDR bytes of the SensorState ``convert.sensor_msg`` builds, with header stamp ``stamp`` [s]."""
-        sec, nsec = _split_ns(stamp)
+        sec, nsec = split_ns(stamp)
         return self._enc.pack(_HDR, sec, nsec, len(self._frame_raw), self._frame_raw, m.k, m.angle, m.p1, m.p2,
                               m.encoder_counts, m.angle_valid, m.p1_valid, m.p2_valid)
 
     @staticmethod
     def decode(b: bytes) -> tuple:
         """``(sample, stamp [s], angle, p1, p2, encoder_counts, angle_valid, p1_valid, p2_valid)``."""
-        sec, nsec, n = _HEAD.unpack_from(b, 0)
-        at = 4 + 12 + n                                 # payload offset 12 + n, plus the 4-byte header
-        at += _pad(at - 4, 8)
+        stamp, at = _head(b)
         k, angle, p1, p2, enc, av, p1v, p2v = _SENSOR_BODY.unpack_from(b, at)
-        return k, sec + nsec * 1e-9, angle, p1, p2, enc, av, p1v, p2v
+        return k, stamp, angle, p1, p2, enc, av, p1v, p2v
+
+    @staticmethod
+    def to_measurement(fields: tuple, t: float) -> Measurement:
+        """:meth:`decode`'s fields as a Measurement at sample time ``t``."""
+        k, _stamp, angle, p1, p2, enc, av, p1v, p2v = fields
+        return Measurement(k=k, t=t, angle=angle, p1=p1, p2=p2, encoder_counts=enc, angle_valid=av,
+                           p1_valid=p1v, p2_valid=p2v)
 
     @classmethod
     def measurement(cls, b: bytes, t: float | None = None) -> Measurement:
         """The Measurement of ``convert.measurement`` (``t`` overrides the stamp)."""
-        k, stamp, angle, p1, p2, enc, av, p1v, p2v = cls.decode(b)
-        return Measurement(k=k, t=stamp if t is None else t, angle=angle, p1=p1, p2=p2, encoder_counts=enc,
-                           angle_valid=av, p1_valid=p1v, p2_valid=p2v)
-
-_HEAD = struct.Struct("<4xiII")            # stamp, then the frame id's length
-_SENSOR_BODY = struct.Struct("<Q3dq3?")
+        fields = cls.decode(b)
+        return cls.to_measurement(fields, fields[1] if t is None else t)
 
 
 class CommandWire:
@@ -92,7 +101,7 @@ class CommandWire:
     def encode(cls, k: int, t: float, mode: int, value: float, saturated: bool, safe: bool,
                reason: str = "") -> bytes:
         """CDR bytes of the ActuatorCommand ``convert.command_msg`` builds (NaN goes out as 0)."""
-        sec, nsec = _split_ns(t)
+        sec, nsec = split_ns(t)
         raw = reason.encode() if reason else b""
         return cls._ENC.pack(_HDR, sec, nsec, 1, b"\x00", k, mode, value if math.isfinite(value) else 0.0,
                              saturated, safe, len(raw) + 1) + raw + b"\x00"
@@ -105,10 +114,8 @@ class CommandWire:
     @classmethod
     def decode(cls, b: bytes) -> tuple:
         """``(sample, stamp [s], mode, value, saturated, safe_state, reason)``."""
-        sec, nsec, nf = _HEAD.unpack_from(b, 0)
-        at = 4 + 12 + nf
-        at += _pad(at - 4, 8)
+        stamp, at = _head(b)
         k, mode, value, sat, safe, n = cls._BODY.unpack_from(b, at)
         at += cls._BODY.size
         reason = b[at:at + n - 1].decode() if n > 1 else ""
-        return k, sec + nsec * 1e-9, mode, value, sat, safe, reason
+        return k, stamp, mode, value, sat, safe, reason

@@ -44,13 +44,11 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
            "step_us": 50.0, "nn_step_us": 200.0, "lockstep_steps_per_s": 4000.0, "offline_steps_per_s": 100000.0}
 
 
-# a latch of the consecutive-miss trip (10 in a row) is the loop's fault only if the bare loop beside
-# it did not see a stall that long too
-MAX_CONSECUTIVE = 10
-
-
 def no_own_trip(r: dict, bare: dict) -> bool:
-    return not r.get("latched") or bare.get("max_consecutive_missed", 0) >= MAX_CONSECUTIVE
+    """A latch of the consecutive-miss trip is the loop's fault only if the bare loop beside it did not
+    see a stall that long too (the loop's own threshold, TimingThresholds.max_consecutive_misses)."""
+    from ehs_runtime.timing import TimingThresholds
+    return not r.get("latched") or bare.get("max_consecutive_missed", 0) >= TimingThresholds().max_consecutive_misses
 
 
 def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False,
