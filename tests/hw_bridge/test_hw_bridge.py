@@ -314,7 +314,7 @@ def test_sigterm_to_the_bridge_leaves_the_motor_stopped(ros, tmp_path):
         # start-up, then some seconds of the loop running (2,000 samples answered)
         assert wait_for(lambda: len(seen) >= 2000, timeout=60), f"{len(seen)} samples"
         br.send_signal(signal.SIGTERM)
-        assert br.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "b.log").read_text()[-2000:]
+        assert br.wait(timeout=20) == 0, (tmp_path / "b.log").read_text()[-2000:]
     finally:
         ros.drop(n)
         ctrl.send_signal(signal.SIGINT)
@@ -385,7 +385,7 @@ def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
         for k in range(11, 14):
             send(k)                                          # inactive: stop
         br.send_signal(signal.SIGINT)
-        assert br.wait(timeout=20) == 128 + signal.SIGINT
+        assert br.wait(timeout=20) == 0
     finally:
         ros.drop(n)
         if br.poll() is None:

@@ -258,7 +258,7 @@ def test_controller_sends_safe_value_when_stopped(ros, controller, sig):
         assert wait_for(lambda: 1 in s.cmd, timeout=10)
         last = s.cmd[1]
         assert last.value == 0.0 and last.safe_state and "stopped" in last.reason
-        assert p.wait(timeout=10) == 128 + int(sig)
+        assert p.wait(timeout=10) == 0       # a requested stop that reached the safe state (issue 17)
     finally:
         ros.drop(s.node)
 

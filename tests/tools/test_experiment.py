@@ -89,6 +89,49 @@ def test_report_numbers_equal_compare_json_on_the_same_bags(report):
     assert 0 < me["DESMO-BC"] < me["SESO k1=300"]
 
 
+PER_SAMPLE = {f"ehs_msgs/msg/{m}" for m in ("SensorState", "ActuatorCommand", "ControllerState", "PlantTruth",
+                                             "StateEstimate")}
+
+
+def _stock_copy_without_start(src: Path, dst: Path, first: int) -> None:
+    """A bag as a late stock ``ros2 bag record`` leaves it: no custom data (no run.dt), and the
+    per-sample topics only from sample ``first`` on."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
+    from ehs_record import bagio
+    from ehs_ros.wire import sample_of
+    ts = bagio.typestore()
+    with Reader(src) as r, Writer(dst, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=ts) for c in r.connections}
+        for c, t, raw in r.messages():
+            if c.msgtype in PER_SAMPLE and sample_of(raw) < first:
+                continue
+            w.write(conns[c.id], t, raw)
+
+
+def test_compare_of_a_bag_that_missed_the_start_keeps_sample_time_and_says_what_is_missing(report, tmp_path):
+    """Time is t = k dt from the samples' own numbers, not from the first recorded message: a bag
+    that misses the first 250 samples has the same metrics in a window it holds whole, and a window
+    it holds in part is measured over what it holds, with the lack said (issue 17)."""
+    out, _ = report
+    whole = out / "bags" / "DESMO-BC"
+    late = tmp_path / "late"
+    _stock_copy_without_start(whole, late, 250)
+    code, stdout, err = cli("compare", whole, late, "--window", "0.3:0.4", "--window", "0.2:0.4", "--json")
+    assert code == 0, err
+    a, b = json.loads(stdout)["runs"]
+    assert b["missing_samples"] == 250 and b["gaps"] == [[0, 249]]
+    # 0.3:0.4 (samples 300-400): whole in both, identical numbers
+    assert b["windows"][0]["missing_samples"] == 0
+    assert b["windows"][0]["M_e"] == a["windows"][0]["M_e"] and b["windows"][0]["samples"] == 101
+    # 0.2:0.4 (samples 200-400): the late bag lacks 200-249, and says so
+    assert a["windows"][1]["missing_samples"] == 0
+    w = b["windows"][1]
+    assert w["missing_samples"] == 50 and w["gaps"] == [[200, 249]] and w["samples"] == 151
+    assert abs(w["missing_pct"] - 100 * 50 / 201) < 1e-9
+    assert "window 0.2:0.4 s lacks 50 of its samples" in err and "200-249" in err
+
+
 def test_compare_rejects_bad_input_with_a_message(report, tmp_path):
     out, _ = report
     code, _, err = cli("compare", tmp_path / "nope")
@@ -145,7 +188,7 @@ def test_sigterm_during_a_run_leaves_a_readable_bag(ros, tmp_path):
         # in the middle of the run: well past the first samples, long before its 30,000
         assert wait_for(lambda: len(seen) >= 1500, timeout=60), f"{len(seen)} samples"
         rec.send_signal(signal.SIGTERM)
-        assert rec.wait(timeout=20) == 128 + signal.SIGTERM, (tmp_path / "rec.log").read_text()
+        assert rec.wait(timeout=20) == 0, (tmp_path / "rec.log").read_text()
     finally:
         ros.drop(n)
         stop_all(plant, ctrl, rec)

@@ -1,55 +1,130 @@
-"""Plant (sim or hardware bridge) + controller from one scenario file.
+"""Plant (sim or hardware bridge) + controller from one scenario file, optionally recorded.
 
     ros2 launch ehs_bringup lockstep.launch.py params_file:=/path/to/scenario.yaml [plant:=sim|hw]
+        [mode:=lockstep|realtime] [record:=none|ros2bag|ehs] [bag:=runs/NAME] [storage:=mcap|sqlite3]
+        [wait_for_recorders:=N] [plant_prefix:=...] [controller_prefix:=...]
 
 ``plant:=sim`` (default) starts ehs_plant_sim/plant_node; ``plant:=hw`` starts
 ehs_hw_bridge/bridge_node instead (the bench over CAN, or the in-process bench
 emulator when the scenario's ehs_bridge section enables it). Both publish the same
-topics, so the controller does not change. The scenario decides lockstep or real
-time (run.mode), the model, the controller and every gain; nothing is hard-coded here.
+topics, so the controller does not change. The scenario decides the model, the controller and
+every gain; ``mode`` overrides its ``run.mode`` (empty = the scenario's).
 
-In real time (``run.mode: realtime``) each process can be placed as a bench PC runs them
+Recording (docs/usage.md, "Recording a run"):
+
+* ``record:=ros2bag`` starts the stock ``ros2 bag record -a`` (rosbag2; ``-s storage``), and
+  ``record:=ehs`` the project's recorder (ehs_record/recorder, which also stores the scenario and
+  every resolved parameter), into ``bag`` (default ``runs/<scenario>_<date>_<time>``).
+* Either way the plant waits for it (``lockstep.wait_for_recorders``, 1 unless given): sample 0
+  is not published before a recorder subscribes to every per-sample topic; in lockstep the ehs
+  recorder also paces the run (``lockstep.max_recorder_lag``).
+* At the end the recorder is stopped once the plant has left (``ros2 bag record`` by SIGINT after
+  the plant's writers are acknowledged; the ehs recorder closes itself on ``ehs/run_done``), then
+  ``ehs bag-check`` reads the bag and prints, per per-sample topic, that every sample is in it or
+  which sample numbers are not.  The launch ends after that check.
+* A recorder of your own (started in another shell) is awaited with ``wait_for_recorders:=1``.
+
+In real time (``mode:=realtime``) each process can be placed as a bench PC runs them
 (docs/realtime.md, "The separate-process real-time graph"): ``plant_prefix:='chrt -f 80 taskset -c 0'
 controller_prefix:='chrt -f 80 taskset -c 1'``, with ``ehs_plant.lockstep.cpu_dma_latency_us: 0`` in
 the scenario.
 """
 import os
+import signal
+import time
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler, SetEnvironmentVariable
-from launch.conditions import LaunchConfigurationEquals
+from launch.actions import (DeclareLaunchArgument, EmitEvent, ExecuteProcess, LogInfo, OpaqueFunction,
+                            RegisterEventHandler, SetEnvironmentVariable, TimerAction)
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
+from launch.events.process import SignalProcess
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+# after the plant has left, ros2 bag record gets this long to take what its reader has acknowledged
+RECORDER_GRACE_S = 2.0
+
+
+def _bag_path(scenario: str, given: str) -> str:
+    if given:
+        return given
+    stem = os.path.basename(scenario).split(".")[0] or "run"
+    return os.path.join("runs", f"{stem}_{time.strftime('%Y%m%d_%H%M%S')}")
+
+
+def _graph(context):
+    arg = {k: LaunchConfiguration(k).perform(context) for k in
+           ("params_file", "plant", "mode", "record", "bag", "storage", "wait_for_recorders",
+            "plant_prefix", "controller_prefix")}
+    params = arg["params_file"]
+    overrides = {"run.mode": arg["mode"]} if arg["mode"] else {}
+    record = arg["record"]
+    waits = int(arg["wait_for_recorders"]) if arg["wait_for_recorders"] else (0 if record == "none" else 1)
+    plant_overrides = dict(overrides)
+    if waits:
+        plant_overrides["lockstep.wait_for_recorders"] = waits
+    if arg["plant"] == "sim":
+        plant = Node(package="ehs_plant_sim", executable="plant_node", name="ehs_plant",
+                     prefix=arg["plant_prefix"], parameters=[params, plant_overrides], output="screen")
+    else:
+        plant = Node(package="ehs_hw_bridge", executable="bridge_node", name="ehs_bridge",
+                     prefix=arg["plant_prefix"], parameters=[params, overrides], output="screen")
+    controller = Node(package="ehs_controllers", executable="controller_node", name="ehs_controller",
+                      prefix=arg["controller_prefix"], parameters=[params, overrides], output="screen")
+    actions = [plant, controller]
+    stop_all = [EmitEvent(event=Shutdown(reason="the run is over"))]
+    if record == "none":
+        # the run is over when the plant (or the bridge) ends it: stop the rest of the graph too
+        actions.append(RegisterEventHandler(OnProcessExit(target_action=plant, on_exit=stop_all)))
+        return actions
+    bag = _bag_path(params, arg["bag"])
+    os.makedirs(os.path.dirname(os.path.abspath(bag)), exist_ok=True)
+    if record == "ros2bag":
+        rec = ExecuteProcess(cmd=["ros2", "bag", "record", "-a", "-o", bag, "-s", arg["storage"]],
+                             name="ros2_bag_record", output="screen", sigterm_timeout="30")
+        on_plant_exit = [TimerAction(period=RECORDER_GRACE_S, actions=[EmitEvent(event=SignalProcess(
+            signal_number=signal.SIGINT, process_matcher=lambda action: action is rec))])]
+    else:
+        rec = Node(package="ehs_record", executable="recorder", name="ehs_recorder", output="screen",
+                   parameters=[{"out": bag, "storage": arg["storage"], "scenario": params}])
+        on_plant_exit = []          # it closes the bag itself once run_done came and every sample is in
+    check = ExecuteProcess(cmd=["ros2", "run", "ehs_tools", "ehs", "bag-check", bag], name="bag_check",
+                           output="screen")
+    actions = [rec] + actions + [
+        RegisterEventHandler(OnProcessExit(target_action=rec, on_exit=[
+            LogInfo(msg=f"recorder done: checking {bag}"), check])),
+        RegisterEventHandler(OnProcessExit(target_action=check, on_exit=stop_all)),
+    ]
+    if on_plant_exit:
+        actions.append(RegisterEventHandler(OnProcessExit(target_action=plant, on_exit=on_plant_exit)))
+    return actions
 
 
 def generate_launch_description():
     default = os.path.join(get_package_share_directory("ehs_core"), "config", "scenarios", "ch5_slow_pid.yaml")
-    params = LaunchConfiguration("params_file")
-    plant_prefix, controller_prefix = LaunchConfiguration("plant_prefix"), LaunchConfiguration("controller_prefix")
-    sim = Node(package="ehs_plant_sim", executable="plant_node", name="ehs_plant", prefix=plant_prefix,
-               parameters=[params], output="screen", condition=LaunchConfigurationEquals("plant", "sim"))
-    hw = Node(package="ehs_hw_bridge", executable="bridge_node", name="ehs_bridge", prefix=plant_prefix,
-              parameters=[params], output="screen", condition=LaunchConfigurationEquals("plant", "hw"))
-    controller = Node(package="ehs_controllers", executable="controller_node", name="ehs_controller",
-                      prefix=controller_prefix, parameters=[params], output="screen")
-    stop_all = [EmitEvent(event=Shutdown())]
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=default, description="scenario parameters file"),
         DeclareLaunchArgument("plant", default_value="sim", choices=["sim", "hw"],
                               description="sim: plant_node; hw: bridge_node (CAN bench or emulator)"),
+        DeclareLaunchArgument("mode", default_value="", choices=["", "lockstep", "realtime"],
+                              description="run.mode of plant and controller (empty: the scenario's)"),
+        DeclareLaunchArgument("record", default_value="none", choices=["none", "ros2bag", "ehs"],
+                              description="ros2bag: ros2 bag record -a; ehs: ehs_record/recorder; "
+                                          "the plant waits for it and the bag is checked at the end"),
+        DeclareLaunchArgument("bag", default_value="", description="bag directory (default "
+                              "runs/<scenario>_<date>_<time>; must not exist)"),
+        DeclareLaunchArgument("storage", default_value="mcap", choices=["mcap", "sqlite3"],
+                              description="rosbag2 storage of the recording"),
+        DeclareLaunchArgument("wait_for_recorders", default_value="",
+                              description="recorders the plant waits for before sample 0 (default: 1 with "
+                                          "record, else 0); for a recorder started in another shell"),
         DeclareLaunchArgument("plant_prefix", default_value="",
                               description="command prefix of the plant/bridge process, e.g. 'chrt -f 80 taskset -c 0'"),
         DeclareLaunchArgument("controller_prefix", default_value="",
                               description="command prefix of the controller process, e.g. 'chrt -f 80 taskset -c 1'"),
         # publish in the caller's thread (docs/realtime.md): faster lockstep, no async writer thread
         SetEnvironmentVariable("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS"),
-        sim,
-        hw,
-        controller,
-        # the run is over when the plant (or the bridge) ends it: stop the rest of the graph too
-        RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=stop_all)),
-        RegisterEventHandler(OnProcessExit(target_action=hw, on_exit=stop_all)),
+        OpaqueFunction(function=_graph),
     ])

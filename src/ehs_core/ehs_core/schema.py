@@ -82,6 +82,10 @@ class LockstepParams(ParamSet):
                                        hi=100, runtime=False)
     wait_for_telemetry: int = pfield(0, doc="ground-truth subscribers (recorders) to wait for before sample 0",
                                      lo=0, hi=100, runtime=False)
+    wait_for_recorders: int = pfield(0, doc="recorders to wait for before sample 0: nodes (ros2 bag record, "
+                                     "the ehs recorder) that subscribe to every per-sample topic of the graph "
+                                     "(sensor_state, command, controller_state, truth, joint_states, estimates)",
+                                     lo=0, hi=100, runtime=False)
     start_timeout: float = pfield(60.0, doc="give up if nobody answers before this", unit="s", lo=0.0, lo_open=True,
                                   hi=3600.0, runtime=False)
     resend_timeout: float = pfield(0.5, doc="re-publish a sample not answered within this", unit="s",
@@ -92,7 +96,7 @@ class LockstepParams(ParamSet):
                                     hi=1000000)
     clock: bool = pfield(True, doc="publish /clock (sim time) in lockstep")
     max_recorder_lag: int = pfield(500, doc="lockstep: hold the next sample while a recorder "
-                                   "(ehs/recorder/progress) is more than this many samples behind, so that a "
+                                   "(ehs/_internal/recorder_progress) is more than this many samples behind, so that a "
                                    "slow recorder loses nothing and no writer queue grows (0 = never hold)", lo=0,
                                    hi=1000000)
     settle_time: float = pfield(0.5, doc="real time: wait this long after the graph connects before sample 0 "

@@ -68,8 +68,10 @@ class PlantNode(EhsNode, Node):
         self._wire = SensorWire()             # the sample as CDR bytes: no message object on the loop's path
         self._clock_msg = Clock()
         self._truth_msg = PlantTruth()
-        self.recorded = -1          # the slowest recorder's progress (ehs/recorder/progress)
+        self.recorded = -1          # the slowest recorder's progress (ehs/_internal/recorder_progress)
         self.held = False           # lockstep: the next sample waits for a recorder
+        self._recorders_at = None   # when lockstep.wait_for_recorders recorders were first seen
+        self.waiting = "waiting for controller"   # what sample 0 waits for (diagnostics)
         self.holds = 0
         if not composed:
             # taken on the runner's main thread (ehs_ros.loopsub); poll/on_progress share loop_lock
@@ -163,9 +165,11 @@ class PlantNode(EhsNode, Node):
         if not self.started:
             if self.t_start is None:
                 self.t_start = now
+            self.waiting = "waiting for controller"
             ready = (self.sub_cmd.get_publisher_count() >= min(1, self.ls.wait_for_subscribers) and
                      self.pub_sensor.get_subscription_count() >= self.ls.wait_for_subscribers and
-                     self.pub_truth.get_subscription_count() >= self.ls.wait_for_telemetry)
+                     self.pub_truth.get_subscription_count() >= self.ls.wait_for_telemetry and
+                     self._recorders_ready(now))
             if ready:
                 self.started = True
                 self.t_first = time.monotonic()
@@ -178,7 +182,11 @@ class PlantNode(EhsNode, Node):
                     self._thread = threading.Thread(target=self.realtime_loop, daemon=True)
                     self._thread.start()
             elif now - self.t_start > self.ls.start_timeout:
-                self.get_logger().error(f"no controller connected within {self.ls.start_timeout} s")
+                if self.ls.wait_for_recorders and len(self.recorders()) < self.ls.wait_for_recorders:
+                    self.get_logger().error(f"{len(self.recorders())} of {self.ls.wait_for_recorders} recorder(s) "
+                                            f"subscribed to every per-sample topic within {self.ls.start_timeout} s")
+                else:
+                    self.get_logger().error(f"no controller connected within {self.ls.start_timeout} s")
                 self.finish(4)
             return
         if self.held and not self.done and not self._recorder_behind():
@@ -193,6 +201,42 @@ class PlantNode(EhsNode, Node):
                 return
             self.get_logger().warn(f"sample {self.sim.k} unanswered for {self.ls.resend_timeout} s: resending")
             self._publish_sensor(self.sim.measure())   # the same sample: no new noise, no parameter change
+
+    PER_SAMPLE = (topics.SENSOR_STATE, topics.COMMAND, topics.CONTROLLER_STATE, topics.TRUTH, topics.JOINT_STATES)
+    RECORDER_SETTLE = 0.5     # s after the recorders appear in the graph: their readers match every writer
+
+    def recorders(self) -> list:
+        """The nodes that subscribe to every per-sample topic with a publisher in the graph (the
+        loop's own topics and every ehs/estimate/*): ``ros2 bag record -a``, the ehs recorder."""
+        names = [self.resolve_topic_name(t) for t in self.PER_SAMPLE]
+        est = self.resolve_topic_name(topics.ESTIMATE) + "/"
+        names += [n for n, _types in self.get_topic_names_and_types() if n.startswith(est)]
+        per_topic = []
+        for n in names:
+            if not self.count_publishers(n):
+                continue                  # not in this run (truth_every 0, no observer node, ...)
+            per_topic.append({(i.node_namespace, i.node_name) for i in self.get_subscriptions_info_by_topic(n)})
+        if not per_topic:
+            return []
+        me = (self.get_namespace(), self.get_name())
+        return sorted(set.intersection(*per_topic) - {me})
+
+    def _recorders_ready(self, now: float) -> bool:
+        """lockstep.wait_for_recorders recorders seen, RECORDER_SETTLE ago (graph information can
+        run ahead of the matching of the other nodes' writers with the recorder's readers)."""
+        want = self.ls.wait_for_recorders
+        if not want:
+            return True
+        found = self.recorders()
+        if len(found) < want:
+            self._recorders_at = None
+            self.waiting = f"waiting for recorders ({len(found)} of {want})"
+            return False
+        if self._recorders_at is None:
+            self._recorders_at = now
+            self.get_logger().info("recorder(s) subscribed to every per-sample topic: "
+                                   + ", ".join(f"{ns.rstrip('/')}/{n}" for ns, n in found))
+        return now - self._recorders_at >= self.RECORDER_SETTLE
 
     def publish_sample(self):
         """Sensor sample first (it is on the loop's critical path), then /clock and telemetry,
@@ -330,7 +374,7 @@ class PlantNode(EhsNode, Node):
     def publish_diagnostics(self):
         level = diag.OK if self.exit_code == 0 and not self.latched else diag.ERROR
         msg = self.latched or ("running" if self.started and not self.done else
-                               ("done" if self.done else "waiting for controller"))
+                               ("done" if self.done else self.waiting))
         st = diag.status(f"{self.get_name()}: plant", "sim", level, msg, {
             "sample": self.sim.k, "missed_commands": self.missed, "overruns": self.overruns,
             "stale_commands": self.stale_commands,

@@ -113,7 +113,7 @@ class BagRun:
     path: str
     label: str
     metadata: dict
-    t: list                      # controller-state time [s] from the first sample
+    t: list                      # sample time k dt [s] (sample 0 at t = 0, whatever the bag missed)
     k: list
     r: list                      # reference x1d
     e_meas: list                 # tracking error from the measured angle
@@ -126,12 +126,35 @@ class BagRun:
     estimates: dict              # label -> {k: (x2_hat, d1_hat, d2_hat)}
     sensors: dict                # k -> (angle, p1, p2)
     topics: dict                 # topic -> message count
+    dt: float = 0.0              # the sample period [s] (sample_period)
 
     def error(self):
         """Tracking error per controller sample: true angle when the bag has truth, else measured."""
         if self.truth:
             return [self.truth[k][0] - r if k in self.truth else e for k, r, e in zip(self.k, self.r, self.e_meas)]
         return list(self.e_meas)
+
+
+def sample_period(meta: dict, ks: list, stamps) -> float:
+    """The run's sample period [s]: the scenario's ``run.dt`` where the bag stores it (ehs bags),
+    else from the samples' own numbers and stamps (a stock ``ros2 bag record`` bag): the mean
+    period between the first and the last sample, which is dt exactly in lockstep (stamp = k dt)
+    and, in real time (wall-clock stamps), is snapped to a whole rate in Hz when within 0.5 %.
+    Time in a bag is sample k at t = k dt, never "from the first recorded message"."""
+    p = meta.get("ehs.parameters")
+    if isinstance(p, dict):
+        dt = p.get("controller", {}).get("run", {}).get("dt")
+        if isinstance(dt, (int, float)) and dt > 0:
+            return float(dt)
+    if len(ks) < 2 or ks[-1] == ks[0]:
+        raise BagError("one sample only: the sample period cannot be told (and the bag stores no run.dt)")
+    dt = (stamps[-1] - stamps[0]) / (ks[-1] - ks[0])
+    if not dt > 0:
+        raise BagError(f"the samples' stamps do not advance ({stamps[0]:.9f} .. {stamps[-1]:.9f} s)")
+    rate = round(1.0 / dt)
+    if rate >= 1 and abs(rate * dt - 1.0) < 0.005:
+        dt = 1.0 / rate
+    return dt
 
 
 def _stamp(h) -> float:
@@ -206,6 +229,86 @@ def gaps_text(ranges, limit: int = 20) -> str:
     return ", ".join(r) + (f" (+{len(ranges) - limit} more)" if len(ranges) > limit else "")
 
 
+# the streams that carry one message per sample, each with ``uint64 sample`` after its header
+PER_SAMPLE_TYPES = {"ehs_msgs/msg/SensorState", "ehs_msgs/msg/ActuatorCommand", "ehs_msgs/msg/ControllerState",
+                    "ehs_msgs/msg/PlantTruth", "ehs_msgs/msg/StateEstimate"}
+
+
+@dataclass
+class StreamCheck:
+    topic: str
+    messages: int
+    first: int
+    last: int
+    gaps: list                   # (a, b) ranges of sample numbers missing from 0..the run's last
+    stride: int = 1              # truth_every / joint_state_every style decimation, from the numbers
+
+    @property
+    def missing(self) -> int:
+        return sum((b - a) // self.stride + 1 for a, b in self.gaps)
+
+
+def sample_gaps(path: str | Path) -> tuple:
+    """(last sample of the run, {topic: StreamCheck}) of every per-sample stream of a bag (ours or
+    ``ros2 bag record``'s), by the samples' own numbers.  The run's last sample is run_done's when
+    the bag has it, else the highest sample number of any stream.  A stream published every N-th
+    sample (ehs/truth with truth_every N) is checked on its multiples of N (N = the gcd of its
+    numbers).  Duplicates (a lockstep resend) count once.  ehs/loop_batch (the real-time loop's
+    tap) is one more stream: the samples its batches hold."""
+    from rosbags.rosbag2 import Reader
+
+    from ehs_ros.wire import sample_of
+    p = Path(path)
+    if not (p / "metadata.yaml").is_file():
+        raise BagError(f"{p}: not a rosbag2 bag (no metadata.yaml)")
+    seen: dict = {}
+    batched: set = set()
+    done = None
+    ts = None
+    try:
+        with Reader(p) as reader:
+            conns = [c for c in reader.connections
+                     if c.msgtype in PER_SAMPLE_TYPES or rel(c.topic) in ("ehs/run_done", "ehs/loop_batch")]
+            for c, _t, raw in reader.messages(connections=conns):
+                if c.msgtype in PER_SAMPLE_TYPES:
+                    seen.setdefault(rel(c.topic), set()).add(sample_of(raw))
+                    continue
+                ts = ts or typestore()
+                m = ts.deserialize_cdr(raw, c.msgtype)
+                if rel(c.topic) == "ehs/run_done":
+                    done = int(m.data)
+                else:
+                    batched.update(range(int(m.first_sample), int(m.first_sample) + int(m.count)))
+    except BagError:
+        raise
+    except Exception as e:  # noqa: BLE001 - rosbags raises several types; report them all the same way
+        raise BagError(f"{p}: cannot read: {e}") from e
+    if not seen and not batched:
+        raise BagError(f"{p}: no per-sample ehs topic (sensor_state, command, controller_state, ...)")
+    last = done if done is not None else max([max(v) for v in seen.values()] + [max(batched, default=0)])
+    out = {}
+    for topic, ks in sorted(seen.items()):
+        stride = 0
+        for k in ks:
+            stride = math.gcd(stride, k)
+        stride = stride if stride > 1 and len(ks) > 2 else 1
+        due = range(0, last + 1, stride)
+        ranges, prev = [], -stride
+        for k in sorted(x for x in ks if x <= last):
+            if k - prev > stride:
+                ranges.append((prev + stride, k - stride))
+            prev = k
+        if prev < due[-1]:
+            ranges.append((prev + stride, due[-1]))
+        # messages: the run's samples only (the controller's stop command after the run answers last + 1)
+        out[topic] = StreamCheck(topic, sum(1 for k in ks if k <= last), min(ks), max(ks), ranges, stride)
+    if batched:
+        out["ehs/loop_batch"] = StreamCheck("ehs/loop_batch", len(batched), min(batched), max(batched),
+                                            gaps(sorted(batched) + [last + 1]) if max(batched) < last
+                                            else gaps(sorted(batched)))
+    return last, out
+
+
 def read_run(path: str | Path) -> BagRun:
     """Read one bag (a rosbag2 directory) into columns."""
     from rosbags.rosbag2 import Reader
@@ -264,7 +367,6 @@ def read_run(path: str | Path) -> BagRun:
     ks = sorted(cs)
     if not ks:
         raise BagError(f"{p}: ehs/controller_state holds no message")
-    t0 = cs[ks[0]][0]
     label = custom.get("ehs.label") or p.name
     meta = dict(custom)
     if "ehs.parameters" in meta:
@@ -273,8 +375,9 @@ def read_run(path: str | Path) -> BagRun:
         except ValueError:
             pass
     cols = list(zip(*(cs[k] for k in ks)))
+    dt = sample_period(meta, ks, cols[0])
     return BagRun(
-        path=str(p), label=label, metadata=meta, t=[v - t0 for v in cols[0]], k=ks, r=list(cols[1]),
+        path=str(p), label=label, metadata=meta, t=[k * dt for k in ks], k=ks, r=list(cols[1]), dt=dt,
         e_meas=list(cols[2]), u=list(cols[3]), u_raw=list(cols[4]), saturated=list(cols[5]), safe=list(cols[6]),
         controller=controller, truth=truth or None, estimates=est, sensors=sens, topics=counts)
 

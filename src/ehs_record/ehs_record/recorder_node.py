@@ -22,6 +22,7 @@ cannot start before the recorder can see every stream.
 """
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -34,6 +35,7 @@ from ehs_ros import topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
+from ehs_ros.wire import sample_of
 
 from . import bagio
 from .bagwriter import BagFull, BagWriter
@@ -62,6 +64,7 @@ class RecorderParams(ParamSet):
 class RecorderNode(EhsNode, Node):
     SETTLE = 0.5   # s after the publishers matched, as the observer node's handshake
     QUIET = 10.0   # s without any message after run_done before the bag is closed anyway
+    EVERY_SAMPLE = (topics.SENSOR_STATE, topics.COMMAND, topics.CONTROLLER_STATE)
 
     def __init__(self, name: str = "ehs_recorder"):
         super().__init__(name)
@@ -87,8 +90,11 @@ class RecorderNode(EhsNode, Node):
         self.conns: dict = {}
         self.subs: dict = {}
         self.counts: dict = {}
+        self.gaps: dict = {}             # topic -> bagio.Gaps (the per-sample streams)
         self.count = 0
         self.final_sample = None
+        self.last_sample = -1            # the sample of the last controller_state received
+        self.missing: dict = {}
         self.last_rx = time.monotonic()
         self.run_done_at = None
         from std_msgs.msg import UInt64
@@ -139,6 +145,10 @@ class RecorderNode(EhsNode, Node):
         counts[topic] = 0
 
         progress = topic == topics.CONTROLLER_STATE
+        # the streams with one message per sample: their missing samples are kept by number
+        gaps = None
+        if topic in self.EVERY_SAMPLE or topic.startswith(topics.ESTIMATE + "/"):
+            gaps = self.gaps[topic] = bagio.Gaps()
 
         def cb(raw: bytes, conn=conn, topic=topic):
             try:
@@ -149,8 +159,13 @@ class RecorderNode(EhsNode, Node):
             counts[topic] += 1
             self.count += 1
             self.last_rx = time.monotonic()
-            if progress and counts[topic] % 50 == 0:
-                self._publish_progress()
+            if gaps is not None:
+                k = sample_of(raw)
+                gaps.see(k)
+                if progress:
+                    self.last_sample = k
+                    if counts[topic] % 50 == 0:
+                        self._publish_progress()
         self.subs[topic] = self.create_subscription(self._types[msgtype], topic, cb, qos, raw=True)
 
     @staticmethod
@@ -168,8 +183,10 @@ class RecorderNode(EhsNode, Node):
         return t
 
     def _publish_progress(self):
-        # controller_state has one message per sample (truth may be decimated by truth_every)
-        done = self.counts.get(topics.CONTROLLER_STATE, 0) - 1
+        # the last controller_state's sample number (one message per sample; truth may be decimated
+        # by truth_every), not a count: a sample lost before the recorder matched must not hold the
+        # plant for ever (a count stays behind by every lost sample)
+        done = self.last_sample
         if done != self._last_progress:
             self._last_progress = done
             self._progress_msg.data = max(done, 0)
@@ -210,18 +227,38 @@ class RecorderNode(EhsNode, Node):
             per_sample = self._per_sample_topics()
             complete = all(self.counts.get(t, 0) >= self.final_sample + 1 for t in per_sample)
             if complete or (now - self.last_rx >= self.QUIET and now - self.run_done_at >= self.QUIET):
-                missing = {t: self.final_sample + 1 - self.counts.get(t, 0) for t in per_sample
-                           if self.counts.get(t, 0) < self.final_sample + 1}
-                if missing:
-                    self.get_logger().warn(f"closing with samples missing: {missing}")
+                self.missing = self._missing(per_sample)
+                if self.missing:
+                    self.get_logger().warn("closing with samples missing: " + "; ".join(
+                        f"{t}: {text}" for t, text in self.missing.items()))
                 self.get_logger().info(f"run done at sample {self.final_sample}; {self.count} messages")
                 self.done = True
+
+    def _missing(self, per_sample) -> dict:
+        """topic -> what it lacks of samples 0..final_sample: the sample numbers where they are
+        known (every-sample streams), else a count (truth may be decimated by truth_every)."""
+        out = {}
+        for t in dict.fromkeys(list(self.gaps) + per_sample):
+            g = self.gaps.get(t)
+            if g is not None:
+                ranges = list(g.ranges) + ([(g.next, self.final_sample)] if g.next <= self.final_sample else [])
+                n = sum(b - a + 1 for a, b in ranges)
+                if n:
+                    out[t] = f"{n} samples ({bagio.gaps_text(ranges)})"
+            elif self.counts.get(t, 0) < self.final_sample + 1:
+                out[t] = f"{self.counts.get(t, 0)} of {self.final_sample + 1} messages"
+        return out
 
     def _on_done(self, msg):
         self.run_done_at = time.monotonic()
         self.final_sample = int(msg.data)
 
     def on_exit(self):
+        if self.final_sample is None:        # stopped before run_done: the gaps up to the last sample
+            self.missing = {t: f"{g.missing()} samples ({g.text()})" for t, g in self.gaps.items() if g.ranges}
+            if self.missing:
+                self.get_logger().warn("samples missing: " + "; ".join(f"{t}: {x}" for t, x in self.missing.items()))
+        self.writer.set_custom_data("ehs.missing", json.dumps(self.missing))
         try:
             self.writer.close()
         except BagFull as e:

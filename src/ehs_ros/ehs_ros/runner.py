@@ -83,7 +83,9 @@ def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool 
     """Construct ``node_cls(name)`` (an :class:`ehs_ros.node.EhsNode`), spin until it is done or
     signalled; return an exit code.
 
-    Exit codes: 0 done, 2 configuration error, 3 runtime failure, 130/143 signal.
+    Exit codes: 0 done (also when stopped by SIGINT/SIGTERM once the safe exit path has run), 1 the
+    node's own failure (``exit_code``, e.g. a recorder whose disk filled), 2 configuration error,
+    3 runtime failure (an exception, also in the safe exit path).
     ``exiting``: the process ends after this call (every node's ``main``); the DDS teardown is
     then bounded by :func:`ehs_ros.teardown.arm_exit_watchdog` (a known Fast DDS hang).
     """
@@ -119,8 +121,9 @@ def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool 
                 ex.spin_once(timeout_sec=timeout)
         code = node.exit_code
         if stop.requested:
+            # a requested stop (Ctrl-C, ros2 launch's SIGINT/SIGTERM at the end of a run) that reaches
+            # the safe state below is a normal end: exit 0, unless the node had failed by then
             node.get_logger().info(f"signal {stop.signal}: stopping")
-            code = 128 + int(stop.signal)
     except Exception:          # noqa: BLE001 - report, then still run the safe exit path
         traceback.print_exc()
         code = 3

@@ -9,7 +9,10 @@ CONTROLLER_STATE = "ehs/controller_state"
 ESTIMATE = "ehs/estimate"
 LOOP_BATCH = "ehs/loop_batch"                 # LoopBatch: the real-time loop's samples, N per message (the tap)
 RUN_DONE = "ehs/run_done"
-RECORDER_PROGRESS = "ehs/recorder/progress"   # UInt64: samples a recorder holds completely
+# Internal topics live under ehs/_internal/: a name token that starts with "_" makes a topic hidden,
+# so `ros2 topic list` and `ros2 bag record -a` leave it out (--include-hidden-topics shows it).
+INTERNAL = "ehs/_internal"
+RECORDER_PROGRESS = INTERNAL + "/recorder_progress"   # UInt64: the last sample a recorder holds
 ACTUATOR_STATUS = "ehs/actuator_status"       # ActuatorStatus: the bridge's (or the real-time sim's) state
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"

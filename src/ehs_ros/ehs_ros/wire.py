@@ -46,6 +46,15 @@ def _head(b: bytes) -> tuple:
     return sec + nsec * 1e-9, at + _pad(at - 4, 8)
 
 
+_SAMPLE = struct.Struct("<Q")
+
+
+def sample_of(b: bytes) -> int:
+    """The ``sample`` field of a message whose first field after its Header is ``uint64 sample``
+    (SensorState, ActuatorCommand, ControllerState, PlantTruth, StateEstimate), from its CDR bytes."""
+    return _SAMPLE.unpack_from(b, _head(b)[1])[0]
+
+
 class SensorWire:
     """ehs_msgs/SensorState <-> :class:`ehs_core.signals.Measurement` (+ the header's stamp).
 

@@ -14,6 +14,7 @@ COMMANDS = {
     "reproduce": ("ehs_tools.reproduce", "the thesis's simulation tables beside the project's numbers"),
     "sampled": ("ehs_tools.sampled", "why a controller loses accuracy at 1 kHz, one change at a time (docs/sampled.md)"),
     "feasibility": ("ehs_tools.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
+    "bag-check": ("ehs_record.bagcheck", "is every sample in the bag? each per-sample topic checked by sample number"),
     "bag-repair": ("ehs_record.repair", "make a bag whose recorder died readable again (as ros2 bag reindex)"),
     "docs": ("ehs_tools.docs", "regenerate docs/parameters.md, docs/equations.md and the dependency graph (--check)"),
 }

@@ -45,13 +45,22 @@ def _window_metrics(run: bagio.BagRun, w: tuple[float, float]) -> dict:
     e = run.error()
     t_end = run.t[-1] if run.t else 0.0
     if w[0] > t_end or w[1] > t_end + 1e-9:
-        raise CompareError(f"{run.path}: window {w[0]:g}:{w[1]:g} s is outside the run (0 to {t_end:g} s)")
+        raise CompareError(f"{run.path}: window {w[0]:g}:{w[1]:g} s is outside the run (0 to {t_end:g} s"
+                           f" by its sample numbers, t = k dt with dt = {run.dt:g} s)")
     try:
         m = tracking_metrics(run.t, e, w[0], w[1]).scaled(RAD2DEG)
     except WindowError as ex:
         raise CompareError(f"{run.path}: window {w[0]:g}:{w[1]:g} s: {ex}") from None
     idx = [i for i, t in enumerate(run.t) if w[0] <= t <= w[1]]
     out = dict(m.as_dict())
+    out["data_t0"], out["data_t1"] = out.pop("t0"), out.pop("t1")     # the samples' span; t0/t1 = the window
+    # the window's samples by number (t = k dt): what the bag lacks of them is said, not skipped
+    k0, k1 = math.ceil(w[0] / run.dt - 1e-6), math.floor(w[1] / run.dt + 1e-6)
+    due = k1 - k0 + 1
+    have = {run.k[i] for i in idx}
+    out["missing_samples"] = due - len(have)
+    out["missing_pct"] = 100.0 * (due - len(have)) / due
+    out["gaps"] = bagio.gaps(sorted(have) + [k1 + 1], k0)
     out["max_abs_u"] = max(abs(run.u[i]) for i in idx)
     out["saturated_pct"] = 100.0 * sum(run.saturated[i] for i in idx) / len(idx)
     out["safe_state_pct"] = 100.0 * sum(run.safe[i] for i in idx) / len(idx)
@@ -87,7 +96,7 @@ def compare(paths: list, windows: list | None = None) -> dict:
                  "missing_samples": sum(b - a + 1 for a, b in missing), "gaps": missing,
                  "duration_s": r.t[-1] if r.t else 0.0, "ground_truth": bool(r.truth),
                  "truth_samples": n_truth, "topics": r.topics,
-                 "windows": [{"t0": w[0], "t1": w[1], **_window_metrics(r, w)} for w in ws]}
+                 "windows": [{**_window_metrics(r, w), "t0": w[0], "t1": w[1]} for w in ws]}
         result["runs"].append(entry)
     return result, runs
 
@@ -136,6 +145,11 @@ def markdown(result: dict, title: str = "Comparison") -> str:
     if gapped:
         lines += ["", "**Samples missing from the bags** (the metrics skip them): " + "; ".join(
             f"{r['label']}: {r['missing_samples']} ({bagio.gaps_text(r['gaps'])})" for r in gapped)]
+        short = [(r, w) for r, w in table_rows(result) if w["missing_samples"]]
+        if short:
+            lines += ["", "Windows that lack samples: " + "; ".join(
+                f"{r['label']} {w['t0']:g}-{w['t1']:g} s: {w['missing_samples']} ({w['missing_pct']:.1f} %)"
+                for r, w in short)]
     lines += ["", "Error source: " + ", ".join(
         f"{r['label']}: {'true angle (simulation)' if r['ground_truth'] else 'measured angle'}" for r in result["runs"]),
         "", "Bags: " + ", ".join(f"`{r['bag']}`" for r in result["runs"])]
@@ -232,13 +246,8 @@ def plots(runs: list, result: dict, out: Path) -> list:
 
 
 def _times(r: bagio.BagRun, ks):
-    """Times of samples ks on the controller-state time base (linear in k)."""
-    if len(r.k) > 1:
-        dt = (r.t[-1] - r.t[0]) / (r.k[-1] - r.k[0])
-    else:
-        dt = 0.0
-    k0 = r.k[0]
-    return [(k - k0) * dt for k in ks]
+    """Times of samples ks (t = k dt, the controller-state time base)."""
+    return [k * r.dt for k in ks]
 
 
 def write_report(paths: list, out: Path, windows=None, title="Comparison", extra: dict | None = None) -> dict:
@@ -259,7 +268,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs compare", description=__doc__.split("\n\n")[0])
     ap.add_argument("bags", nargs="+", help="rosbag2 bag directories")
     ap.add_argument("--window", action="append", default=None, metavar="T0:T1",
-                    help="steady-state window in seconds from the first sample (repeatable); default: "
+                    help="steady-state window in seconds of sample time, t = k dt (repeatable); default: "
                          "the scenario's window stored in the bag, else the second half")
     ap.add_argument("--out", type=Path, default=None, help="write report.md, metrics.csv/json and plots here")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
@@ -277,6 +286,11 @@ def main(argv=None) -> int:
         if r.get("gaps"):
             print(f"ehs compare: warning: {r['label']}: {r['missing_samples']} samples missing from the bag: "
                   f"{bagio.gaps_text(r['gaps'])}", file=sys.stderr)
+        for w in r["windows"]:
+            if w["missing_samples"]:
+                print(f"ehs compare: warning: {r['label']}: window {w['t0']:g}:{w['t1']:g} s lacks "
+                      f"{w['missing_samples']} of its samples ({w['missing_pct']:.1f} %: "
+                      f"{bagio.gaps_text(w['gaps'])}); its metrics are over the rest", file=sys.stderr)
     if a.json:
         print(jsonio.dumps(result, indent=2))
     else:

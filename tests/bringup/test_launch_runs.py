@@ -1,0 +1,120 @@
+"""lockstep.launch.py through the real launch API (LaunchService, as `ros2 launch` runs it; issue 17):
+a run that ends normally ends with every process exit 0, no ERROR line and no deprecation warning;
+a recorded run holds every sample of every per-sample topic, checked by the launch itself
+(`ehs bag-check`) and again here; Ctrl-C of the whole launch (SIGINT to its process group, as a
+terminal sends it) ends every process with exit 0 after its safe exit path.
+
+Needs ros2launch and launch_ros, which are not on PyPI: a Jazzy PC has them; here tools/roskit
+builds them (`source /tmp/roskit/env.sh`).  Without them these tests skip with that reason; the
+launch file is still checked statically by test_launch_files.py.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from conftest import short_scenario, wait_for
+
+pytestmark = pytest.mark.ros
+
+try:
+    import launch  # noqa: F401
+    import launch_ros  # noqa: F401
+    HAVE_LAUNCH = True
+except ImportError:
+    HAVE_LAUNCH = False
+
+needs_launch = pytest.mark.skipif(not HAVE_LAUNCH, reason="the launch API (ros2launch, launch_ros) is not "
+                                  "installed: not on PyPI; a Jazzy PC has it, here tools/roskit builds it")
+RUNNER = Path(__file__).with_name("launch_runner.py")
+
+
+class Launch:
+    """launch_runner.py in its own process group, its output collected line by line."""
+
+    def __init__(self, tmp_path: Path, **args):
+        self.log = tmp_path / "launch.log"
+        self.lines: list = []
+        cmd = [sys.executable, str(RUNNER), "ehs_bringup", "lockstep.launch.py",
+               *(f"{k}:={v}" for k, v in args.items())]
+        self.p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  start_new_session=True, cwd=tmp_path)
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self):
+        for line in self.p.stdout:
+            self.lines.append(line)
+
+    def seen(self, text: str) -> bool:
+        return any(text in x for x in self.lines)
+
+    def finish(self, timeout: float = 180.0) -> dict:
+        try:
+            self.p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.p.pid, signal.SIGKILL)
+            self.p.wait()
+        self._t.join(timeout=10)
+        out = "".join(self.lines)
+        self.log.write_text(out)
+        assert self.p.returncode == 0, out[-4000:]
+        res = json.loads(self.lines[-1])
+        res["out"] = out
+        return res
+
+
+def assert_clean_end(res: dict, processes: set) -> None:
+    out = res["out"]
+    assert res["rc"] == 0, out[-4000:]
+    names = {n.rsplit("-", 1)[0] for n, _ in res["exits"]}
+    assert processes <= names, (names, out[-3000:])
+    assert all(code == 0 for _, code in res["exits"]), (res["exits"], out[-4000:])
+    bad = [x for x in out.splitlines() if "[ERROR]" in x or "deprecated" in x.lower() or "Traceback" in x]
+    assert not bad, "\n".join(bad[:20])
+
+
+@needs_launch
+@pytest.mark.parametrize("recorder", ["ehs", "ros2bag"])
+def test_a_recorded_lockstep_launch_ends_cleanly_with_every_sample_in_its_bag(tmp_path, recorder):
+    if recorder == "ros2bag" and shutil.which("ros2") is None:
+        pytest.skip("the ros2 CLI with rosbag2 is not installed (a Jazzy PC has it; here: tools/roskit)")
+    from ehs_record import bagcheck
+    f = short_scenario(tmp_path, duration=3.0)
+    bag = tmp_path / "bag"
+    res = Launch(tmp_path, params_file=f, record=recorder, bag=bag).finish()
+    assert_clean_end(res, {"plant_node", "controller_node", "bag_check",
+                           "recorder" if recorder == "ehs" else "ros2_bag_record"})
+    assert "every sample is in the bag" in res["out"]
+    c = bagcheck.check(bag)
+    assert c["complete"] and c["last_sample"] == 3000, c
+    for topic in ("ehs/sensor_state", "ehs/command", "ehs/controller_state", "ehs/truth"):
+        s = c["streams"][topic]
+        assert s["missing"] == 0 and s["messages"] == 3001, (topic, s)
+
+
+@needs_launch
+def test_a_realtime_launch_ends_cleanly(tmp_path):
+    f = short_scenario(tmp_path, duration=2.0)
+    res = Launch(tmp_path, params_file=f, mode="realtime").finish()
+    assert_clean_end(res, {"plant_node", "controller_node"})
+    assert "realtime, 2000 samples" in res["out"]
+
+
+@needs_launch
+def test_ctrl_c_of_a_launch_ends_every_process_with_exit_0(tmp_path):
+    f = short_scenario(tmp_path, duration=120.0)
+    lau = Launch(tmp_path, params_file=f)
+    assert wait_for(lambda: lau.seen("graph connected: sample 0"), timeout=60), "".join(lau.lines)[-3000:]
+    os.killpg(lau.p.pid, signal.SIGINT)            # what a terminal's Ctrl-C sends: the whole group
+    res = lau.finish()
+    assert_clean_end(res, {"plant_node", "controller_node"})
+    assert lau.seen("signal 2: stopping")
