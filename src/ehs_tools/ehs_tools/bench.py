@@ -125,9 +125,9 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     from ehs_bringup.rt_loop import compose_and_run, synchronous_publishing
     synchronous_publishing()
     from ehs_runtime.scenario import load_scenario
-    # a recorded run holds distinct samples: the scenario is lengthened to the run (its plant would hold
-    # its last sample after run.duration)
-    longer = bool(rt_extra) and seconds > load_scenario(scenario).plant.run.duration
+    # the scenario is lengthened to the run: after run.duration its plant would hold its last sample,
+    # and the controller would sit in its safe state (stale samples) for the rest of the run
+    longer = seconds > load_scenario(scenario).plant.run.duration
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
         pm = int(os.environ.get("EHS_BENCH_CPU_DMA_LATENCY_US", "-1"))    # ./ehs bench --cpu-dma-latency
         f.write(f"ehs_rt:\n  ros__parameters:\n    seconds: {seconds}\n    fifo_priority: {prio}\n    cpu: {cpu}\n"
