@@ -9,11 +9,13 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ehs_controllers</exec_depend>
   <exec_depend>ehs_core</exec_depend>
   <exec_depend>ehs_hw_bridge</exec_depend>
   <exec_depend>ehs_plant_sim</exec_depend>
+  <exec_depend>ehs_record</exec_depend>
   <exec_depend>ehs_ros</exec_depend>
   <exec_depend>ehs_runtime</exec_depend>
   <test_depend>python3-pytest</test_depend>

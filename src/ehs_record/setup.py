@@ -18,6 +18,8 @@ setup(
                 "bag I/O (reading runs back as columns).",
     license="Apache-2.0",
     entry_points={"console_scripts": ["recorder = ehs_record.recorder_node:main",
+                                      "bag_check = ehs_record.bagcheck:main",
+                                      "bag_retime = ehs_record.retime:main",
                                       "bag_repair = ehs_record.repair:main",
                                       "telemetry_tap = ehs_record.tap:main"]},
 )

@@ -99,6 +99,34 @@ def test_a_recorded_lockstep_launch_ends_cleanly_with_every_sample_in_its_bag(tm
     for topic in ("ehs/sensor_state", "ehs/command", "ehs/controller_state", "ehs/truth"):
         s = c["streams"][topic]
         assert s["missing"] == 0 and s["messages"] == 3001, (topic, s)
+    if recorder == "ros2bag":            # stamped on arrival: give it the samples' times first
+        from ehs_record.retime import retime
+        retime(bag, tmp_path / "bag_sim")
+        bag = tmp_path / "bag_sim"
+    assert_replayable(bag, 3.0)
+
+
+def assert_replayable(bag: Path, seconds: float) -> None:
+    """The bag's times are the run's sample times (ros2 bag play replays it at its own rate), and it
+    carries the writers' QoS (the latched run end comes back latched) and the distro."""
+    import yaml
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert abs(info["duration"]["nanoseconds"] * 1e-9 - seconds) < 0.05, info["duration"]
+    assert info.get("ros_distro") == "jazzy"
+    qos = {t["topic_metadata"]["name"]: yaml.safe_load(t["topic_metadata"]["offered_qos_profiles"] or "[]")
+           for t in info["topics_with_message_count"]}
+    assert qos["/ehs/run_done"] and all(q["durability"] in (1, "transient_local") for q in qos["/ehs/run_done"])
+    assert qos["/ehs/command"] and all(q["reliability"] in (1, "reliable") for q in qos["/ehs/command"])
+
+
+@needs_launch
+@pytest.mark.parametrize("repeat", range(3))
+def test_a_lockstep_launch_ends_cleanly_every_time(tmp_path, repeat):
+    """The natural end, several times (2 of 9 ends printed a process as died before issue 17)."""
+    f = short_scenario(tmp_path, duration=1.0)
+    res = Launch(tmp_path, params_file=f).finish()
+    assert_clean_end(res, {"plant_node", "controller_node"})
+    assert "run ended at sample 1000 (code 0)" in res["out"]
 
 
 @needs_launch

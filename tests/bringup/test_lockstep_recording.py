@@ -61,22 +61,42 @@ def test_the_plant_waits_for_a_late_recorder_and_the_bag_holds_every_sample(ros,
         "ehs/command": 2001, "ehs/controller_state": 2001, "ehs/sensor_state": 2001, "ehs/truth": 2001}
     assert bagio.custom_data(tmp_path / "bag")["ehs.missing"] == "{}"
     assert seen[0] == 0
+    # the writers' QoS are in the bag, as rosbag2 records them (ros2 bag play offers them again)
+    import yaml
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: yaml.safe_load(t["topic_metadata"]["offered_qos_profiles"] or "[]")
+           for t in info["topics_with_message_count"]}
+    assert [q["durability"] for q in qos["/ehs/run_done"]] == [1]          # transient local: latched
+    assert [q["reliability"] for q in qos["/ehs/sensor_state"]] == [1]       # reliable (discovery carries no depth)
 
 
 def test_a_recorder_that_joins_a_run_under_way_says_what_it_missed_and_does_not_hold_the_run(ros, tmp_path):
     """Nobody waits for it (wait_for_recorders 0): it misses the start.  Its progress is the last
     sample it holds, so the plant's pacing (max_recorder_lag) does not hold the run for the samples
-    it never got (a count of messages stayed behind by them for ever), and it names them."""
+    it never got (a count of messages stayed behind by them for ever), and it names them.  The run
+    is ended by Ctrl-C of the plant once the recorder has caught up: the plant publishes run_done
+    with its last sample and exits 0."""
+    import signal
+
+    from std_msgs.msg import UInt64
+
     from ehs_record import bagcheck, bagio
-    f = short_scenario(tmp_path, duration=30.0)
+    from ehs_ros import topics
+    f = short_scenario(tmp_path, duration=300.0)
     n, seen, _ = _watch(ros, "watch_joining_recorder")
+    progress = []
+    n.create_subscription(UInt64, topics.RECORDER_PROGRESS, lambda m: progress.append(m.data), 10)
     plant = start_node("ehs_plant_sim", "plant_node", f, log=tmp_path / "plant.log")
     ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "ctrl.log")
     rec = None
     try:
         assert wait_for(lambda: len(seen) >= 1000, timeout=60), len(seen)
         rec = _recorder(tmp_path / "bag", f, tmp_path / "rec.log")
-        assert run_to_exit(plant, timeout=180)[0] == 0, (tmp_path / "plant.log").read_text()[-3000:]
+        # the recorder holds samples and the plant runs on past the pacing lag (500) behind its first
+        assert wait_for(lambda: progress and seen and progress[-1] > 0 and seen[-1] > progress[0] + 5000,
+                        timeout=120), (progress[-3:], seen[-1:])
+        plant.send_signal(signal.SIGINT)
+        assert run_to_exit(plant, timeout=60)[0] == 0, (tmp_path / "plant.log").read_text()[-3000:]
         assert rec.wait(timeout=60) == 0, (tmp_path / "rec.log").read_text()[-3000:]
     finally:
         ros.drop(n)
@@ -84,12 +104,12 @@ def test_a_recorder_that_joins_a_run_under_way_says_what_it_missed_and_does_not_
     c = bagcheck.check(tmp_path / "bag")
     assert not c["complete"], c
     cs = c["streams"]["ehs/controller_state"]
-    assert cs["gaps"] and cs["gaps"][0][0] == 0 and cs["last"] == 30000, cs
+    assert cs["gaps"] and cs["gaps"][0][0] == 0, cs
     first = cs["gaps"][0][1] + 1
     assert first >= 1000 and cs["missing"] == first, cs
     log = (tmp_path / "rec.log").read_text()
     assert "closing with samples missing" in log and f"ehs/controller_state: {first} samples (0-{first - 1})" in log
     assert "ehs/controller_state" in bagio.custom_data(tmp_path / "bag")["ehs.missing"]
-    code = subprocess.run([executable("ehs_tools", "ehs"), "bag-check", str(tmp_path / "bag")],
+    code = subprocess.run([executable("ehs_record", "bag_check"), str(tmp_path / "bag")],
                           capture_output=True, text=True)
     assert code.returncode == 1 and "MISSING" in code.stdout, code.stdout

@@ -295,6 +295,26 @@ def test_closed_loop_through_bridge_and_emulator_tracks_like_the_sim_plant(ros, 
 
 
 @pytest.mark.ros
+def test_a_run_override_on_the_command_line_reaches_the_in_process_emulator(tmp_path):
+    """run.duration given on the command line (the scenario says 30 s) is the emulated run's length
+    too: the emulator takes the bridge node's own run.*, not a second copy read from the file
+    (issue 17: it ran the file's 30 s and the bridge never ended at 0.5 s)."""
+    from conftest import start_node, stop_all
+    f = hw_scenario(tmp_path, 30.0)
+    over = ("-p", "run.duration:=0.5", "-p", "run.window_t0:=0.25", "-p", "run.window_t1:=0.5")
+    ctrl = br = None
+    try:
+        ctrl = start_node("ehs_controllers", "controller_node", f, *over, log=tmp_path / "c.log")
+        br = start_node("ehs_hw_bridge", "bridge_node", f, *over, log=tmp_path / "b.log")
+        assert br.wait(timeout=120) == 0, (tmp_path / "b.log").read_text()[-2000:]
+        assert ctrl.wait(timeout=60) == 0, (tmp_path / "c.log").read_text()[-2000:]
+    finally:
+        stop_all(*[p for p in (ctrl, br) if p is not None])
+    assert "emulated run ended at sample 500" in (tmp_path / "b.log").read_text()
+    assert "plant reports end of run at sample 500" in (tmp_path / "c.log").read_text()
+
+
+@pytest.mark.ros
 def test_sigterm_to_the_bridge_leaves_the_motor_stopped(ros, tmp_path):
     """Mid-run SIGTERM: the last MotorCommand frames on the bus (raw CAN log) are stop frames."""
     import can

@@ -132,6 +132,29 @@ def test_compare_of_a_bag_that_missed_the_start_keeps_sample_time_and_says_what_
     assert "window 0.2:0.4 s lacks 50 of its samples" in err and "200-249" in err
 
 
+def test_bag_retime_puts_a_lockstep_bag_on_its_sample_time(report, tmp_path):
+    """The experiment's bag is stamped on arrival (a lockstep run of 0.4 s takes longer or shorter on
+    the wall clock); its retimed copy spans the run's 0.4 s, holds every message byte for byte, and
+    keeps QoS, distro and custom data (ros2 bag play then replays it at the run's own rate)."""
+    import yaml
+    from rosbags.rosbag2 import Reader
+    out, _ = report
+    src, dst = out / "bags" / "DESMO-BC", tmp_path / "sim"
+    code, stdout, err = cli("bag-retime", src, dst)
+    assert code == 0, err
+    info = yaml.safe_load((dst / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert abs(info["duration"]["nanoseconds"] * 1e-9 - 0.4) < 1e-6 and info["ros_distro"] == "jazzy"
+    with Reader(src) as a, Reader(dst) as b:
+        ma = sorted((c.topic, raw) for c, _t, raw in a.messages())
+        mb = sorted((c.topic, raw) for c, _t, raw in b.messages())
+        qa = {c.topic: c.ext.offered_qos_profiles for c in a.connections}
+        qb = {c.topic: c.ext.offered_qos_profiles for c in b.connections}
+    assert ma == mb and qa == qb and qa["/ehs/run_done"]
+    assert (info["custom_data"] or {}).get("ehs.label") == "DESMO-BC"
+    code, _, err = cli("bag-retime", src, dst)
+    assert code == 2 and "exists already" in err
+
+
 def test_compare_rejects_bad_input_with_a_message(report, tmp_path):
     out, _ = report
     code, _, err = cli("compare", tmp_path / "nope")

@@ -222,9 +222,11 @@ class Composed:
                 old[sig] = signal.signal(sig, lambda *_: setattr(loop, "stop", True))
             res = loop.run()
         finally:
-            for sig, h in old.items():
-                signal.signal(sig, h)
-            self.safe_exit()
+            try:
+                self.safe_exit()          # still under the flag handlers: a second Ctrl-C cannot cut it short
+            finally:
+                for sig, h in old.items():
+                    signal.signal(sig, h)
         if self.rt.source == "bridge":
             res["bridge"] = io.status()
         res.update(self.close_ring())
@@ -266,6 +268,8 @@ def compose_and_run(wait_for_readers: bool = False, timeout: float = 10.0, exiti
     if exiting:
         from ehs_ros.teardown import arm_exit_watchdog
         arm_exit_watchdog(4 if res.get("error") else 0)
+        for sig in (signal.SIGINT, signal.SIGTERM):      # safe already: a late signal may not kill the teardown
+            signal.signal(sig, signal.SIG_IGN)
     c.destroy()
     return res
 

@@ -18,9 +18,12 @@ Recording (docs/usage.md, "Recording a run"):
 * Either way the plant waits for it (``lockstep.wait_for_recorders``, 1 unless given): sample 0
   is not published before a recorder subscribes to every per-sample topic; in lockstep the ehs
   recorder also paces the run (``lockstep.max_recorder_lag``).
+* In lockstep the ehs recorder stamps the bag with the samples' own times (``timestamps:=sample``),
+  so ``ros2 bag play`` replays the run at its own rate; a ``ros2 bag record`` bag is stamped on
+  arrival: ``./ehs bag-retime BAG OUT`` gives it the samples' times.
 * At the end the recorder is stopped once the plant has left (``ros2 bag record`` by SIGINT after
   the plant's writers are acknowledged; the ehs recorder closes itself on ``ehs/run_done``), then
-  ``ehs bag-check`` reads the bag and prints, per per-sample topic, that every sample is in it or
+  ``ros2 run ehs_record bag_check`` (= ``./ehs bag-check``) reads the bag and prints, per per-sample topic, that every sample is in it or
   which sample numbers are not.  The launch ends after that check.
 * A recorder of your own (started in another shell) is awaited with ``wait_for_recorders:=1``.
 
@@ -54,6 +57,14 @@ def _bag_path(scenario: str, given: str) -> str:
     return os.path.join("runs", f"{stem}_{time.strftime('%Y%m%d_%H%M%S')}")
 
 
+def _scenario_mode(params_file: str) -> str:
+    """run.mode of the scenario file (its /** section), as the nodes will read it."""
+    import yaml
+    with open(params_file) as f:
+        doc = yaml.safe_load(f) or {}
+    return str(doc.get("/**", {}).get("ros__parameters", {}).get("run", {}).get("mode", "lockstep"))
+
+
 def _graph(context):
     arg = {k: LaunchConfiguration(k).perform(context) for k in
            ("params_file", "plant", "mode", "record", "bag", "storage", "wait_for_recorders",
@@ -81,17 +92,22 @@ def _graph(context):
         return actions
     bag = _bag_path(params, arg["bag"])
     os.makedirs(os.path.dirname(os.path.abspath(bag)), exist_ok=True)
+    # lockstep: the ehs recorder stamps the bag with the samples' times (sim time), so that ros2 bag
+    # play replays the run at its own rate; in real time both are the wall clock anyway
+    lockstep = (arg["mode"] or _scenario_mode(params)) == "lockstep"
     if record == "ros2bag":
+        # (not --use-sim-time: rosbag2 then waits for a non-zero /clock before it subscribes, and sim
+        # time is 0 until sample 0, which waits for the recorder; ehs bag-retime gives the bag sample times)
         rec = ExecuteProcess(cmd=["ros2", "bag", "record", "-a", "-o", bag, "-s", arg["storage"]],
                              name="ros2_bag_record", output="screen", sigterm_timeout="30")
         on_plant_exit = [TimerAction(period=RECORDER_GRACE_S, actions=[EmitEvent(event=SignalProcess(
             signal_number=signal.SIGINT, process_matcher=lambda action: action is rec))])]
     else:
         rec = Node(package="ehs_record", executable="recorder", name="ehs_recorder", output="screen",
-                   parameters=[{"out": bag, "storage": arg["storage"], "scenario": params}])
+                   parameters=[{"out": bag, "storage": arg["storage"], "scenario": params,
+                                "timestamps": "sample" if lockstep else "receive"}])
         on_plant_exit = []          # it closes the bag itself once run_done came and every sample is in
-    check = ExecuteProcess(cmd=["ros2", "run", "ehs_tools", "ehs", "bag-check", bag], name="bag_check",
-                           output="screen")
+    check = ExecuteProcess(cmd=["ros2", "run", "ehs_record", "bag_check", bag], name="bag_check", output="screen")
     actions = [rec] + actions + [
         RegisterEventHandler(OnProcessExit(target_action=rec, on_exit=[
             LogInfo(msg=f"recorder done: checking {bag}"), check])),

@@ -26,6 +26,7 @@ With ``emulator.enabled`` the bench emulator runs in this process on the virtual
 """
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 
@@ -140,26 +141,28 @@ class BridgeNode(EhsNode, LifecycleNode):
 
     def _start_emulator(self):
         e = self.cfg.emulator
-        scn = load_scenario(e.scenario)
+        # the emulated rig is the scenario file's ehs_plant section; the run (duration, dt, mode) is
+        # this node's own run.*, with every override it was started with: one source of truth
+        plant = dataclasses.replace(load_scenario(e.scenario).plant, run=self.cfg.run)
         if self.lockstep:
             def ready():
                 return self.pub_sensor.get_subscription_count() >= e.wait_for_subscribers
 
             def done(k):
-                if k >= scn.plant.run.n_samples:
+                if k >= self.n_samples:
                     time.sleep(0.05)
                     msg = UInt64()
                     msg.data = k
                     self.pub_done.publish(msg)
                     self.get_logger().info(f"emulated run ended at sample {k}")
                     self.done = True
-            n = scn.plant.run.n_samples
+            n = self.n_samples
         else:
             ready = done = None
             n = self.n_samples + 1000            # the board streams on while the loop stops
-        self.emu_thread, _core = start_emulator(scn.plant, self.codec, self.cfg.bridge.md03, self.cfg.bridge.transmitter,
-                                         self.cfg.can.channel, n, scn.plant.run.dt, self.lockstep, self._stop,
-                                         ready, done)
+        self.emu_thread, _core = start_emulator(plant, self.codec, self.cfg.bridge.md03, self.cfg.bridge.transmitter,
+                                                self.cfg.can.channel, n, self.dt, self.lockstep, self._stop,
+                                                ready, done)
         self.get_logger().info(f"bench emulator on the virtual bus '{self.cfg.can.channel}' (plant of "
                                f"{e.scenario}), {'lockstep' if self.lockstep else 'real time'}")
 

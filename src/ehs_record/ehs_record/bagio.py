@@ -135,6 +135,22 @@ class BagRun:
         return list(self.e_meas)
 
 
+def bag_qos(profile):
+    """An rclpy QoSProfile (a publisher's, from get_publishers_info_by_topic) as rosbag2 stores it in
+    a bag's ``offered_qos_profiles`` (rosbags.interfaces.Qos; the policies' numbers are rmw's)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    def t(d):
+        ns = int(d.nanoseconds)
+        return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
+               reliability=QosReliability(int(profile.reliability)),
+               durability=QosDurability(int(profile.durability)), deadline=t(profile.deadline),
+               lifespan=t(profile.lifespan), liveliness=QosLiveliness(int(profile.liveliness)),
+               liveliness_lease_duration=t(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
 def sample_period(meta: dict, ks: list, stamps) -> float:
     """The run's sample period [s]: the scenario's ``run.dt`` where the bag stores it (ehs bags),
     else from the samples' own numbers and stamps (a stock ``ros2 bag record`` bag): the mean

@@ -35,7 +35,7 @@ from ehs_ros import topics
 from ehs_ros.node import EhsNode
 from ehs_ros.param_binder import ParamBinder
 from ehs_ros.runner import run
-from ehs_ros.wire import sample_of
+from ehs_ros.wire import sample_of, stamp_of
 
 from . import bagio
 from .bagwriter import BagFull, BagWriter
@@ -55,6 +55,11 @@ class RecorderParams(ParamSet):
                                     runtime=False)
     discover_estimates: bool = pfield(True, doc="also record every ehs/estimate/* topic that appears later",
                                       runtime=False)
+    timestamps: str = pfield("receive", doc="the bag's message times: receive (wall clock on arrival, as "
+                             "ros2 bag record) or sample (the samples' own stamps: sim time in lockstep, so "
+                             "that ros2 bag play replays the run at its own rate; messages without a "
+                             "sample stamp take the last one, 0 before sample 0, as ros2 bag record "
+                             "--use-sim-time)", choices=("receive", "sample"), runtime=False)
 
     def validate(self):
         if not self.out:
@@ -94,6 +99,7 @@ class RecorderNode(EhsNode, Node):
         self.count = 0
         self.final_sample = None
         self.last_sample = -1            # the sample of the last controller_state received
+        self.t_sample = None             # timestamps: sample - the last per-sample message's stamp [s]
         self.missing: dict = {}
         self.last_rx = time.monotonic()
         self.run_done_at = None
@@ -137,9 +143,10 @@ class RecorderNode(EhsNode, Node):
     def _subscribe(self, topic: str, msgtype: str, qos):
         if topic in self.subs:
             return
-        conn = self.writer.add_connection(self._name(topic), msgtype, typestore=self.ts)
-        self.conns[topic] = conn
         write = self.writer.write
+        name = self._name(topic)
+        sample_stamps = self.cfg.timestamps == "sample"
+        stamped = msgtype in bagio.PER_SAMPLE_TYPES
 
         counts = self.counts
         counts[topic] = 0
@@ -150,9 +157,21 @@ class RecorderNode(EhsNode, Node):
         if topic in self.EVERY_SAMPLE or topic.startswith(topics.ESTIMATE + "/"):
             gaps = self.gaps[topic] = bagio.Gaps()
 
-        def cb(raw: bytes, conn=conn, topic=topic):
+        def cb(raw: bytes, topic=topic):
+            conn = self.conns.get(topic)
+            if conn is None:
+                # the bag's topic is made with the first message: its publishers' QoS are known by then
+                # (what ros2 bag play offers again: the latched run_done comes back latched)
+                conn = self.conns[topic] = self.writer.add_connection(
+                    name, msgtype, typestore=self.ts, qos=self._offered_qos(topic))
+            if sample_stamps:
+                if stamped:
+                    self.t_sample = stamp_of(raw)
+                t = 0 if self.t_sample is None else int(round(self.t_sample * 1e9))   # before sample 0: 0
+            else:
+                t = time.time_ns()
             try:
-                write(conn, time.time_ns(), raw)
+                write(conn, t, raw)
             except BagFull as e:
                 self._failed(e)
                 return
@@ -167,6 +186,14 @@ class RecorderNode(EhsNode, Node):
                     if counts[topic] % 50 == 0:
                         self._publish_progress()
         self.subs[topic] = self.create_subscription(self._types[msgtype], topic, cb, qos, raw=True)
+
+    def _offered_qos(self, topic: str) -> list:
+        """The QoS profiles its publishers offer, as rosbag2 stores them (rosbags.interfaces.Qos)."""
+        try:
+            return [bagio.bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+        except Exception as e:  # noqa: BLE001 - the bag is still written, without the profiles
+            self.get_logger().warn(f"{topic}: publishers' QoS not known ({e}); recorded without them")
+            return []
 
     @staticmethod
     def _name(topic: str) -> str:

@@ -142,6 +142,13 @@ def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool 
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-        signal.signal(signal.SIGINT, old_int)
-        signal.signal(signal.SIGTERM, old_term)
+        if exiting:
+            # the safe state is reached and the process is ending: a late SIGINT/SIGTERM (ros2 launch
+            # signals every process at the end of a run) may not kill it by the default action during
+            # the teardown, which launch reports as "[ERROR] process has died [exit code -2]"
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        else:
+            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGTERM, old_term)
     return code

@@ -49,6 +49,11 @@ def _head(b: bytes) -> tuple:
 _SAMPLE = struct.Struct("<Q")
 
 
+def stamp_of(b: bytes) -> float:
+    """The header stamp [s] of a message that starts with a std_msgs/Header, from its CDR bytes."""
+    return _head(b)[0]
+
+
 def sample_of(b: bytes) -> int:
     """The ``sample`` field of a message whose first field after its Header is ``uint64 sample``
     (SensorState, ActuatorCommand, ControllerState, PlantTruth, StateEstimate), from its CDR bytes."""

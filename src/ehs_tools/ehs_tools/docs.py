@@ -1,6 +1,6 @@
 """The reference documentation generated from the code, and the checks that keep it true.
 
-    ./ehs docs [--check]        # write (or, with --check, compare) the generated docs
+    ./ehs docs [--check]        # write (or, with --check, compare) the generated docs and layouts
 
 * ``docs/parameters.md`` - every parameter of every node and of every registered plug-in, from
   the ``pfield`` metadata: default, unit, range, runtime or read-only, doc;
@@ -9,7 +9,8 @@
 * the package dependency graph in ``docs/architecture.md`` (between its ``deps`` markers), read
   from the imports of every module, launch files included;
 * the catalogue of ``docs/usage.md`` (between its ``catalogue`` markers): every registered plant
-  model, observer and controller, and every experiment file.
+  model, observer and controller, and every experiment file;
+* the live-plot layouts in ``config/layouts`` (PlotJuggler XML, Foxglove JSON; :mod:`.layouts`).
 
 ``--check`` exits 1 naming each stale file (tests/architecture/test_docs.py runs it).  The
 import scan (:func:`imports_by_package`) is also what the layering tests read.
@@ -48,13 +49,22 @@ def package_files(pkg: str) -> list[Path]:
 
 
 def file_imports(path: Path) -> set[str]:
-    """Top-level names of every absolute import in ``path`` (function-local imports included)."""
+    """Top-level names of every absolute import in ``path`` (function-local imports included).  A
+    launch file also depends on every package whose executable it starts: ``Node(package="X")``
+    and ``["ros2", "run", "X", ...]``."""
     out = set()
+    launch = path.name.endswith(".launch.py")
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             out.update(a.name.split(".")[0] for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             out.add(node.module.split(".")[0])
+        elif launch and isinstance(node, ast.Call):
+            out.update(k.value.value for k in node.keywords if k.arg == "package"
+                       and isinstance(k.value, ast.Constant) and isinstance(k.value.value, str))
+        elif launch and isinstance(node, ast.List) and len(node.elts) >= 3 and all(
+                isinstance(e, ast.Constant) for e in node.elts[:3]) and [e.value for e in node.elts[:2]] == ["ros2", "run"]:
+            out.add(node.elts[2].value)
     return out
 
 
@@ -362,10 +372,13 @@ def _with_section(path: Path, name: str, section: str, heading: str) -> str:
 
 def generated() -> dict[Path, str]:
     """{file: its full generated text}."""
+    from .layouts import files as layout_files
     arch, usage = DOCS / "architecture.md", DOCS / "usage.md"
-    return {DOCS / "parameters.md": parameters_md(), DOCS / "equations.md": equations_md(),
-            arch: _with_section(arch, "deps", dependency_section(), "Package dependencies"),
-            usage: _with_section(usage, "catalogue", catalogue_section(), "What is installed")}
+    out = {DOCS / "parameters.md": parameters_md(), DOCS / "equations.md": equations_md(),
+           arch: _with_section(arch, "deps", dependency_section(), "Package dependencies"),
+           usage: _with_section(usage, "catalogue", catalogue_section(), "What is installed")}
+    out.update({ROOT / rel: text for rel, text in layout_files().items()})      # PlotJuggler, Foxglove
+    return out
 
 
 def stale() -> list[Path]:
@@ -383,6 +396,7 @@ def main(argv=None) -> int:
         return 1 if bad else 0
     for p, text in generated().items():
         if not p.exists() or p.read_text() != text:
+            p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(text)
             print(f"wrote {p.relative_to(ROOT)}")
     return 0
