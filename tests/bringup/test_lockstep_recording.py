@@ -92,9 +92,11 @@ def test_a_recorder_that_joins_a_run_under_way_says_what_it_missed_and_does_not_
     try:
         assert wait_for(lambda: len(seen) >= 1000, timeout=60), len(seen)
         rec = _recorder(tmp_path / "bag", f, tmp_path / "rec.log")
-        # the recorder holds samples and the plant runs on past the pacing lag (500) behind its first
-        assert wait_for(lambda: progress and seen and progress[-1] > 0 and seen[-1] > progress[0] + 5000,
-                        timeout=120), (progress[-3:], seen[-1:])
+        # the recorder holds samples and the plant runs on past the pacing lag (500) beyond the
+        # recorder's first sample (with a progress that counted messages, it never got there)
+        assert wait_for(lambda: progress and seen and progress[-1] > 0 and seen[-1] > progress[0] + 600,
+                        timeout=120), (progress[-3:], seen[-1:], (tmp_path / "rec.log").read_text()[-2000:],
+                                       (tmp_path / "plant.log").read_text()[-1500:])
         plant.send_signal(signal.SIGINT)
         assert run_to_exit(plant, timeout=60)[0] == 0, (tmp_path / "plant.log").read_text()[-3000:]
         assert rec.wait(timeout=60) == 0, (tmp_path / "rec.log").read_text()[-3000:]

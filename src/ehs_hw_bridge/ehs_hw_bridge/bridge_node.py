@@ -69,6 +69,7 @@ class BridgeNode(EhsNode, LifecycleNode):
         self._stop = threading.Event()
         self._reader_thread = None
         self.emu_thread = None
+        self._end_after = None        # lockstep with a board process: the last sample, once it is out
         self.reset_hooks = []                # more latches the ~/reset service clears (the composed loop's)
         self.state_hooks = []                # called with (running, reason) when the actuator starts/stops
         self._wire = SensorWire()        # samples go out as CDR bytes (ehs_ros.wire): no message objects
@@ -151,11 +152,7 @@ class BridgeNode(EhsNode, LifecycleNode):
             def done(k):
                 if k >= self.n_samples:
                     time.sleep(0.05)
-                    msg = UInt64()
-                    msg.data = k
-                    self.pub_done.publish(msg)
-                    self.get_logger().info(f"emulated run ended at sample {k}")
-                    self.done = True
+                    self._end_run(k, "emulated run")
             n = self.n_samples
         else:
             ready = done = None
@@ -211,6 +208,17 @@ class BridgeNode(EhsNode, LifecycleNode):
             # real time: stamped with the PC's clock
             stamp = m.t if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
             self.pub_sensor.publish(self._wire.encode(m, stamp))
+            if self.lockstep and not self.cfg.emulator.enabled and m.k >= self.n_samples:
+                # lockstep with a board of its own (a bench_emulator or firmware/sim_board process):
+                # the last sample is out; once it is answered the run is over, as the sim plant's
+                self._end_after = m.k
+
+    def _end_run(self, k: int, what: str) -> None:
+        msg = UInt64()
+        msg.data = k
+        self.pub_done.publish(msg)
+        self.get_logger().info(f"{what} ended at sample {k}")
+        self.done = True
 
     def on_command(self, raw: bytes):
         """One ActuatorCommand, as CDR bytes (a raw subscription: ehs_ros.wire decodes it)."""
@@ -218,6 +226,8 @@ class BridgeNode(EhsNode, LifecycleNode):
             sample, _stamp, mode, value, _sat, _safe, _reason = CommandWire.decode(raw)
             self.io.write(value, None, sample if self.lockstep else None,
                           pump_speed=mode == ActuatorCommand.MODE_PUMP_SPEED)
+            if self._end_after is not None and sample >= self._end_after and not self.done:
+                self._end_run(sample, "lockstep run")
 
     def supervise(self):
         """50 Hz, on the executor's thread: the lifecycle follows the core (a latched fault leaves

@@ -273,8 +273,13 @@ class PlantNode(EhsNode, Node):
         self.publish_sample()
 
     def _recorder_behind(self) -> bool:
+        """A recorder that has said how far it is (ehs/_internal/recorder_progress) is more than
+        max_recorder_lag samples behind.  One that has not said yet does not hold the run: a recorder
+        that joins a run under way reports only once the controller's writers have matched its
+        readers, and a plant that held for it then stopped the very messages it waited for."""
         lag = self.ls.max_recorder_lag
-        return bool(lag) and self.sub_progress.get_publisher_count() > 0 and self.sim.k - self.recorded > lag
+        return bool(lag) and self.recorded >= 0 and self.sub_progress.get_publisher_count() > 0 \
+            and self.sim.k - self.recorded > lag
 
     def on_progress(self, msg: UInt64):
         with self.loop_lock:

@@ -164,6 +164,7 @@ class RecorderNode(EhsNode, Node):
                 # (what ros2 bag play offers again: the latched run_done comes back latched)
                 conn = self.conns[topic] = self.writer.add_connection(
                     name, msgtype, typestore=self.ts, qos=self._offered_qos(topic))
+                self.get_logger().info(f"recording {topic}" + (f" from sample {sample_of(raw)}" if stamped else ""))
             if sample_stamps:
                 if stamped:
                     self.t_sample = stamp_of(raw)

@@ -245,8 +245,9 @@ class TapNode(EhsNode, Node):
             now = time.monotonic()
             if self._hold_until == 0.0:
                 self._hold_until = now + self.cfg.wait_for_readers
-            if now < self._hold_until and not all(p.get_subscription_count() for p in self.pubs.values()) \
-                    and ring.producer_alive() and not ring.closed:
+            # the ring keeps its records after the loop has closed it (or died): a short run that is
+            # over before the readers match is still held for them (it ended the hold at once)
+            if now < self._hold_until and not all(p.get_subscription_count() for p in self.pubs.values()):
                 return
             self.get_logger().info("readers matched: " + ", ".join(
                 f"{t} {p.get_subscription_count()}" for t, p in self.pubs.items()))

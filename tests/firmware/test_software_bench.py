@@ -1,0 +1,72 @@
+"""The whole bench in software, firmware included (issue 18): the board's firmware logic with its
+simulated hardware (firmware/sim_board.py: the EHA plant behind the encoder counter, the ADC and
+the MD03 registers), bridge_node and controller_node as three processes on a CAN bus between
+processes (loopcan: UDP on 127.0.0.1).  The Ch. 6 slow case through it tracks like the sim plant."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import load_doc, short_scenario, start_node, stop_all, wait_for
+
+pytestmark = pytest.mark.ros
+ROOT = Path(__file__).resolve().parents[2]
+SIM_BOARD = ROOT / "firmware" / "sim_board.py"
+
+
+def bench_scenario(tmp_path: Path, duration: float, channel: str) -> Path:
+    d = load_doc("hw_emulated_ch6a_esmobc.yaml")
+    d["/**"]["ros__parameters"]["run"].update(duration=duration, window_t0=duration / 2, window_t1=duration)
+    br = d["ehs_bridge"]["ros__parameters"]
+    br["can"] = {"interface": "loopcan", "channel": channel}
+    br["emulator"] = {"enabled": False}
+    f = tmp_path / "fw_bench.yaml"
+    f.write_text(yaml.safe_dump(d, sort_keys=False))
+    return f
+
+
+def test_the_ch6_slow_case_through_firmware_bridge_and_controller_tracks_like_the_sim_plant(ros, tmp_path,
+                                                                                             monkeypatch):
+    from ehs_core.metrics import RAD2DEG, tracking_metrics
+    from ehs_msgs.msg import ControllerState
+    from ehs_ros import topics
+    from ehs_runtime.runners import run_offline
+    from ehs_runtime.scenario import load_scenario
+    monkeypatch.setenv("EHS_LOOPCAN_DIR", str(tmp_path / "loopcan"))
+    f = bench_scenario(tmp_path, 10.0, "fwbench")
+    got = {}
+    n = ros.node("fw_bench_collector")
+    sub = n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
+                                lambda m: got.__setitem__(m.sample, m.tracking_error), topics.TELEMETRY)
+    procs = []
+    try:
+        board = subprocess.Popen([sys.executable, str(SIM_BOARD), str(f), "--interface", "loopcan",
+                                  "--channel", "fwbench"], stdout=open(tmp_path / "board.log", "w"),
+                                 stderr=subprocess.STDOUT, env=dict(os.environ))
+        procs.append(board)
+        ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        procs.append(ctrl)
+        assert wait_for(lambda: sub.get_publisher_count() >= 1, timeout=30)
+        br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+        procs.append(br)
+        assert br.wait(timeout=300) == 0, (tmp_path / "b.log").read_text()[-2000:]
+        assert ctrl.wait(timeout=60) == 0, (tmp_path / "c.log").read_text()[-2000:]
+        assert board.wait(timeout=60) == 0, (tmp_path / "board.log").read_text()[-2000:]
+    finally:
+        ros.drop(n)
+        stop_all(*procs)
+    log = (tmp_path / "board.log").read_text()
+    assert "'samples': 10000" in log and "'bad_frames': 0" in log, log[-2000:]
+    assert "lockstep run ended at sample 10000" in (tmp_path / "b.log").read_text()
+    ks = sorted(got)
+    assert len(ks) >= 9900, len(ks)
+    m_fw = tracking_metrics([k * 1e-3 for k in ks], [got[k] for k in ks], 5.0, 10.0).scaled(RAD2DEG)
+    off = run_offline(load_scenario(short_scenario(tmp_path, duration=10.0, name="ch6a_esmobc.yaml")))
+    m_sim = tracking_metrics(off.t, off.e, 5.0, 10.0).scaled(RAD2DEG)
+    print(f"\nM_e through firmware + bridge + controller {m_fw.M_e:.4f} deg, sim plant {m_sim.M_e:.4f} deg")
+    assert abs(m_fw.M_e - m_sim.M_e) <= 0.2 * m_sim.M_e, (m_fw.M_e, m_sim.M_e)
