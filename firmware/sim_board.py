@@ -110,7 +110,7 @@ def run(scenario: str, interface: str, channel: str, realtime: bool, seconds: fl
 
     cfg = logic.Config()
     hal = SimHal(plant, MD03Params(), TransmitterParams(), cfg, send)
-    board = logic.Board(hal, cfg)
+    board = _LoggingBoard(hal, cfg)
     t0 = time.monotonic()
 
     def now_us():
@@ -157,6 +157,24 @@ def run(scenario: str, interface: str, channel: str, realtime: bool, seconds: fl
     return {"samples": k, "stops": board.stops, "stop_reason": board.stop_reason, "fault": board.fault,
             "bad_frames": board.bad_frames, "i2c_writes": hal.i2c_writes,
             "tick_p50_us": 1e6 * tick_costs[len(tick_costs) // 2] if tick_costs else None}
+
+
+class _LoggingBoard(logic.Board):
+    """The firmware's Board, printing each stop it makes on its own (a reason given) with the sample
+    and the wall-clock time, so that a test or an operator sees when the board stopped the motor."""
+
+    def stop(self, reason):
+        was = self.running
+        super().stop(reason)
+        if was:
+            print(f"sim_board: motor stopped at sample {self.sample} (t {time.time():.3f}): "
+                  f"{reason or 'a stop command from the PC'}", flush=True)
+
+    def _motor_command(self, cmd, now_us):
+        was = self.running
+        super()._motor_command(cmd, now_us)
+        if self.running and not was:
+            print(f"sim_board: motor driven from sample {self.sample}", flush=True)
 
 
 def main(argv=None) -> int:

@@ -70,3 +70,57 @@ def test_the_ch6_slow_case_through_firmware_bridge_and_controller_tracks_like_th
     m_sim = tracking_metrics(off.t, off.e, 5.0, 10.0).scaled(RAD2DEG)
     print(f"\nM_e through firmware + bridge + controller {m_fw.M_e:.4f} deg, sim plant {m_sim.M_e:.4f} deg")
     assert abs(m_fw.M_e - m_sim.M_e) <= 0.2 * m_sim.M_e, (m_fw.M_e, m_sim.M_e)
+
+
+def events(log: Path) -> list:
+    return [x for x in log.read_text().splitlines() if "motor stopped" in x or "motor driven" in x]
+
+
+def _realtime_bench(tmp_path: Path, channel: str) -> Path:
+    d = yaml.safe_load(bench_scenario(tmp_path, 60.0, channel).read_text())
+    d["/**"]["ros__parameters"]["run"]["mode"] = "realtime"
+    # the bridge's own watchdogs at the protocol's defaults (the lockstep file gives them slack)
+    d["ehs_bridge"]["ros__parameters"]["safety"].update(command_timeout=0.02, sensor_timeout=0.02)
+    f = tmp_path / "fw_bench_rt.yaml"
+    f.write_text(yaml.safe_dump(d, sort_keys=False))
+    return f
+
+
+@pytest.mark.parametrize("victim", ["bridge", "controller"])
+def test_sigkill_across_processes_leaves_the_motor_stopped(ros, tmp_path, monkeypatch, victim):
+    """Real time, three processes on loopcan.  kill -9 of the bridge: nobody on the PC can stop the
+    pump, the board's own watchdog does (no MotorCommand for 50 ms / no heartbeat for 200 ms).
+    kill -9 of the controller: the bridge's command watchdog stops it with a stop frame (issue 18)."""
+    import signal
+
+    from ehs_msgs.msg import ControllerState
+    from ehs_ros import topics
+    monkeypatch.setenv("EHS_LOOPCAN_DIR", str(tmp_path / "loopcan"))
+    f = _realtime_bench(tmp_path, "fwkill")
+    seen = []
+    n = ros.node(f"fw_kill_{victim}")
+    n.create_subscription(ControllerState, topics.CONTROLLER_STATE, lambda m: seen.append(m.sample), topics.TELEMETRY)
+    log = tmp_path / "board.log"
+    procs = {}
+    try:
+        procs["board"] = subprocess.Popen([sys.executable, str(SIM_BOARD), str(f), "--interface", "loopcan",
+                                           "--channel", "fwkill", "--realtime", "--seconds", "60"],
+                                          stdout=open(log, "w"), stderr=subprocess.STDOUT, env=dict(os.environ))
+        procs["controller"] = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
+        procs["bridge"] = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
+        assert wait_for(lambda: len(seen) >= 2000 and "motor driven" in log.read_text(), timeout=90), \
+            (len(seen), log.read_text()[-1500:], (tmp_path / "b.log").read_text()[-1500:])
+        before = len(events(log))
+        procs[victim].send_signal(signal.SIGKILL)
+        procs[victim].wait(timeout=10)
+        # the board ends stopped: a stop after the kill, or it was stopped (a zero-speed command) at the kill
+        assert wait_for(lambda: events(log) and "motor stopped" in events(log)[-1], timeout=20), log.read_text()[-2000:]
+        after = [e for e in events(log)[before:] if "motor stopped" in e]
+        want = ("no MotorCommand", "no PC heartbeat") if victim == "bridge" else ("a stop command from the PC",)
+        assert not after or any(w in after[0] for w in want), after
+        if victim == "controller":
+            assert wait_for(lambda: "no command for" in (tmp_path / "b.log").read_text(), timeout=10), \
+                (tmp_path / "b.log").read_text()[-2000:]            # the bridge says why it stopped
+    finally:
+        ros.drop(n)
+        stop_all(*procs.values())

@@ -53,7 +53,10 @@ class ObserverNode(EhsNode, Node):
         self.feedback = self.obs.feedback if self.obs.adapted_by_controller else None
         self.state_held = None
         self.pub = self.create_publisher(StateEstimate, f"{topics.ESTIMATE}/{self.label}", topics.TELEMETRY)
-        self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.LOOP)
+        # a shadow observer is off the lockstep (the plant does not wait for it): its readers keep as
+        # deep a history as the writers (TELEMETRY, 10 s), so that one that falls behind under load
+        # catches up instead of losing samples (LOOP's 100 lost 231 of 501 in a CI run)
+        self.sub_cmd = self.create_subscription(ActuatorCommand, topics.COMMAND, self.on_command, topics.TELEMETRY)
         if self.feedback is not None:
             self.create_subscription(ControllerState, topics.CONTROLLER_STATE, self.on_controller_state,
                                      topics.TELEMETRY)
@@ -84,7 +87,7 @@ class ObserverNode(EhsNode, Node):
             self._matched_at = now
         if not self.lockstep or now - self._matched_at >= self.SETTLE:
             self.sub_sensor = self.create_subscription(SensorState, topics.SENSOR_STATE, self.on_sensor,
-                                                       topics.LOOP)
+                                                       topics.TELEMETRY)
             self._match_timer.cancel()
 
     def on_command(self, msg: ActuatorCommand):
