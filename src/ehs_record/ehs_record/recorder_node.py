@@ -144,7 +144,11 @@ class RecorderNode(EhsNode, Node):
         if topic in self.subs:
             return
         write = self.writer.write
-        name = self._name(topic)
+        # the connection up front: its MCAP records are written while the disk has room (made in a
+        # callback, a full disk could catch them half-written behind a checkpoint's provisional end)
+        conn = self.conns[topic] = self.writer.add_connection(self._name(topic), msgtype, typestore=self.ts,
+                                                              qos=[bagio.bag_qos(self._offered(topic))])
+        first = []
         sample_stamps = self.cfg.timestamps == "sample"
         stamped = msgtype in bagio.PER_SAMPLE_TYPES
 
@@ -158,12 +162,8 @@ class RecorderNode(EhsNode, Node):
             gaps = self.gaps[topic] = bagio.Gaps()
 
         def cb(raw: bytes, topic=topic):
-            conn = self.conns.get(topic)
-            if conn is None:
-                # the bag's topic is made with the first message: its publishers' QoS are known by then
-                # (what ros2 bag play offers again: the latched run_done comes back latched)
-                conn = self.conns[topic] = self.writer.add_connection(
-                    name, msgtype, typestore=self.ts, qos=self._offered_qos(topic))
+            if not first:
+                first.append(True)
                 self.get_logger().info(f"recording {topic}" + (f" from sample {sample_of(raw)}" if stamped else ""))
             if sample_stamps:
                 if stamped:
@@ -188,13 +188,16 @@ class RecorderNode(EhsNode, Node):
                         self._publish_progress()
         self.subs[topic] = self.create_subscription(self._types[msgtype], topic, cb, qos, raw=True)
 
-    def _offered_qos(self, topic: str) -> list:
-        """The QoS profiles its publishers offer, as rosbag2 stores them (rosbags.interfaces.Qos)."""
-        try:
-            return [bagio.bag_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
-        except Exception as e:  # noqa: BLE001 - the bag is still written, without the profiles
-            self.get_logger().warn(f"{topic}: publishers' QoS not known ({e}); recorded without them")
-            return []
+    @staticmethod
+    def _offered(topic: str):
+        """The QoS profile the project's nodes publish ``topic`` with (ehs_ros.topics), stored as the
+        topic's offered_qos_profiles, as rosbag2 stores the writers' (ros2 bag play offers it again:
+        the latched run_done comes back latched).  Declared, not discovered: the connection is made up
+        front, while the disk has room, before any publisher may exist."""
+        from rclpy.qos import QoSProfile
+        return {topics.SENSOR_STATE: topics.LOOP_PUB, topics.COMMAND: topics.LOOP_PUB, topics.CLOCK: topics.LOOP_PUB,
+                topics.RUN_DONE: topics.LATCHED, topics.ACTUATOR_STATUS: topics.LATCHED,
+                topics.DIAGNOSTICS: QoSProfile(depth=10)}.get(topic, topics.TELEMETRY)
 
     @staticmethod
     def _name(topic: str) -> str:
