@@ -12,7 +12,8 @@ from conftest import call_service, executable, stop_all, wait_for
 from ehs_core.files import find_config
 
 SCENARIO = "scenarios/hw_emulated_rt_ch6a_esmobc.yaml"
-RELAXED = ["-p", "ehs_bridge:safety.command_timeout:=1.0", "-p", "ehs_bridge:safety.sensor_timeout:=1.0"]
+RELAXED = ["-p", "ehs_bridge:safety.command_timeout:=1.0", "-p", "ehs_bridge:safety.sensor_timeout:=1.0",
+           "-p", "ehs_bridge:safety.board_timeout:=2.0"]   # a VM stall is not what this test is about
 LIMIT = 2.0          # rad/s: far below what ESMOBC commands on the ch6_slow trajectory
 
 
