@@ -25,6 +25,9 @@ def bench_scenario(tmp_path: Path, duration: float, channel: str) -> Path:
     br = d["ehs_bridge"]["ros__parameters"]
     br["can"] = {"interface": "loopcan", "channel": channel}
     br["emulator"] = {"enabled": False}
+    # lockstep: the board's 100-ms frames come every 100 samples, i.e. at the run's pace, which a loaded
+    # VM slows below real time (CI: 'board heartbeat: none for 364 ms' at board_timeout 0.35 s)
+    br["safety"]["board_timeout"] = 5.0
     f = tmp_path / "fw_bench.yaml"
     f.write_text(yaml.safe_dump(d, sort_keys=False))
     return f
