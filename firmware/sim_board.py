@@ -32,7 +32,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent / "ehs_fw"))
 
 import logic  # noqa: E402  (the firmware)
-import protocol as fwp  # noqa: E402
 
 
 class SimHal:
@@ -123,8 +122,9 @@ def run(scenario: str, interface: str, channel: str, realtime: bool, seconds: fl
             msg = bus.recv(timeout=0.0)
 
     from ehs_runtime.rt import Sleeper
+    from ehs_runtime.timing import StreamingQuantiles
     sleeper = Sleeper()
-    tick_costs = []
+    tick_costs = StreamingQuantiles()        # fixed memory, however long the run
     try:
         board.tick(now_us())                               # sample 0
         k, seen = 0, board.commands
@@ -149,14 +149,13 @@ def run(scenario: str, interface: str, channel: str, realtime: bool, seconds: fl
             seen = board.commands
             c0 = time.perf_counter()
             board.tick(now_us())
-            tick_costs.append(time.perf_counter() - c0)
+            tick_costs.add(time.perf_counter() - c0)
             t_sent = time.monotonic()
     finally:
         bus.shutdown()
-    tick_costs.sort()
     return {"samples": k, "stops": board.stops, "stop_reason": board.stop_reason, "fault": board.fault,
             "bad_frames": board.bad_frames, "i2c_writes": hal.i2c_writes,
-            "tick_p50_us": 1e6 * tick_costs[len(tick_costs) // 2] if tick_costs else None}
+            "tick_p50_us": 1e6 * tick_costs.percentile(50) if len(tick_costs) else None}
 
 
 class _LoggingBoard(logic.Board):

@@ -89,10 +89,6 @@ def test_report_numbers_equal_compare_json_on_the_same_bags(report):
     assert 0 < me["DESMO-BC"] < me["SESO k1=300"]
 
 
-PER_SAMPLE = {f"ehs_msgs/msg/{m}" for m in ("SensorState", "ActuatorCommand", "ControllerState", "PlantTruth",
-                                             "StateEstimate")}
-
-
 def _stock_copy_without_start(src: Path, dst: Path, first: int) -> None:
     """A bag as a late stock ``ros2 bag record`` leaves it: no custom data (no run.dt), and the
     per-sample topics only from sample ``first`` on."""
@@ -104,7 +100,7 @@ def _stock_copy_without_start(src: Path, dst: Path, first: int) -> None:
     with Reader(src) as r, Writer(dst, version=8, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=ts) for c in r.connections}
         for c, t, raw in r.messages():
-            if c.msgtype in PER_SAMPLE and sample_of(raw) < first:
+            if c.msgtype in bagio.PER_SAMPLE_TYPES and sample_of(raw) < first:
                 continue
             w.write(conns[c.id], t, raw)
 
@@ -265,3 +261,16 @@ def test_an_experiment_can_run_a_configuration_through_the_hardware_path(tmp_pat
     me_q = _offline_me_with_encoder("scenarios/ch6a_esmobc.yaml", tmp_path, duration=2.0, window=(1.0, 2.0))
     assert abs(me_can - me_q) <= 0.2 * me_q, (me_q, me_can, runs["sim"]["windows"][0]["M_e"])
     assert list(res["lockstep_vs_offline"]) == ["sim"]
+
+
+def test_gaps_by_sample_number_with_a_stride_and_a_closing_last():
+    """bagio.Gaps, the one gap counter of the tap, the recorder, bag-check and compare: samples every
+    ``stride`` (ehs/truth with truth_every), and the tail up to the run's last sample."""
+    from ehs_record import bagio
+    g = bagio.Gaps(0, 5)
+    for k in (0, 5, 15):
+        g.see(k)
+    assert g.ranges == [(10, 10)] and g.missing() == 1
+    assert g.upto(25) == [(10, 10), (20, 25)] and g.missing(25) == 3
+    assert bagio.gaps([3, 4, 7], 2, 9) == [(2, 2), (5, 6), (8, 9)]
+    assert bagio.gaps([3, 4, 7], 2) == [(2, 2), (5, 6)]

@@ -182,8 +182,9 @@ class PlantNode(EhsNode, Node):
                     self._thread = threading.Thread(target=self.realtime_loop, daemon=True)
                     self._thread.start()
             elif now - self.t_start > self.ls.start_timeout:
-                if self.ls.wait_for_recorders and len(self.recorders()) < self.ls.wait_for_recorders:
-                    self.get_logger().error(f"{len(self.recorders())} of {self.ls.wait_for_recorders} recorder(s) "
+                found = len(self.recorders()) if self.ls.wait_for_recorders else 0
+                if found < self.ls.wait_for_recorders:
+                    self.get_logger().error(f"{found} of {self.ls.wait_for_recorders} recorder(s) "
                                             f"subscribed to every per-sample topic within {self.ls.start_timeout} s")
                 else:
                     self.get_logger().error(f"no controller connected within {self.ls.start_timeout} s")

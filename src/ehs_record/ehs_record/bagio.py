@@ -210,34 +210,43 @@ def run_custom_data(label: str, recorded_by: str, scenario: str = "") -> dict:
 
 
 class Gaps:
-    """The sample numbers missing from a stream due to hold every sample from ``first`` on, counted as
-    the samples come (the tap's running count) or over a finished list (:func:`gaps`)."""
+    """The sample numbers missing from a stream due to hold every ``stride``-th sample from ``first``
+    on (stride > 1: ehs/truth with truth_every), counted as the samples come (the tap's and the
+    recorder's running count) or over a finished list (:func:`gaps`)."""
 
-    def __init__(self, first: int = 0):
+    def __init__(self, first: int = 0, stride: int = 1):
         self.next = first
+        self.stride = stride
         self.ranges: list = []
         self.count = 0
 
     def see(self, k: int) -> None:
         if k > self.next:
-            self.ranges.append((self.next, k - 1))
+            self.ranges.append((self.next, k - self.stride))
         if k >= self.next:
-            self.next = k + 1
+            self.next = k + self.stride
         self.count += 1
 
-    def missing(self) -> int:
-        return sum(b - a + 1 for a, b in self.ranges)
+    def upto(self, last: int) -> list:
+        """The ranges missing from first .. ``last``: those between the samples seen, and the tail
+        after the last one seen."""
+        return self.ranges + ([(self.next, last)] if self.next <= last else [])
+
+    def missing(self, last: int | None = None) -> int:
+        """Samples missing between those seen (and, with ``last``, after them up to it)."""
+        return sum((b - a) // self.stride + 1 for a, b in (self.ranges if last is None else self.upto(last)))
 
     def text(self) -> str:
         return gaps_text(self.ranges)
 
 
-def gaps(ks, first: int = 0) -> list:
-    """The missing sample numbers of the sorted samples ``ks`` (from ``first``), as (a, b) ranges."""
+def gaps(ks, first: int = 0, last: int | None = None) -> list:
+    """The missing sample numbers of the sorted samples ``ks`` (from ``first``, and up to ``last`` when
+    given), as (a, b) ranges."""
     g = Gaps(first)
     for k in ks:
         g.see(k)
-    return g.ranges
+    return g.ranges if last is None else g.upto(last)
 
 
 def gaps_text(ranges, limit: int = 20) -> str:
@@ -258,10 +267,7 @@ class StreamCheck:
     last: int
     gaps: list                   # (a, b) ranges of sample numbers missing from 0..the run's last
     stride: int = 1              # truth_every / joint_state_every style decimation, from the numbers
-
-    @property
-    def missing(self) -> int:
-        return sum((b - a) // self.stride + 1 for a, b in self.gaps)
+    missing: int = 0             # samples in gaps (every stride-th)
 
 
 def sample_gaps(path: str | Path) -> tuple:
@@ -308,20 +314,18 @@ def sample_gaps(path: str | Path) -> tuple:
         for k in ks:
             stride = math.gcd(stride, k)
         stride = stride if stride > 1 and len(ks) > 2 else 1
-        due = range(0, last + 1, stride)
-        ranges, prev = [], -stride
-        for k in sorted(x for x in ks if x <= last):
-            if k - prev > stride:
-                ranges.append((prev + stride, k - stride))
-            prev = k
-        if prev < due[-1]:
-            ranges.append((prev + stride, due[-1]))
-        # messages: the run's samples only (the controller's stop command after the run answers last + 1)
-        out[topic] = StreamCheck(topic, sum(1 for k in ks if k <= last), min(ks), max(ks), ranges, stride)
+        g = Gaps(0, stride)
+        run = sorted(k for k in ks if k <= last)    # the controller's stop command after the run answers last + 1
+        for k in run:
+            g.see(k)
+        due = last - last % stride                  # the run's last multiple of the stride
+        out[topic] = StreamCheck(topic, len(run), min(ks), max(ks), g.upto(due), stride, g.missing(due))
     if batched:
+        g = Gaps()
+        for k in sorted(batched):
+            g.see(k)
         out["ehs/loop_batch"] = StreamCheck("ehs/loop_batch", len(batched), min(batched), max(batched),
-                                            gaps(sorted(batched) + [last + 1]) if max(batched) < last
-                                            else gaps(sorted(batched)))
+                                            g.upto(last), 1, g.missing(last))
     return last, out
 
 

@@ -272,10 +272,9 @@ class RecorderNode(EhsNode, Node):
         for t in dict.fromkeys(list(self.gaps) + per_sample):
             g = self.gaps.get(t)
             if g is not None:
-                ranges = list(g.ranges) + ([(g.next, self.final_sample)] if g.next <= self.final_sample else [])
-                n = sum(b - a + 1 for a, b in ranges)
+                n = g.missing(self.final_sample)
                 if n:
-                    out[t] = f"{n} samples ({bagio.gaps_text(ranges)})"
+                    out[t] = f"{n} samples ({bagio.gaps_text(g.upto(self.final_sample))})"
             elif self.counts.get(t, 0) < self.final_sample + 1:
                 out[t] = f"{self.counts.get(t, 0)} of {self.final_sample + 1} messages"
         return out

@@ -143,9 +143,10 @@ def run(node_cls, name: str, args=None, executor: str = "events", exiting: bool 
         if rclpy.ok():
             rclpy.shutdown()
         if exiting:
-            # the safe state is reached and the process is ending: a late SIGINT/SIGTERM (ros2 launch
-            # signals every process at the end of a run) may not kill it by the default action during
-            # the teardown, which launch reports as "[ERROR] process has died [exit code -2]"
+            # the safe state is reached and the teardown done (under the Stop handler), and the process
+            # is ending: a late SIGINT/SIGTERM (ros2 launch signals every process at the end of a run)
+            # may not kill it by the default action on its way out, which launch reports as
+            # "[ERROR] process has died [exit code -2]"
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             signal.signal(signal.SIGTERM, signal.SIG_IGN)
         else:

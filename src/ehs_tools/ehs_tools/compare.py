@@ -60,7 +60,7 @@ def _window_metrics(run: bagio.BagRun, w: tuple[float, float]) -> dict:
     have = {run.k[i] for i in idx}
     out["missing_samples"] = due - len(have)
     out["missing_pct"] = 100.0 * (due - len(have)) / due
-    out["gaps"] = bagio.gaps(sorted(have) + [k1 + 1], k0)
+    out["gaps"] = bagio.gaps(sorted(have), k0, k1)
     out["max_abs_u"] = max(abs(run.u[i]) for i in idx)
     out["saturated_pct"] = 100.0 * sum(run.saturated[i] for i in idx) / len(idx)
     out["safe_state_pct"] = 100.0 * sum(run.safe[i] for i in idx) / len(idx)
