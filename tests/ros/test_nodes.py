@@ -310,6 +310,10 @@ def test_realtime_mode_runs_at_the_wall_clock(tmp_path):
     def edit(doc):
         doc["/**"]["ros__parameters"]["run"]["mode"] = "realtime"
         doc["ehs_controller"]["ros__parameters"]["guard"]["max_age"] = 0.5
+        # this VM stalls a process for up to ~100 ms: watchdogs that a stall must not trip (a 55-ms
+        # stall latched the plant's 20-ms command watchdog in CI); tests/safety prove the watchdogs
+        doc["ehs_controller"]["ros__parameters"]["guard"]["sensor_timeout"] = 0.5
+        doc["ehs_plant"]["ros__parameters"]["lockstep"] = {"command_timeout": 0.5}
     f = short_scenario(tmp_path, duration=1.0, edit=edit)
     t0 = time.monotonic()
     plant = start_node("ehs_plant_sim", "plant_node", f, log=tmp_path / "p.log")

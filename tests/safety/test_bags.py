@@ -272,7 +272,8 @@ msg = ControllerState()
 for k in range(100):
     msg.sample = k
     w.write(conn, 1_000_000_000 + k, serialize_message(msg))
-w.checkpoint()
+if sys.argv[2] == "between":
+    w.checkpoint()
 msg.virtual_names = ["x" * 1000] * 100                        # ~100 kB each: the chunk passes 1 MiB
 try:
     for k in range(100, 200):
@@ -284,14 +285,18 @@ w.close()
 """
 
 
-def test_a_disk_that_fills_while_a_chunk_is_written_leaves_the_last_checkpoint(tmp_path):
+@pytest.mark.parametrize("when, kept", [("between", 100), ("first", 0)])
+def test_a_disk_that_fills_while_a_chunk_is_written_leaves_the_last_checkpoint(tmp_path, when, kept):
     """The disk fills while the writer flushes a full (1 MiB) chunk between two checkpoints: the file
     goes back to its last checkpoint and stays readable (before, the half-written chunk stayed as the
-    file's end: "File end magic is invalid"; seen under load in the recorder test above)."""
+    file's end: "File end magic is invalid"; seen under load in the recorder test above).  ``first``:
+    it fills before the first checkpoint - the file goes back to the empty bag that open() left (before,
+    there was no checkpoint to go back to: "File end magic is invalid" in CI, a lockstep recorder whose
+    first quarter second of samples did not fit)."""
     import subprocess
     import sys
     bag = tmp_path / "bag"
-    r = subprocess.run([sys.executable, "-c", FULL_DISK_IN_A_CHUNK, str(bag)], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run([sys.executable, "-c", FULL_DISK_IN_A_CHUNK, str(bag), when], capture_output=True,
+                       text=True, timeout=120)
     assert r.returncode == 0 and "full:" in r.stdout, r.stdout + r.stderr[-3000:]
-    assert _bag_samples(bag) == list(range(100))
+    assert _bag_samples(bag) == list(range(kept))

@@ -7,7 +7,8 @@ with no metadata.yaml and a file that neither rosbags nor ``ros2 bag info`` open
 
 :class:`BagWriter` checkpoints every ``period`` (0.25 s by default):
 
-* MCAP: the open chunk is written, then a provisional end - DataEnd, a footer without a summary
+* MCAP: the file starts as a complete empty MCAP (the header, then a provisional end); at each
+  checkpoint the open chunk is written, then a provisional end - DataEnd, a footer without a summary
   section, the closing magic - is appended and the file flushed.  That is a complete, unindexed
   MCAP file: readers scan it (rosbags does; so does the mcap library behind ``ros2 bag``).  The
   next chunk truncates the provisional end and writes over it; ``close()`` writes the full summary
@@ -67,6 +68,9 @@ class CheckpointMcap(McapWriter):
     def __init__(self, path, compression):
         super().__init__(path, compression)
         self.tail_at: int | None = None            # where the provisional end starts, while there is one
+        # the first checkpoint: the header and a provisional end, so a write that fails before the
+        # first timed checkpoint goes back to an empty, readable bag (there was nothing to go back to)
+        self.checkpoint()
 
     def _cut_tail(self) -> None:
         if self.tail_at is not None:
