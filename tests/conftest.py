@@ -202,6 +202,14 @@ def in_process():
     for node, ctx in made:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+        ctx.destroy()
+    # and their DDS participants with them, now: the nodes sit in reference cycles, so the participants
+    # lived on until the garbage collector ran, and a later test's service client could pick one of
+    # these (unspun) nodes' servers of the same name - a bridge process's /ehs_bridge/get_state "did not
+    # answer" when the in-process nodes of test_bridge_faults ran before it
+    made.clear()
+    import gc
+    gc.collect()
 
 
 def scenario_copy(tmp_path: Path, name: str, edit=None, duration: float = 1.0) -> Path:

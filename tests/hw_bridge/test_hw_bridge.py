@@ -376,7 +376,8 @@ def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
     from conftest import call_service, wait_for
     log = tmp_path / "can.asc"
     f = hw_scenario(tmp_path, 30.0, log=log, edit=lambda d: d["ehs_bridge"]["ros__parameters"].update(
-        emulator={"enabled": False}, safety={"command_timeout": 5.0, "sensor_timeout": 5.0}))
+        emulator={"enabled": False}, safety={"command_timeout": 5.0, "sensor_timeout": 5.0,
+                                             "rearm_ramp": 0.0}))     # the ramp has tests of its own
     br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
     n = ros.node("hw_cmd")
     pub = n.create_publisher(ActuatorCommand, topics.COMMAND, topics.LOOP)

@@ -204,8 +204,8 @@ def test_after_a_reset_the_pump_ramps_instead_of_jumping(ramp):
     core.on_frame(*enc(1000, 11), t0)
     core.on_frame(*pres(8.0, 6.0), t0)
     core.activate(t0)
-    full = speed_byte(core.command(core.full_speed(), 5.0)[0])     # what full speed is, for the check
-    core.t_armed = t0
+    from ehs_hw_bridge.calibration import md03_command
+    full = md03_command(core.full_speed(), core.p.md03)[1]           # what full speed is, for the check
     bytes_ = []
     for i in range(int(ramp / 1e-3) + 50):
         t = t0 + i * 1e-3
@@ -216,6 +216,35 @@ def test_after_a_reset_the_pump_ramps_instead_of_jumping(ramp):
     for dt, b in bytes_:
         assert b <= math.ceil(full * dt / ramp) + 1, (dt, b, full)   # within the linear cap
     assert bytes_[-1][1] == full
+
+
+def test_a_controller_that_starts_late_still_gets_the_ramp():
+    """The ramp starts at the first command after activation, not at the activation: a controller
+    that starts 2 s after the bridge is not let through at full speed at once (before, it was)."""
+    core = BridgeCore(BridgeParams(safety=SafetyParams(rearm_ramp=0.5)), CODEC)
+    core.activate(0.0)
+    assert speed_byte(core.command(300.0, 2.0)[0]) == 0
+    assert 0 < speed_byte(core.command(300.0, 2.1)[0]) < speed_byte(core.command(300.0, 2.6)[0])
+
+
+def test_in_lockstep_the_ramp_and_the_heartbeat_follow_the_run_not_the_wall_clock():
+    """Lockstep: the ramp runs on the run's clock (t_run = k dt) and a HeartbeatPC goes with the
+    answer to every 100th sample, so a run that is slower or faster than real time ramps over the
+    same samples and gives a board that judges the PC by the run's pace the same heartbeats."""
+    def run(wall_per_sample):
+        core = BridgeCore(BridgeParams(safety=SafetyParams(rearm_ramp=0.5, command_timeout=5.0)), CODEC, 1e-3)
+        core.activate(0.0)
+        out, hbs = [], []
+        for k in range(700):
+            t = k * wall_per_sample
+            if core.sample_heartbeat(k, t) is not None:
+                hbs.append(k)
+            out.append(speed_byte(core.command(2 * core.full_speed(), t, k, t_run=k * 1e-3)[0]))
+        return out, hbs
+    slow, hb_slow = run(5e-3)
+    fast, hb_fast = run(0.2e-3)
+    assert slow == fast and hb_slow == hb_fast == list(range(0, 700, 100))
+    assert slow[0] == 0 and slow[250] < slow[400] < slow[600] == slow[699]
 
 
 def test_activation_itself_ramps_too():

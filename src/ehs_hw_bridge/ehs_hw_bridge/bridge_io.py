@@ -194,11 +194,16 @@ class BridgeIO:
 
     def write(self, u: float, m, sequence: int | None = None, pump_speed: bool = True) -> bool:
         """Pump speed [rad/s] -> MotorCommand (stop unless active); ``sequence`` the command's sample
-        counter (lockstep), else the core's own; ``pump_speed`` false (a command of another mode)
-        trips.  Returns saturated."""
+        counter (lockstep: the heartbeat due at that sample goes first, and the re-arm ramp runs
+        on k dt), else the core's own; ``pump_speed`` false (a command of another mode) trips.
+        Returns saturated."""
         with self.lock:
             was = self.core.state
-            frame, sat = self.core.command(u, time.monotonic(), sequence, pump_speed)
+            now = time.monotonic()
+            if sequence is not None:             # lockstep: heartbeats and the re-arm ramp on the run's clock
+                self._send(self.core.sample_heartbeat(sequence, now))
+            frame, sat = self.core.command(u, now, sequence, pump_speed,
+                                           None if sequence is None else sequence * self.dt)
             self._send(frame)
             self._latched(was)
         return sat

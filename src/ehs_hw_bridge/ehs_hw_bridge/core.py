@@ -17,8 +17,9 @@ controller does, the bridge alone stops the pump (stop frame, latched fault) on:
 
 A fault latches (output stays stopped) until :meth:`reset`, which says what it cleared and what
 is still present; while a fault condition is present the output is not enabled again.  After
-(re)activation the output limit ramps from 0 to full over ``rearm_ramp``, so a reset never steps
-the pump to full speed.  The state machine follows ros2_control's lifecycle: ``inactive``
+(re)activation the output limit ramps from 0 to full over ``rearm_ramp`` from the first command
+that follows, so a reset never steps the pump to full speed (not even when the controller starts
+late).  The state machine follows ros2_control's lifecycle: ``inactive``
 (configured: bus open, output disabled, every command sent as stop), ``active`` (commands go
 out), ``fault``.  Bad frames are counted by kind and ignored.
 """
@@ -89,7 +90,8 @@ class BridgeCore:
         self.t_enc = None        # last encoder frame time
         self.t_press = None      # last Pressures frame time
         self.t_board = None      # last HeartbeatBoard time (the board watchdog is armed by the first)
-        self.t_armed = None      # when the output was (re)enabled: the re-arm ramp starts there
+        self.t_armed = None      # the first command after the output was (re)enabled: the re-arm ramp
+                                 # starts there (None while active: at the next command)
         self.board_state = 1
         self.k = -1              # unwrapped sample counter
         self.raw_sample = None
@@ -137,7 +139,7 @@ class BridgeCore:
         if present:
             raise RuntimeError(f"cannot activate: {'; '.join(present)}")
         if self.state != ACTIVE:
-            self.t_armed = t
+            self.t_armed = None                           # the ramp starts at the next command
         self.state = ACTIVE
         self.t_cmd = None
 
@@ -177,9 +179,11 @@ class BridgeCore:
         return (m.speed_max_byte - m.offset) / m.gain
 
     def command(self, omega: float, t: float, sample: int | None = None,
-                pump_speed: bool = True) -> tuple[tuple[int, bytes], bool]:
+                pump_speed: bool = True, t_run: float | None = None) -> tuple[tuple[int, bytes], bool]:
         """Pump speed [rad/s] -> (MotorCommand frame, saturated).  Stop unless active; a command
-        of another mode (``pump_speed`` false) trips."""
+        of another mode (``pump_speed`` false) trips.  ``t`` is the watchdogs' clock; ``t_run`` the
+        re-arm ramp's (the run's sample clock in lockstep, so that the ramp covers the same samples
+        however fast the run goes; default ``t``)."""
         self.t_cmd = t
         if not pump_speed:
             if self.state == ACTIVE:
@@ -189,14 +193,28 @@ class BridgeCore:
         if self.state != ACTIVE:
             return self.stop_frame(), False
         ramp = self.p.safety.rearm_ramp
-        if ramp > 0.0 and self.t_armed is not None and t - self.t_armed < ramp and math.isfinite(omega):
-            cap = self.full_speed() * max(t - self.t_armed, 0.0) / ramp
+        tr = t if t_run is None else t_run
+        if self.t_armed is None:
+            self.t_armed = tr
+        if ramp > 0.0 and tr - self.t_armed < ramp and math.isfinite(omega):
+            cap = self.full_speed() * max(tr - self.t_armed, 0.0) / ramp
             omega = min(max(omega, -cap), cap)            # no step to full speed after a reset
         d, byte, sat = md03_command(omega, self.p.md03)
         self.seq = (sample & 0xFF) if sample is not None else (self.seq + 1) & 0xFF
         frame = self.codec.encode("MotorCommand", {"Direction": d, "Speed": byte,
                                                    "Acceleration": self.p.md03.acceleration, "Sequence": self.seq})
         return frame, sat
+
+    def sample_heartbeat(self, k: int, t: float):
+        """Lockstep: the HeartbeatPC frame due with the answer to sample ``k`` (one every
+        heartbeat_period of the run's clock, k dt), or None.  A board that judges the PC by the
+        run's pace (firmware/sim_board.py in lockstep) then sees the same heartbeats at the same
+        samples in every run; :meth:`tick`'s wall-clock heartbeats go on beside them."""
+        if self.dt is None or k % max(1, round(self.p.safety.heartbeat_period / self.dt)):
+            return None
+        self.t_hb = t
+        self.hb = (self.hb + 1) & 0xFF
+        return self.codec.encode("HeartbeatPC", {"Counter": self.hb, "State": HB_STATE[self.state]})
 
     def tick(self, t: float) -> list:
         """Watchdogs and heartbeat; the frames to send now."""
