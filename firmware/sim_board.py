@@ -16,9 +16,14 @@ simulated hardware does, per sample:
   register can be set (``--fault-at SAMPLE:over-current``) to exercise the board's fault path.
 
 Lockstep (default): the next sample waits until the firmware has applied the MotorCommand that
-answers this one (its Sequence = k mod 256), so a run is deterministic; the firmware's watchdogs run
-on the wall clock.  ``--realtime``: 1 kHz to absolute deadlines, the frames received by the tick
-applied over the next sample (as the board's timer interrupt).
+answers this one (its Sequence = k mod 256), and the firmware's clock is the run's (sample k at
+k ms), so its watchdogs judge the PC by the run's pace and a run is deterministic: the same
+commands at the same samples, however this VM schedules the three processes (the bridge sends a
+HeartbeatPC with every 100th answer in lockstep).  A wait for an answer longer than
+``LOCKSTEP_SLACK`` of wall time moves the clock on by the excess, so a PC that dies mid-run still
+has the motor stopped by the board's own watchdogs.  ``--realtime``: 1 kHz to absolute deadlines on
+the wall clock, the frames received by the tick applied over the next sample (as the board's timer
+interrupt).
 """
 from __future__ import annotations
 
@@ -32,6 +37,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent / "ehs_fw"))
 
 import logic  # noqa: E402  (the firmware)
+
+LOCKSTEP_SLACK = 1.0      # [s] of waiting for one answer before the lockstep clock follows the wall clock
 
 
 class SimHal:
@@ -111,9 +118,17 @@ def run(scenario: str, interface: str, channel: str, realtime: bool, seconds: fl
     hal = SimHal(plant, MD03Params(), TransmitterParams(), cfg, send)
     board = _LoggingBoard(hal, cfg)
     t0 = time.monotonic()
+    dt_us = int(round(dt * 1e6))
+    clock = {"k": 0, "late_us": 0, "since": t0}      # lockstep: sample k at k dt (+ the waits past the slack)
 
     def now_us():
-        return int((time.monotonic() - t0) * 1e6)
+        if realtime:
+            return int((time.monotonic() - t0) * 1e6)
+        over = time.monotonic() - clock["since"] - LOCKSTEP_SLACK
+        if over > 0.0:                                  # no answer for a long while: the wall clock takes over
+            clock["late_us"] += int(over * 1e6)
+            clock["since"] += over
+        return clock["k"] * dt_us + clock["late_us"]
 
     def take(timeout):
         msg = bus.recv(timeout=timeout)
@@ -146,6 +161,7 @@ def run(scenario: str, interface: str, channel: str, realtime: bool, seconds: fl
                 hal.regs[logic.REG_STATUS] = fault_bits
             hal.advance()
             k += 1
+            clock["k"], clock["since"] = k, time.monotonic()
             seen = board.commands
             c0 = time.perf_counter()
             board.tick(now_us())

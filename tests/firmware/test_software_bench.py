@@ -33,23 +33,21 @@ def bench_scenario(tmp_path: Path, duration: float, channel: str) -> Path:
     return f
 
 
-def test_the_ch6_slow_case_through_firmware_bridge_and_controller_tracks_like_the_sim_plant(ros, tmp_path,
-                                                                                             monkeypatch):
-    from ehs_core.metrics import RAD2DEG, tracking_metrics
+def _lockstep_bench(ros, tmp_path: Path, channel: str, seconds: float) -> dict:
+    """One lockstep run of board process + controller + bridge: {sample: tracking error}."""
     from ehs_msgs.msg import ControllerState
     from ehs_ros import topics
-    from ehs_runtime.runners import run_offline
-    from ehs_runtime.scenario import load_scenario
-    monkeypatch.setenv("EHS_LOOPCAN_DIR", str(tmp_path / "loopcan"))
-    f = bench_scenario(tmp_path, 10.0, "fwbench")
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    f = bench_scenario(tmp_path, seconds, channel)
+    n_samples = int(round(seconds * 1e3))
     got = {}
-    n = ros.node("fw_bench_collector")
+    n = ros.node(f"fw_bench_collector_{channel}")
     sub = n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
                                 lambda m: got.__setitem__(m.sample, m.tracking_error), topics.TELEMETRY)
     procs = []
     try:
         board = subprocess.Popen([sys.executable, str(SIM_BOARD), str(f), "--interface", "loopcan",
-                                  "--channel", "fwbench"], stdout=open(tmp_path / "board.log", "w"),
+                                  "--channel", channel], stdout=open(tmp_path / "board.log", "w"),
                                  stderr=subprocess.STDOUT, env=dict(os.environ))
         procs.append(board)
         ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
@@ -64,15 +62,41 @@ def test_the_ch6_slow_case_through_firmware_bridge_and_controller_tracks_like_th
         ros.drop(n)
         stop_all(*procs)
     log = (tmp_path / "board.log").read_text()
-    assert "'samples': 10000" in log and "'bad_frames': 0" in log, log[-2000:]
-    assert "lockstep run ended at sample 10000" in (tmp_path / "b.log").read_text()
+    assert f"'samples': {n_samples}" in log and "'bad_frames': 0" in log, log[-2000:]
+    assert f"lockstep run ended at sample {n_samples}" in (tmp_path / "b.log").read_text()
+    assert len(got) >= 0.99 * n_samples, len(got)
+    return got
+
+
+def test_the_ch6_slow_case_through_firmware_bridge_and_controller_tracks_like_the_sim_plant(ros, tmp_path,
+                                                                                             monkeypatch):
+    from ehs_core.metrics import RAD2DEG, tracking_metrics
+    from ehs_runtime.runners import run_offline
+    from ehs_runtime.scenario import load_scenario
+    monkeypatch.setenv("EHS_LOOPCAN_DIR", str(tmp_path / "loopcan"))
+    got = _lockstep_bench(ros, tmp_path / "a", "fwbench", 10.0)
     ks = sorted(got)
-    assert len(ks) >= 9900, len(ks)
     m_fw = tracking_metrics([k * 1e-3 for k in ks], [got[k] for k in ks], 5.0, 10.0).scaled(RAD2DEG)
     off = run_offline(load_scenario(short_scenario(tmp_path, duration=10.0, name="ch6a_esmobc.yaml")))
     m_sim = tracking_metrics(off.t, off.e, 5.0, 10.0).scaled(RAD2DEG)
     print(f"\nM_e through firmware + bridge + controller {m_fw.M_e:.4f} deg, sim plant {m_sim.M_e:.4f} deg")
     assert abs(m_fw.M_e - m_sim.M_e) <= 0.2 * m_sim.M_e, (m_fw.M_e, m_sim.M_e)
+
+
+def test_a_lockstep_run_through_the_firmware_is_deterministic(ros, tmp_path, monkeypatch):
+    """Two lockstep runs, the same tracking error at every sample: the board's watchdogs and the
+    bridge's heartbeats and re-arm ramp run on the run's clock, not on how the VM schedules three
+    processes.  Before, the ramp covered the first 0.5 s of wall time (runs differed from sample
+    ~200 on: checked against that code) and a stall of the bridge past the board's 200-ms heartbeat
+    window made the board refuse drive commands for a few samples: M_e moved between 0.27 and 0.33
+    deg from run to run."""
+    monkeypatch.setenv("EHS_LOOPCAN_DIR", str(tmp_path / "loopcan"))
+    a = _lockstep_bench(ros, tmp_path / "a", "fwdet_a", 3.0)
+    b = _lockstep_bench(ros, tmp_path / "b", "fwdet_b", 3.0)
+    both = sorted(set(a) & set(b))
+    assert len(both) >= 2970
+    diff = [k for k in both if a[k] != b[k]]
+    assert not diff, f"{len(diff)} samples differ, the first {diff[:5]}: {[(a[k], b[k]) for k in diff[:3]]}"
 
 
 def events(log: Path) -> list:
