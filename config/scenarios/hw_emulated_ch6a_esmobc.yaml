@@ -28,5 +28,7 @@ ehs_bridge:
   ros__parameters:
     can: {interface: virtual, channel: ehs_bench}
     emulator: {enabled: true, scenario: scenarios/hw_emulated_ch6a_esmobc.yaml}
-    # lockstep through the emulator: the loop waits for the controller, so the watchdogs get slack
-    safety: {command_timeout: 1.0, sensor_timeout: 2.0, angle_min: -0.2, angle_max: 1.6, pressure_max: 1.2e7}
+    # lockstep through the emulator: the loop waits for the controller, so the watchdogs get slack; no
+    # re-arm ramp at the start: the run is compared with the sim plant's, which has none (docs/safety.md)
+    safety: {command_timeout: 1.0, sensor_timeout: 2.0, angle_min: -0.2, angle_max: 1.6, pressure_max: 1.2e7,
+             rearm_ramp: 0.0}

@@ -14,6 +14,7 @@
   <exec_depend>ehs_ros</exec_depend>
   <exec_depend>ehs_runtime</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- pip: cantools (not in rosdep; scripts/requirements-bench.txt) -->
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -17,7 +17,8 @@ setup(
     description="Hardware bridge of the pump bench (MD03, encoder, pressure transmitters over CAN).",
     license="Apache-2.0",
     entry_points={"console_scripts": ["bridge_node = ehs_hw_bridge.bridge_node:main",
-                                      "bench_emulator = ehs_hw_bridge.emulator:main"],
+                                      "bench_emulator = ehs_hw_bridge.emulator:main",
+                                      "commission = ehs_hw_bridge.commission:main"],
                   # python-can finds interfaces by this group: can.Bus(interface="loopcan")
                   "can.interface": ["loopcan = ehs_hw_bridge.loopcan:LoopCanBus"]},
 )

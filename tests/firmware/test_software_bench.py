@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SIM_BOARD = ROOT / "firmware" / "sim_board.py"
 
 
-def bench_scenario(tmp_path: Path, duration: float, channel: str) -> Path:
+def bench_scenario(tmp_path: Path, duration: float, channel: str, rearm_ramp: float | None = None) -> Path:
     d = load_doc("hw_emulated_ch6a_esmobc.yaml")
     d["/**"]["ros__parameters"]["run"].update(duration=duration, window_t0=duration / 2, window_t1=duration)
     br = d["ehs_bridge"]["ros__parameters"]
@@ -28,17 +28,19 @@ def bench_scenario(tmp_path: Path, duration: float, channel: str) -> Path:
     # lockstep: the board's 100-ms frames come every 100 samples, i.e. at the run's pace, which a loaded
     # VM slows below real time (CI: 'board heartbeat: none for 364 ms' at board_timeout 0.35 s)
     br["safety"]["board_timeout"] = 5.0
+    if rearm_ramp is not None:
+        br["safety"]["rearm_ramp"] = rearm_ramp
     f = tmp_path / "fw_bench.yaml"
     f.write_text(yaml.safe_dump(d, sort_keys=False))
     return f
 
 
-def _lockstep_bench(ros, tmp_path: Path, channel: str, seconds: float) -> dict:
+def _lockstep_bench(ros, tmp_path: Path, channel: str, seconds: float, rearm_ramp: float | None = None) -> dict:
     """One lockstep run of board process + controller + bridge: {sample: tracking error}."""
     from ehs_msgs.msg import ControllerState
     from ehs_ros import topics
     tmp_path.mkdir(parents=True, exist_ok=True)
-    f = bench_scenario(tmp_path, seconds, channel)
+    f = bench_scenario(tmp_path, seconds, channel, rearm_ramp)
     n_samples = int(round(seconds * 1e3))
     got = {}
     n = ros.node(f"fw_bench_collector_{channel}")
@@ -91,8 +93,8 @@ def test_a_lockstep_run_through_the_firmware_is_deterministic(ros, tmp_path, mon
     window made the board refuse drive commands for a few samples: M_e moved between 0.27 and 0.33
     deg from run to run."""
     monkeypatch.setenv("EHS_LOOPCAN_DIR", str(tmp_path / "loopcan"))
-    a = _lockstep_bench(ros, tmp_path / "a", "fwdet_a", 3.0)
-    b = _lockstep_bench(ros, tmp_path / "b", "fwdet_b", 3.0)
+    a = _lockstep_bench(ros, tmp_path / "a", "fwdet_a", 3.0, rearm_ramp=0.5)      # a bench's ramp, at the start
+    b = _lockstep_bench(ros, tmp_path / "b", "fwdet_b", 3.0, rearm_ramp=0.5)
     both = sorted(set(a) & set(b))
     assert len(both) >= 2970
     diff = [k for k in both if a[k] != b[k]]

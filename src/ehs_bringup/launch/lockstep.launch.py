@@ -1,6 +1,7 @@
 """Plant (sim or hardware bridge) + controller from one scenario file, optionally recorded.
 
     ros2 launch ehs_bringup lockstep.launch.py params_file:=/path/to/scenario.yaml [plant:=sim|hw]
+        [calibration:=/path/to/calibration.yaml]
         [mode:=lockstep|realtime] [record:=none|ros2bag|ehs] [bag:=runs/NAME] [storage:=mcap|sqlite3]
         [wait_for_recorders:=N] [plant_prefix:=...] [controller_prefix:=...]
 
@@ -68,7 +69,7 @@ def _scenario_mode(params_file: str) -> str:
 def _graph(context):
     arg = {k: LaunchConfiguration(k).perform(context) for k in
            ("params_file", "plant", "mode", "record", "bag", "storage", "wait_for_recorders",
-            "plant_prefix", "controller_prefix")}
+            "plant_prefix", "controller_prefix", "calibration")}
     params = arg["params_file"]
     overrides = {"run.mode": arg["mode"]} if arg["mode"] else {}
     record = arg["record"]
@@ -80,8 +81,10 @@ def _graph(context):
         plant = Node(package="ehs_plant_sim", executable="plant_node", name="ehs_plant",
                      prefix=arg["plant_prefix"], parameters=[params, plant_overrides], output="screen")
     else:
+        # the bench's calibration (./ehs commission) after the bench file: its values win
+        cal = [arg["calibration"]] if arg["calibration"] else []
         plant = Node(package="ehs_hw_bridge", executable="bridge_node", name="ehs_bridge",
-                     prefix=arg["plant_prefix"], parameters=[params, overrides], output="screen")
+                     prefix=arg["plant_prefix"], parameters=[params, *cal, overrides], output="screen")
     controller = Node(package="ehs_controllers", executable="controller_node", name="ehs_controller",
                       prefix=arg["controller_prefix"], parameters=[params, overrides], output="screen")
     actions = [plant, controller]
@@ -136,6 +139,8 @@ def generate_launch_description():
         DeclareLaunchArgument("wait_for_recorders", default_value="",
                               description="recorders the plant waits for before sample 0 (default: 1 with "
                                           "record, else 0); for a recorder started in another shell"),
+        DeclareLaunchArgument("calibration", default_value="",
+                              description="plant:=hw: the bench's calibration file from ./ehs commission"),
         DeclareLaunchArgument("plant_prefix", default_value="",
                               description="command prefix of the plant/bridge process, e.g. 'chrt -f 80 taskset -c 0'"),
         DeclareLaunchArgument("controller_prefix", default_value="",

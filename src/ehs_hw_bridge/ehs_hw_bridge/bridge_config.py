@@ -32,6 +32,32 @@ class EmulatorParams:
     scenario: str = pfield("", doc="scenario file whose ehs_plant section is the emulated rig", runtime=False)
     wait_for_subscribers: int = pfield(1, doc="sensor_state readers (controller, recorders) to wait for before "
                                        "sample 0", lo=0, runtime=False)
+    # the emulated rig's truth, which commissioning (ehs_hw_bridge.commission) must find; the defaults
+    # are the bridge's default calibration, so an emulator with none of these set matches it
+    rig_md03_offset: float = pfield(0.0, doc="emulated rig: the MD03's true dead band, the speed register value "
+                                    "below which its motor does not turn", lo=0.0, hi=200.0, runtime=False)
+    rig_md03_gain: float = pfield(243.0 / 314.0, doc="emulated rig: the MD03's true speed register counts per rad/s",
+                                  unit="1/(rad/s)", lo=0.0, lo_open=True, hi=255.0, runtime=False)
+    rig_md03_direction: float = pfield(1.0, doc="emulated rig: +1 if MD03 'forward' pumps into chamber 1 (the motor's "
+                                       "wiring)", choices=(1.0, -1.0), runtime=False)
+    rig_encoder_direction: float = pfield(1.0, doc="emulated rig: the counter's true direction (its wiring)",
+                                          choices=(1.0, -1.0), runtime=False)
+    rig_encoder_zero: float = pfield(0.0, doc="emulated rig: the angle at which the board's counter reads 0 (where "
+                                     "it was powered up)", unit="rad", lo=-100.0, hi=100.0, runtime=False)
+    rig_p1_offset: float = pfield(0.0, doc="emulated rig: what transmitter 1 reads above the true pressure",
+                                  unit="Pa", lo=-5.0e6, hi=5.0e6, runtime=False)
+    rig_p2_offset: float = pfield(0.0, doc="emulated rig: what transmitter 2 reads above the true pressure",
+                                  unit="Pa", lo=-5.0e6, hi=5.0e6, runtime=False)
+
+    def rig_md03(self, bridge_md03):
+        """The emulated MD03's true mapping (the bridge's register limit)."""
+        import dataclasses
+        return dataclasses.replace(bridge_md03, offset=self.rig_md03_offset, gain=self.rig_md03_gain,
+                                   direction=self.rig_md03_direction)
+
+    def rig_encoder(self, bridge_encoder):
+        import dataclasses
+        return dataclasses.replace(bridge_encoder, direction=self.rig_encoder_direction, zero_offset=self.rig_encoder_zero)
 
 
 @dataclass(frozen=True)

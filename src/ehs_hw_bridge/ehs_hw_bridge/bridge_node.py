@@ -157,9 +157,12 @@ class BridgeNode(EhsNode, LifecycleNode):
         else:
             ready = done = None
             n = self.n_samples + 1000            # the board streams on while the loop stops
-        self.emu_thread, _core = start_emulator(plant, self.codec, self.cfg.bridge.md03, self.cfg.bridge.transmitter,
-                                                self.cfg.can.channel, n, self.dt, self.lockstep, self._stop,
-                                                ready, done)
+        # the emulated rig's truth: emulator.rig_* (its defaults are the bridge's default calibration)
+        self.emu_thread, _core = start_emulator(plant, self.codec, e.rig_md03(self.cfg.bridge.md03),
+                                                self.cfg.bridge.transmitter, self.cfg.can.channel, n, self.dt,
+                                                self.lockstep, self._stop, ready, done,
+                                                encoder=e.rig_encoder(self.cfg.bridge.encoder),
+                                                p_offsets=(e.rig_p1_offset, e.rig_p2_offset))
         self.get_logger().info(f"bench emulator on the virtual bus '{self.cfg.can.channel}' (plant of "
                                f"{e.scenario}), {'lockstep' if self.lockstep else 'real time'}")
 

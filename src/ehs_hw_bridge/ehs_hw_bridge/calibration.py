@@ -69,6 +69,11 @@ class TransmitterParams(ParamSet):
                               runtime=False)
     fault_high: float = pfield(21.0, doc="above this current the transmitter is faulty (NE 43)", unit="mA", lo=20.0,
                                hi=30.0, runtime=False)
+    p1_offset: float = pfield(0.0, doc="transmitter 1's zero offset: what it reads above the true pressure "
+                              "(commissioning measures it on the vented circuit; subtracted from the reading)", unit="Pa",
+                              lo=-5.0e6, hi=5.0e6, runtime=False)
+    p2_offset: float = pfield(0.0, doc="transmitter 2's zero offset (as p1_offset)", unit="Pa", lo=-5.0e6, hi=5.0e6,
+                              runtime=False)
 
     def validate(self):
         if self.range_max <= self.range_min:

@@ -292,6 +292,8 @@ class BridgeCore:
         self.currents = (float(v["P1Current"]), float(v["P2Current"]))
         self.p1, ok1 = pressure_from_current(v["P1Current"], p)
         self.p2, ok2 = pressure_from_current(v["P2Current"], p)
+        self.p1 -= p.p1_offset                   # the transmitters' zero offsets (commissioning)
+        self.p2 -= p.p2_offset
         self.p_valid = (ok1, ok2)
         frames = []
         if self.state == ACTIVE:

@@ -22,6 +22,7 @@ PC, or on ``--interface loopcan`` (ehs_hw_bridge.loopcan: UDP on 127.0.0.1, any 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import threading
 import time
@@ -41,11 +42,18 @@ class EmulatorCore:
     """The board and the plant, without a bus or a clock."""
 
     def __init__(self, plant: PlantConfig, codec: Codec, md03: MD03Params = MD03Params(),
-                 transmitter: TransmitterParams = TransmitterParams()):
+                 transmitter: TransmitterParams = TransmitterParams(), encoder=None,
+                 p_offsets: tuple = (0.0, 0.0)):
+        """``md03``, ``transmitter``: the rig's true MD03 mapping and transmitter range; ``encoder``
+        (an EncoderParams, optional): the board's counter - its true direction and the angle where it
+        reads 0 (default: the plant's own encoder counts); ``p_offsets``: what each transmitter reads
+        above the true pressure.  Commissioning (ehs_hw_bridge.commission) finds them."""
         self.sim = PlantSimulator(plant)
         self.codec = codec
         self.md03 = md03
         self.tx = transmitter
+        self.encoder = encoder
+        self.p_offsets = p_offsets
         self.u = 0.0
         self.seq = None
         self.commands = 0
@@ -56,10 +64,25 @@ class EmulatorCore:
     def sample_frames(self) -> list:
         m = self.sim.measure()
         k = self.sim.k
-        return [self.codec.encode("EncoderCounts", {"Counts": int(m.encoder_counts), "Sample": k & 0xFFFF}),
-                self.codec.encode("Pressures", {"P1Current": current_from_pressure(m.p1, self.tx),
-                                                "P2Current": current_from_pressure(m.p2, self.tx),
-                                                "P1": min(max(m.p1, 0.0), 6.5e7), "P2": min(max(m.p2, 0.0), 6.5e7)})]
+        counts = int(m.encoder_counts)
+        if self.encoder is not None:           # the board's counter: floor(d (angle - zero) cpr), as ehs_core.sensors
+            e = self.encoder
+            angle = self.sim.model.outputs(self.sim.x)[0]
+            counts = math.floor(e.direction * (angle - e.zero_offset) * e.counts_per_rad)
+        p1, p2 = m.p1 + self.p_offsets[0], m.p2 + self.p_offsets[1]
+        return [self.codec.encode("EncoderCounts", {"Counts": counts, "Sample": k & 0xFFFF}),
+                self.codec.encode("Pressures", {"P1Current": current_from_pressure(p1, self.tx),
+                                                "P2Current": current_from_pressure(p2, self.tx),
+                                                "P1": min(max(p1, 0.0), 6.5e7), "P2": min(max(p2, 0.0), 6.5e7)})]
+
+    def vent(self) -> None:
+        """The operator opens the bypass: both chambers go to the tank pressure (commissioning's
+        transmitter step, emulated).  The pump's own circuit (ehs_core.models.eha): state
+        (phi, phi_dot, P1, P2, omega_m)."""
+        x = list(self.sim.x)
+        x[2] = x[3] = self.sim.model.params.P_tank
+        self.sim.x = tuple(x)
+        self.sim._measured = None
 
     def status_frames(self) -> list:
         self.status_counter = (self.status_counter + 1) & 0xFF
@@ -138,13 +161,14 @@ def run_bus(core: EmulatorCore, bus, n_samples: int, dt: float, lockstep: bool, 
 
 
 def start_emulator(plant_cfg, codec: Codec, md03: MD03Params, transmitter: TransmitterParams, channel: str,
-                   n_samples: int, dt: float, lockstep: bool, stop: threading.Event, ready=None, on_done=None):
+                   n_samples: int, dt: float, lockstep: bool, stop: threading.Event, ready=None, on_done=None,
+                   encoder=None, p_offsets: tuple = (0.0, 0.0)):
     """The bench emulator on python-can's virtual bus ``channel`` in a thread of this process (the
     in-process hardware path of a simulated experiment).  ``ready()`` (optional) is polled until
     true before sample 0, then the graph gets 0.5 s to settle, as the sim plant's settle time;
     ``on_done(k)`` (optional) is called when the run is over.  Returns (thread, EmulatorCore)."""
     import can
-    core = EmulatorCore(plant_cfg, codec, md03, transmitter)
+    core = EmulatorCore(plant_cfg, codec, md03, transmitter, encoder, p_offsets)
     ebus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
 
     def body():

@@ -14,6 +14,7 @@ COMMANDS = {
     "reproduce": ("ehs_tools.reproduce", "the thesis's simulation tables beside the project's numbers"),
     "sampled": ("ehs_tools.sampled", "why a controller loses accuracy at 1 kHz, one change at a time (docs/sampled.md)"),
     "feasibility": ("ehs_tools.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
+    "commission": ("ehs_hw_bridge.commission", "bring up a pump bench: link, transmitters, MD03, encoder, safety chain -> calibration YAML"),
     "bag-check": ("ehs_record.bagcheck", "is every sample in the bag? each per-sample topic checked by sample number"),
     "bag-retime": ("ehs_record.retime", "a copy of a bag on the run's own sample time, for ros2 bag play at the run's rate"),
     "bag-repair": ("ehs_record.repair", "make a bag whose recorder died readable again (as ros2 bag reindex)"),

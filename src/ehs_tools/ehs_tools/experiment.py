@@ -201,8 +201,11 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
                 raise ConfigError(f"{where}.plant", "hw-emulated runs in lockstep here (the emulator steps on commands)")
             br = sdoc.setdefault("ehs_bridge", {}).setdefault("ros__parameters", {})
             br.setdefault("can", {"interface": "virtual", "channel": f"ehs_{_slug(label)}"})
-            # lockstep is paced by the recorder: the real-time watchdogs are relaxed to seconds
-            br.setdefault("safety", {"command_timeout": 1.0, "sensor_timeout": 2.0, "board_timeout": 2.0})
+            # lockstep is paced by the recorder: the real-time watchdogs are relaxed to seconds; and no
+            # re-arm ramp at the start: the run is compared with the sim plant's, which has none (the ramp
+            # is the bench's guard against a reset or a late controller stepping the pump, docs/safety.md)
+            br.setdefault("safety", {"command_timeout": 1.0, "sensor_timeout": 2.0, "board_timeout": 2.0,
+                                     "rearm_ramp": 0.0})
             br["emulator"] = {"enabled": True, "scenario": "<this file>", "wait_for_subscribers": 2}
         specs.append(RunSpec(label, sdoc, str(sp), plant))
     meta = {"title": e.title or Path(p).stem, "semantics": sem, "storage": storage, "windows": windows,
