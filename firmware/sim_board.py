@@ -182,7 +182,7 @@ class _LoggingBoard(logic.Board):
         was = self.running
         super().stop(reason)
         if was:
-            print(f"sim_board: motor stopped at sample {self.sample} (t {time.time():.3f}): "
+            print(f"sim_board: motor stopped at sample {self.sample} (t {time.time():.6f}): "
                   f"{reason or 'a stop command from the PC'}", flush=True)
 
     def _motor_command(self, cmd, now_us):

@@ -21,3 +21,20 @@ def test_bench_safety_injects_every_fault_and_reports_each():
     from ehs_tools.safety_bench import report
     table = report(res)
     assert all(name in table for name in cases)
+
+
+@pytest.mark.ros
+def test_bench_safety_stops_the_three_process_bench_on_every_fault_across_the_process_boundary():
+    """firmware/sim_board.py (the board's logic), bridge_node and controller_node as three processes on
+    loopcan: kill -9 / SIGSTOP of the controller, kill -9 / SIGTERM of the bridge, SIGSTOP of the board,
+    the e-stop service - each ends with the motor stopped, by whom and why docs/can_protocol.md says."""
+    r = subprocess.run([sys.executable, "-m", "ehs_tools.safety_bench", "--repeats", "1", "--json",
+                        "--only", "processes"], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    cases = json.loads(r.stdout)["cases"]
+    from ehs_tools.safety_bench import PROCESS_FAULTS
+    assert len(cases) == len(PROCESS_FAULTS), sorted(cases)
+    for name, _action, detector, reasons in PROCESS_FAULTS:
+        c = cases[f"processes: {name}"]
+        assert c["n"] == 1 and c["max_ms"] >= 0.0 and c["detector"] == detector, (name, c)
+        assert all(any(w in f for w in reasons) for f in c["fault"]), (name, c["fault"])

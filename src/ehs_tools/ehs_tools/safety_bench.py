@@ -17,6 +17,12 @@ where the actuator would see it:
 * real-time sim plant (``PlantNode.realtime_loop``): commands stop -> input 0.
 * recorder (the ``ehs_record recorder`` executable): ``kill -9`` while 1 kHz of messages flow ->
   the time between the last message sent and the last one in the bag (the data a kill loses).
+* processes (issue 18): the whole bench as three processes on a CAN bus between processes
+  (``firmware/sim_board.py --realtime``: the board's firmware logic on the EHA plant; bridge_node;
+  controller_node; loopcan): kill -9 and SIGSTOP of the controller, kill -9 and SIGTERM of the
+  bridge, SIGSTOP of the board, the e-stop service; from the signal (or the e-stop request) to the
+  board's motor stop as the firmware logs it (the bridge's trip, for a frozen board), on the wall
+  clock both processes share.  At most 3 repeats: each starts the three processes.
 
 These are wall-clock figures of a shared VM that stalls up to ~100 ms now and then: the maxima
 include such stalls; the medians are the reflexes.  The configured bound of each (a timeout, or
@@ -577,6 +583,182 @@ def _recorded(bag: Path) -> bool:
     return bool(m) and int(m.group(1)) > 0
 
 
+# ------------------------------------------------------------------------------- across processes
+PC_STOP = ("a stop command from the PC",)
+PROCESS_FAULTS = (
+    # (name, what is done, who stops the motor, the reasons the board or the bridge may give)
+    ("controller killed (kill -9)", "kill_controller", "bridge -> board", PC_STOP),
+    ("controller frozen (SIGSTOP): commands cease", "stop_controller", "bridge -> board", PC_STOP),
+    # the board's own watchdogs: commands stop (50 ms), or the heartbeat (200 ms) if it came first
+    ("bridge killed (kill -9)", "kill_bridge", "board", ("no MotorCommand", "no PC heartbeat")),
+    ("bridge terminated (SIGTERM)", "term_bridge", "bridge -> board", PC_STOP),
+    # the board's frames stop, so the controller's commands stop too: both bridge watchdogs are 20 ms
+    ("board frozen (SIGSTOP): its frames cease", "stop_board", "bridge", ("sensor timeout", "command watchdog")),
+    ("e-stop service over ROS", "estop", "bridge -> board", PC_STOP),
+)
+
+
+def _sim_board() -> Path | None:
+    """firmware/sim_board.py of the checkout (./ehs sets EHS_ROOT; else the working directory's)."""
+    for root in (os.environ.get("EHS_ROOT"), os.getcwd()):
+        if root and (Path(root) / "firmware" / "sim_board.py").exists():
+            return Path(root) / "firmware" / "sim_board.py"
+    return None
+
+
+def _process_bench_file(tmp: Path, channel: str) -> Path:
+    """hw_emulated_ch6a_esmobc in real time on a loopcan channel, the board a process of its own, the
+    bridge's watchdogs at the protocol's defaults."""
+    import yaml
+    from ehs_core.files import find_config
+    from ehs_core.yamlio import safe_load
+    with open(find_config("scenarios/hw_emulated_ch6a_esmobc.yaml")) as fh:
+        d = safe_load(fh)
+    d["/**"]["ros__parameters"]["run"].update(mode="realtime", duration=120.0, window_t0=1.0, window_t1=2.0)
+    br = d["ehs_bridge"]["ros__parameters"]
+    br["can"] = {"interface": "loopcan", "channel": channel}
+    br["emulator"] = {"enabled": False}
+    br["safety"].update(command_timeout=0.02, sensor_timeout=0.02, board_timeout=0.35, rearm_ramp=0.0)
+    f = tmp / f"{channel}.yaml"
+    f.write_text(yaml.safe_dump(d, sort_keys=False))
+    return f
+
+
+def _stop_lines(log: Path, after: float, who: str):
+    """(time, reason) of the first stop after ``after`` (wall clock) in the board's log
+    ("sim_board: motor stopped at sample N (t T): REASON") or the bridge's ("[ERROR] [T] [ehs_bridge]:
+    motor stopped: REASON")."""
+    import re
+    pat = (re.compile(r"motor stopped at sample \d+ \(t ([0-9.]+)\): (.*)") if who == "board" else
+           re.compile(r"\[(\d+\.\d+)\] \[ehs_bridge\]: motor stopped: (.*)"))
+    for line in log.read_text(errors="replace").splitlines():
+        m = pat.search(line)
+        if m and float(m.group(1)) >= after:
+            return float(m.group(1)), m.group(2)
+    return None
+
+
+def _stops(log: Path) -> list:
+    import re
+    pat = re.compile(r"motor stopped at sample \d+ \(t ([0-9.]+)\): (.*)")
+    return [(float(m.group(1)), m.group(2)) for m in map(pat.search, log.read_text(errors="replace").splitlines()) if m]
+
+
+def _last_event(log: Path) -> str:
+    ev = [("driven" if "motor driven" in x else "stopped") for x in log.read_text(errors="replace").splitlines()
+          if "motor driven" in x or "motor stopped" in x]
+    return ev[-1] if ev else ""
+
+
+def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
+    """One fault injected into the three-process bench (firmware/sim_board.py --realtime, bridge_node,
+    controller_node on loopcan): (ms from the injection to the stop, who saw it, its reason).  A run
+    that stopped by itself before the injection (a stall of this VM tripping a 20-ms watchdog) is
+    started again, twice at most."""
+    from . import procs
+    board_py = _sim_board()
+    for attempt in range(3):
+        channel = f"psafety_{uuid.uuid4().hex[:8]}"
+        f = _process_bench_file(tmp, channel)
+        env = dict(os.environ, EHS_LOOPCAN_DIR=str(tmp / f"loopcan_{channel}"))
+        blog, clog, blogb = tmp / f"board_{channel}.log", tmp / f"c_{channel}.log", tmp / f"b_{channel}.log"
+        ps = {}
+        try:
+            ps["board"] = subprocess.Popen([sys.executable, str(board_py), str(f), "--interface", "loopcan", "--channel",
+                                            channel, "--realtime", "--seconds", "120"], stdout=open(blog, "w"),
+                                           stderr=subprocess.STDOUT, env=env)
+            ps["controller"] = subprocess.Popen([procs.executable("ehs_controllers", "controller_node"), "--ros-args",
+                                                 "--params-file", str(f)], stdout=open(clog, "w"),
+                                                stderr=subprocess.STDOUT, env=env)
+            ps["bridge"] = subprocess.Popen([procs.executable("ehs_hw_bridge", "bridge_node"), "--ros-args",
+                                             "--params-file", str(f)], stdout=open(blogb, "w"),
+                                            stderr=subprocess.STDOUT, env=env)
+            if not _wait(lambda: "motor driven" in blog.read_text(errors="replace"), 60.0):
+                raise RuntimeError(f"the three-process bench did not start: {blog.read_text()[-500:]}")
+            time.sleep(1.0)                                   # the loop runs
+            # a trip before the injection (a stall of this VM past a 20-ms watchdog): start again.  The
+            # controller's own stop commands (inside the MD03 dead band) are not trips.
+            own = [r for _t, r in _stops(blog) if "a stop command from the PC" not in r]
+            if own or _stop_lines(blogb, 0.0, "bridge"):
+                log(f"ehs bench-safety: {action}: the run tripped by itself before the injection "
+                    f"({(own or ['bridge'])[0]}); again")
+                continue
+            # inject while the motor turns (a stop of a stopped motor is not logged)
+            if not _wait(lambda: _last_event(blog) == "driven", 10.0):
+                raise RuntimeError(f"{action}: the motor does not turn: {blog.read_text()[-500:]}")
+            who = "bridge" if action == "stop_board" else "board"
+            t0 = time.time()
+            if action == "kill_controller":
+                ps["controller"].send_signal(signal.SIGKILL)
+            elif action == "stop_controller":
+                ps["controller"].send_signal(signal.SIGSTOP)
+            elif action == "kill_bridge":
+                ps["bridge"].send_signal(signal.SIGKILL)
+            elif action == "term_bridge":
+                ps["bridge"].send_signal(signal.SIGTERM)
+            elif action == "stop_board":
+                ps["board"].send_signal(signal.SIGSTOP)
+            elif action == "estop":
+                r = subprocess.run([sys.executable, "-c", _ESTOP], capture_output=True, text=True, timeout=60, env=env)
+                if r.returncode != 0:
+                    raise RuntimeError(f"e-stop call failed: {r.stderr[-500:]}")
+                t0 = float(r.stdout.split()[-1])              # the instant the request went out
+            logf = blogb if who == "bridge" else blog
+            if not _wait(lambda: _stop_lines(logf, t0 - 1e-3, who) is not None, 20.0):
+                raise RuntimeError(f"{action}: no stop seen by the {who}: {logf.read_text()[-800:]}")
+            t1, reason = _stop_lines(logf, t0 - 1e-3, who)
+            return 1e3 * max(t1 - t0, 0.0), who, reason
+        finally:
+            for p in ps.values():
+                if p.poll() is None:
+                    p.send_signal(signal.SIGCONT)
+                    p.send_signal(signal.SIGINT)
+            for p in ps.values():
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+    raise RuntimeError(f"{action}: the bench stopped by itself before the injection three times")
+
+
+# the e-stop client: a process of its own (a private DDS participant), printing when it sent the request
+_ESTOP = r"""
+import time, rclpy
+from std_srvs.srv import Trigger
+rclpy.init()
+n = rclpy.create_node("bench_safety_estop")
+c = n.create_client(Trigger, "/ehs_bridge/estop")
+assert c.wait_for_service(timeout_sec=30), "no /ehs_bridge/estop"
+t0 = time.time()
+f = c.call_async(Trigger.Request())
+rclpy.spin_until_future_complete(n, f, timeout_sec=30)
+assert f.done() and f.result().success, "the e-stop was refused"
+print(t0)
+"""
+
+
+def process_cases(repeats: int, tmp: Path) -> dict:
+    """Each fault across the process boundary, ``repeats`` times (docs/can_protocol.md's bounds)."""
+    if _sim_board() is None:
+        print("ehs bench-safety: processes: firmware/sim_board.py not found (run it from the checkout): skipped",
+              file=sys.stderr)
+        return {}
+    bounds = {"kill_controller": 20.0, "stop_controller": 20.0, "kill_bridge": 50.0, "term_bridge": 0.0,
+              "stop_board": 20.0, "estop": 0.0}
+    out = {}
+    for name, action, detector, _reason in PROCESS_FAULTS:
+        times, reasons = [], set()
+        for _ in range(repeats):
+            ms, _who, reason = process_trial(tmp, action, lambda s: print(s, file=sys.stderr))
+            times.append(ms)
+            reasons.add(reason.split(":")[0].split(" for ")[0])
+        out[f"processes: {name}"] = {"detector": detector, "bound_ms": bounds[action],
+                                     "n": len(times), "p50_ms": percentile(times, 50), "max_ms": max(times),
+                                     "fault": sorted(reasons)}
+    return out
+
+
 # -------------------------------------------------------------------------------------------- report
 def report(res: dict) -> str:
     rows = ["| fault | detected by | bound | median | max | n |", "|---|---|---:|---:|---:|---:|"]
@@ -606,7 +788,7 @@ def _into(doc: Path, table: str) -> int:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ehs bench-safety", description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=20, help="injections per fault (default: %(default)s)")
-    ap.add_argument("--only", choices=("bridge", "controller", "plant", "recorder"), action="append",
+    ap.add_argument("--only", choices=("bridge", "controller", "plant", "recorder", "processes"), action="append",
                     help="measure only these groups (repeatable)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--report", metavar="RESULT.json", default=None,
@@ -625,14 +807,16 @@ def main(argv=None) -> int:
         return 2
     from .experiment import isolate_graph
     isolate_graph(lambda s: print(s, file=sys.stderr))
-    groups = a.only or ["bridge", "controller", "plant", "recorder"]
+    groups = a.only or ["bridge", "controller", "plant", "recorder", "processes"]
     fns = {"bridge": bridge_cases, "controller": controller_cases, "plant": plant_cases,
-           "recorder": recorder_cases}
+           "recorder": recorder_cases, "processes": process_cases}
     cases = {}
     with tempfile.TemporaryDirectory(prefix="ehs_bench_safety_") as d:
         for g in groups:
             print(f"ehs bench-safety: {g} ...", file=sys.stderr)
-            cases.update(fns[g](max(1, a.repeats if g != "recorder" else min(a.repeats, 8)), Path(d)))
+            # the recorder's and the processes' trials start processes each: fewer of them
+            n = a.repeats if g not in ("recorder", "processes") else min(a.repeats, 8 if g == "recorder" else 3)
+            cases.update(fns[g](max(1, n), Path(d)))
     import platform
     res = {"repeats": a.repeats, "machine": f"{platform.node()} ({os.cpu_count()} CPUs, {platform.python_version()})",
            "date": time.strftime("%Y-%m-%d"), "cases": cases}
