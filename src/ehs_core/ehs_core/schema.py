@@ -73,6 +73,11 @@ class PlantSection(ParamSet):
                                    runtime=False)
     input_limit: float = pfield(0.0, doc="actuator input saturation |u| (0 = model default; at most the model "
                                 "default)", unit="V or rad/s", lo=0.0)
+    dead_band: float = pfield(0.0, doc="the drive's dead zone: |u| below this gives no output, above it the output is "
+                              "u - sign(u) dead_band (the MD03's speed register offset; issue 19)", unit="V or rad/s",
+                              lo=0.0, hi=1.0e4)
+    dead_band_end: float = pfield(-1.0, doc="the dead zone at the end of the run: it drifts linearly from dead_band "
+                                  "at t = 0 (temperature, load; -1 = no drift)", unit="V or rad/s", lo=-1.0, hi=1.0e4)
 
 
 @dataclass(frozen=True)
@@ -116,6 +121,19 @@ class OutputParams(ParamSet):
     limit: float = pfield(0.0, doc="controller output saturation |u| (0 = model default: 10 V or omega_max)",
                           unit="V or rad/s", lo=0.0)
     safe_value: float = pfield(0.0, doc="command output on a fault (0 V / 0 rad/s)", unit="V or rad/s")
+    # the drive's dead zone, compensated on the command (issue 19; docs/identification.md)
+    dead_zone: str = pfield("none", doc="dead-zone compensation: none; fixed (the smooth inverse with dead_band); "
+                            "adaptive (the pump drive: the inverse with the dead band estimated from the delivered "
+                            "flow, ehs_core.deadzone)", choices=("none", "fixed", "adaptive"), runtime=False)
+    dead_band: float = pfield(0.0, doc="the drive's dead band to compensate (fixed), or the estimate's start "
+                              "(adaptive)", unit="V or rad/s", lo=0.0, hi=1.0e4)
+    dead_zone_smoothing: float = pfield(1.0, doc="the inverse's width around u = 0: u + b tanh(u / this), so that the "
+                                        "command does not chatter between +b and -b", unit="V or rad/s", lo=0.0,
+                                        lo_open=True, hi=1.0e4)
+    adapt_time: float = pfield(1.0, doc="adaptive: the estimate's filter time constant", unit="s", lo=0.0,
+                               lo_open=True, hi=1000.0)
+    adapt_max: float = pfield(0.0, doc="adaptive: the largest estimate (projection; 0 = half the output limit)",
+                              unit="V or rad/s", lo=0.0, hi=1.0e4)
 
     def validate(self):
         if self.limit and abs(self.safe_value) > self.limit:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+from ehs_core.deadzone import dead_zone
 from ehs_core.disturbances import Disturbance
 from ehs_core.integrators import rk4
 from ehs_core.schema import PlantConfig
@@ -35,6 +36,10 @@ class PlantSimulator:
         self.substeps = cfg.plant.substeps
         lim = cfg.input_limit
         self.limits = Limits(-lim, lim)
+        ps = cfg.plant                    # the drive's dead zone, drifting linearly over the run (issue 19)
+        self.db0 = ps.dead_band
+        self.db_rate = ((ps.dead_band_end - ps.dead_band) / cfg.run.duration
+                        if ps.dead_band_end >= 0.0 and cfg.run.duration > 0 else 0.0)
 
     def reset(self):
         p = self.cfg.plant
@@ -93,6 +98,9 @@ class PlantSimulator:
         if not math.isfinite(u):
             u = 0.0           # never integrate a NaN input; the controller side reports it
         self.u, _ = self.limits.clip(u)
-        self.x = rk4(self._rhs(self.u), self.t, self.x, self.dt, self.substeps)
+        w = self.u
+        if self.db0 > 0.0 or self.db_rate:
+            w = dead_zone(self.u, max(self.db0 + self.db_rate * self.t, 0.0))   # what the drive delivers
+        self.x = rk4(self._rhs(w), self.t, self.x, self.dt, self.substeps)
         self.k += 1
         self.t = self.k * self.dt          # no accumulated round-off in the time base

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ehs_core.deadzone import DeadZoneCompensator, FlowDeadBand
 from ehs_core.registry import CONTROLLERS, OBSERVERS
 from ehs_core.safety import SensorGuard
 from ehs_core.schema import ControllerConfig
@@ -47,6 +48,16 @@ class ControlStack:
         # observers adapted by the controller's signals (Ch. 5 NN-DOB) get every command back
         self.adapted = [o for o in self.observers if o.adapted_by_controller]
         self.held = ""            # why the actuator is stopped ('' while it runs); reset() keeps it
+        o = cfg.output
+        est = None
+        if o.dead_zone == "adaptive" and self.model.kind != "eha":
+            from ehs_core.params import ConfigError
+            raise ConfigError("output.dead_zone", f"adaptive estimates the pump drive's dead band from the EHA's "
+                                                  f"chamber flows; the model is '{self.model.kind}' (use fixed)")
+        if o.dead_zone == "adaptive":
+            est = FlowDeadBand(self.model.params, o.dead_band, o.adapt_time, o.adapt_max or 0.5 * lim,
+                               o.dead_zone_smoothing)
+        self.dz = DeadZoneCompensator(o.dead_zone, o.dead_band, o.dead_zone_smoothing, est)
         self.reset()
 
     def reset(self):
@@ -54,6 +65,7 @@ class ControlStack:
         self.controller.reset()
         for o in self.observers:
             o.reset()
+        self.dz.reset()
         self.u_prev = self.safe_value
         self.t_prev: float | None = None
         self.last: StackOutput | None = None
@@ -84,6 +96,14 @@ class ControlStack:
         lim = cfg.output_limit
         self.limits = Limits(-lim, lim)
         self.safe_value = cfg.output.safe_value
+        o = cfg.output                                  # the compensation's mode is read-only
+        if o.dead_zone == "fixed":
+            self.dz.b = o.dead_band
+        self.dz.b0, self.dz.eps = o.dead_band, o.dead_zone_smoothing
+        if self.dz.estimator is not None:
+            e = self.dz.estimator
+            e.p, e.b0, e.tc, e.b_max, e.eps = model.params, o.dead_band, o.adapt_time, o.adapt_max or 0.5 * lim, \
+                o.dead_zone_smoothing
         self.trajectory = make_trajectory(cfg.trajectory)
         self.guard.stroke = model.angle_range
         self.guard.configure(cfg.guard)
@@ -133,7 +153,12 @@ class ControlStack:
                 cmd = Command(u, cmd.u_raw, True, cmd.e1, cmd.virtual_names, cmd.virtual)
         for o in self.adapted:
             o.feedback(cmd)
-        self.u_prev = cmd.u
+        self.u_prev = cmd.u                    # the model's input: what the drive delivers once compensated
+        if self.dz.mode != "none" and not cmd.safe:
+            uc, _ = self.limits.clip(self.dz.step(cmd.u, m, dt))        # ehs_core.deadzone (DZI), adaptive
+            self.dz.u_applied = uc
+            cmd = Command(uc, cmd.u_raw, cmd.saturated, cmd.e1, cmd.virtual_names + ("dead_band_hat",),
+                          tuple(cmd.virtual) + (self.dz.b,))
         out = StackOutput(cmd, ref, estimates)
         self.last = out
         return out

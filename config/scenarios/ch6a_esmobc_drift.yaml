@@ -1,0 +1,30 @@
+# Issue 19: ch6a_esmobc.yaml with a dead zone in the simulated pump drive that drifts from 10 % of full
+# speed (31.4 rad/s) to 20 % over the run (temperature, load: the MD03's speed-register offset grows),
+# uncompensated. NOT in the thesis (its Ch. 8 names the drive's time-varying dead zone as future work).
+# Ch. 6.3.2 a) ESMOBC, dynamic surface control (6.16)-(6.19) on the ESMO (6.2); trajectory ch6_slow, load 1 kg on the drum.
+# Thesis Table 6-2 (slow, 1 kg): 0.4426 / 0.1075 / 0.1340 deg (rig experiments: the targets are orderings and magnitudes).
+# Plant and nominal model: the DERIVED bench set eha_bench_derived (Table 6-1 with D_P x10; Table 6-1 as printed
+# needs 18,000-29,000 rpm: docs/eha_parameters.md); param_set: table_6_1 selects the thesis set.
+# The true plant adds the load's inertia m r^2 and its gravity torque, which the nominal model lacks.
+/**:
+  ros__parameters:
+    run: {name: ch6a_esmobc_drift, dt: 0.001, duration: 40.0, mode: lockstep, window_t0: 20.0, window_t1: 40.0}
+    model: {type: eha, param_set: eha_bench_derived}
+ehs_plant:
+  ros__parameters:
+    plant:
+      dead_band: 31.4          # rad/s at t = 0 (10 % of the 314-rad/s pump limit)
+      dead_band_end: 62.8      # ... at the end of the run
+      param_set: eha_bench_derived
+      substeps: 8       # ./ehs convergence: 8 -> 16 changes M_e by < 5 % (docs/convergence.md)
+      initial_angle: 0.08726646259971647
+      params: {m_load: 1.0}
+ehs_controller:
+  ros__parameters:
+    trajectory: {type: ch6_slow}
+    controller:
+      type: dsc
+      params: {k1: 80.0, k2: 505.0, k3: 30.0, tau1: 0.01, tau2: 0.01}
+    observer:
+      type: esmo
+      params: {omega: 120.0}
