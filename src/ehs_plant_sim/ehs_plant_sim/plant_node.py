@@ -216,7 +216,11 @@ class PlantNode(EhsNode, Node):
         for n in names:
             if not self.count_publishers(n):
                 continue                  # not in this run (truth_every 0, no observer node, ...)
-            per_topic.append({(i.node_namespace, i.node_name) for i in self.get_subscriptions_info_by_topic(n)})
+            # a reader whose participant's node names have not been discovered yet shows as
+            # _NODE_NAME_UNKNOWN_ (rmw_fastrtps): not counted until it has a name (CI: the plant
+            # logged "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_" as the recorder it had found)
+            per_topic.append({(i.node_namespace, i.node_name) for i in self.get_subscriptions_info_by_topic(n)
+                              if i.node_name != "_NODE_NAME_UNKNOWN_"})
         if not per_topic:
             return []
         me = (self.get_namespace(), self.get_name())

@@ -683,6 +683,13 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
                 log(f"ehs bench-safety: {action}: the run tripped by itself before the injection "
                     f"({(own or ['bridge'])[0]}); again")
                 continue
+            cli = None
+            if action == "estop":        # the e-stop client, started and connected before the instant
+                cli = subprocess.Popen([sys.executable, "-c", _ESTOP], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                       stderr=subprocess.PIPE, text=True, env=env)
+                ps["estop"] = cli
+                if cli.stdout.readline().strip() != "ready":
+                    raise RuntimeError(f"the e-stop client did not connect: {cli.communicate(timeout=30)[1][-500:]}")
             # inject while the motor turns (a stop of a stopped motor is not logged)
             if not _wait(lambda: _last_event(blog) == "driven", 10.0):
                 raise RuntimeError(f"{action}: the motor does not turn: {blog.read_text()[-500:]}")
@@ -699,13 +706,17 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
             elif action == "stop_board":
                 ps["board"].send_signal(signal.SIGSTOP)
             elif action == "estop":
-                r = subprocess.run([sys.executable, "-c", _ESTOP], capture_output=True, text=True, timeout=60, env=env)
-                if r.returncode != 0:
-                    raise RuntimeError(f"e-stop call failed: {r.stderr[-500:]}")
-                t0 = float(r.stdout.split()[-1])              # the instant the request went out
+                out, err = cli.communicate("go\n", timeout=60)
+                if cli.returncode != 0:
+                    raise RuntimeError(f"e-stop call failed: {err[-500:]}")
+                t0 = float(out.split()[-1])                   # the instant the request went out
             logf = blogb if who == "bridge" else blog
-            if not _wait(lambda: _stop_lines(logf, t0 - 1e-3, who) is not None, 20.0):
-                raise RuntimeError(f"{action}: no stop seen by the {who}: {logf.read_text()[-800:]}")
+            if not _wait(lambda: _stop_lines(logf, t0 - 1e-3, who) is not None, 5.0):
+                # the motor can have stopped on a command of the controller's (inside the dead band)
+                # between the check above and the injection: a stop of a stopped motor is not logged
+                log(f"ehs bench-safety: {action}: no stop logged by the {who} after the injection "
+                    f"(last event: {_last_event(blog)}); again")
+                continue
             t1, reason = _stop_lines(logf, t0 - 1e-3, who)
             return 1e3 * max(t1 - t0, 0.0), who, reason
         finally:
@@ -719,17 +730,19 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
                 except subprocess.TimeoutExpired:
                     p.kill()
                     p.wait()
-    raise RuntimeError(f"{action}: the bench stopped by itself before the injection three times")
+    raise RuntimeError(f"{action}: three trials in a row tripped by themselves or saw no stop")
 
 
 # the e-stop client: a process of its own (a private DDS participant), printing when it sent the request
 _ESTOP = r"""
-import time, rclpy
+import sys, time, rclpy
 from std_srvs.srv import Trigger
 rclpy.init()
 n = rclpy.create_node("bench_safety_estop")
 c = n.create_client(Trigger, "/ehs_bridge/estop")
 assert c.wait_for_service(timeout_sec=30), "no /ehs_bridge/estop"
+print("ready", flush=True)
+sys.stdin.readline()
 t0 = time.time()
 f = c.call_async(Trigger.Request())
 rclpy.spin_until_future_complete(n, f, timeout_sec=30)
