@@ -262,17 +262,34 @@ class Commissioning:
         """[(byte, pump speed estimate, dP)] with the actuator at ``phi``, and (byte, count change,
         pump speed) of the step where the actuator moved (None if it never did)."""
         s = self.s
+        p_max = self.cfg.bridge.safety.pressure_max
         points, moved = [], None
         for byte in range(0, s.byte_max + 1, s.step):
-            xs = self.run(s.hold, lambda _x, b=byte: (direction, b) if b else (STOP, 0))
+            # the step's own guard, sample by sample: the motor stops at once when the actuator has moved
+            # move_counts since the step began (the small move: not the rest of a 0.3-s hold at the
+            # breakaway speed) or a pressure passes the bridge's pressure_max
+            g = {"start": None, "stop": ""}
+
+            def cmd(x, b=byte):
+                if g["start"] is None:
+                    g["start"] = x.counts
+                if not g["stop"] and abs(x.counts - g["start"]) >= s.move_counts:
+                    g["stop"] = "moved"
+                if not g["stop"] and max(x.p1, x.p2) > p_max:
+                    g["stop"] = f"pressure {max(x.p1, x.p2) / 1e6:.2f} MPa above pressure_max"
+                return (STOP, 0) if g["stop"] or not b else (direction, b)
+            xs = self.run(s.hold, cmd, until=lambda _xs: bool(g["stop"]))
+            if g["stop"].startswith("pressure"):
+                self.stop_motor(0.3)
+                raise CommissionError(f"MD03 staircase at register {byte}: {g['stop']} (dp_max above the relief?)")
+            if g["stop"] == "moved":
+                w, _dp = self._pump(xs, phi)
+                moved = (byte, xs[-1].counts - xs[0].counts, w)
+                break
             use = [x for x in xs if x.t >= xs[0].t + 0.05] if xs else []
             if len(use) < 0.5 * (s.hold - 0.05) / self.dt:
                 raise CommissionError(f"only {len(use)} samples in a {s.hold:g}-s step: the board or this PC stalls")
             w, dp = self._pump(use, phi)
-            dc = use[-1].counts - use[0].counts
-            if abs(dc) >= s.move_counts:
-                moved = (byte, dc, w)
-                break
             points.append((byte, w, dp))
             if math.isfinite(w) and dp * math.copysign(1.0, w) > s.dp_max:
                 break                                   # the pressure this direction builds: high enough
