@@ -77,7 +77,8 @@ class PlantSection(ParamSet):
                               "u - sign(u) dead_band (the MD03's speed register offset; issue 19)", unit="V or rad/s",
                               lo=0.0, hi=1.0e4)
     dead_band_end: float = pfield(-1.0, doc="the dead zone at the end of the run: it drifts linearly from dead_band "
-                                  "at t = 0 (temperature, load; -1 = no drift)", unit="V or rad/s", lo=-1.0, hi=1.0e4)
+                                  "at t = 0 (temperature, load; -1 = no drift)", unit="V or rad/s", lo=-1.0, hi=1.0e4,
+                                  runtime=False)
 
 
 @dataclass(frozen=True)
@@ -126,14 +127,14 @@ class OutputParams(ParamSet):
                             "adaptive (the pump drive: the inverse with the dead band estimated from the delivered "
                             "flow, ehs_core.deadzone)", choices=("none", "fixed", "adaptive"), runtime=False)
     dead_band: float = pfield(0.0, doc="the drive's dead band to compensate (fixed), or the estimate's start "
-                              "(adaptive)", unit="V or rad/s", lo=0.0, hi=1.0e4)
+                              "(adaptive)", unit="V or rad/s", lo=0.0, hi=1.0e4, runtime=False)
     dead_zone_smoothing: float = pfield(1.0, doc="the inverse's width around u = 0: u + b tanh(u / this), so that the "
                                         "command does not chatter between +b and -b", unit="V or rad/s", lo=0.0,
-                                        lo_open=True, hi=1.0e4)
+                                        lo_open=True, hi=1.0e4, runtime=False)
     adapt_time: float = pfield(1.0, doc="adaptive: the estimate's filter time constant", unit="s", lo=0.0,
-                               lo_open=True, hi=1000.0)
+                               lo_open=True, hi=1000.0, runtime=False)
     adapt_max: float = pfield(0.0, doc="adaptive: the largest estimate (projection; 0 = half the output limit)",
-                              unit="V or rad/s", lo=0.0, hi=1.0e4)
+                              unit="V or rad/s", lo=0.0, hi=1.0e4, runtime=False)
 
     def validate(self):
         if self.limit and abs(self.safe_value) > self.limit:

@@ -96,14 +96,8 @@ class ControlStack:
         lim = cfg.output_limit
         self.limits = Limits(-lim, lim)
         self.safe_value = cfg.output.safe_value
-        o = cfg.output                                  # the compensation's mode is read-only
-        if o.dead_zone == "fixed":
-            self.dz.b = o.dead_band
-        self.dz.b0, self.dz.eps = o.dead_band, o.dead_zone_smoothing
-        if self.dz.estimator is not None:
-            e = self.dz.estimator
-            e.p, e.b0, e.tc, e.b_max, e.eps = model.params, o.dead_band, o.adapt_time, o.adapt_max or 0.5 * lim, \
-                o.dead_zone_smoothing
+        if self.dz.estimator is not None:               # the compensation's settings are read-only
+            self.dz.estimator.p = model.params
         self.trajectory = make_trajectory(cfg.trajectory)
         self.guard.stroke = model.angle_range
         self.guard.configure(cfg.guard)
