@@ -410,6 +410,46 @@ def test_a_second_command_publisher_stops_the_pump_and_names_both_nodes(bridge):
         b.destroy_node()
 
 
+def test_a_reset_that_races_the_supervision_leaves_the_bridge_active(bridge):
+    """~/reset (an operator's service call) and the 50-Hz supervision run on different threads.  The
+    supervision saw the latched fault, then waited for the lock while the reset cleared it and
+    re-enabled the output; it must not then deactivate the bridge on what it saw before (it did: the
+    bridge stayed inactive, and every later reset said 'no latched fault' - seen in CI)."""
+    import threading
+
+    from ehs_ros.rclpy_compat import lifecycle_state
+    node, board = bridge()
+    for _ in range(3):
+        _read(node, board)
+        node.write(50.0, None)
+    node.on_estop(_trigger("Request"), _trigger("Response"))
+    assert node.io.core.state == FAULT and lifecycle_state(node) == "active"
+
+    class Probe:                      # the node's transition lock, telling when someone waits for it
+        def __init__(self, lock):
+            self.lock, self.waiting = lock, threading.Event()
+
+        def __enter__(self):
+            if threading.current_thread() is not main:
+                self.waiting.set()
+            self.lock.acquire()
+            return self
+
+        def __exit__(self, *exc):
+            self.lock.release()
+    main = threading.current_thread()
+    probe = node._transition = Probe(node._transition)
+    probe.lock.acquire()                                   # as a reset in progress holds it
+    sup = threading.Thread(target=node.supervise)
+    sup.start()
+    assert probe.waiting.wait(10.0)                        # the supervision waits for the lock
+    node.on_reset(_trigger("Request"), _trigger("Response"))   # the reset clears the fault, re-arms
+    probe.lock.release()
+    sup.join(10.0)
+    assert node.io.core.state == ACTIVE and lifecycle_state(node) == "active", (node.io.core.state,
+                                                                               lifecycle_state(node))
+
+
 def test_a_reset_at_node_level_does_not_step_the_pump_to_full_speed(bridge):
     node, board = bridge(rearm_ramp=2.0)
     for _ in range(3):

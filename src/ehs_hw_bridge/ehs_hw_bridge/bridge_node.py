@@ -238,8 +238,11 @@ class BridgeNode(EhsNode, LifecycleNode):
         io = self.io
         if io is None or io.closed:
             return
-        state = io.core.state
         with self._transition:
+            # the state is read under the lock: read before it, a ~/reset that ran in between (it holds
+            # the lock) left a stale FAULT here, the deactivation found no fault and the bridge stayed
+            # inactive for good ("reset: no latched fault" at every reset after; CI, bench-safety)
+            state = io.core.state
             if state == FAULT and lifecycle_state(self) == "active":
                 self.trigger_deactivate()        # `ros2 lifecycle get /ehs_bridge` says inactive during a latch
         if not self.composed and state == ACTIVE:
