@@ -55,6 +55,18 @@ def smooth_inverse(u: float, b: float, eps: float) -> float:
     return u + b * math.tanh(u / eps) if b > 0.0 else u
 
 
+def delivered_pump_speed(p, phi: float, p1_rate: float, p2_rate: float, dp: float, phi_rate: float,
+                         chamber1: bool) -> float:
+    """The pump speed the drive delivers [rad/s], from the pressurised chamber's continuity (2.10)
+    (``chamber1``) or (2.11): D_P w = V1/beta_e P1' + C_t dp + D_A phi' = -V2/beta_e P2' + C_t dp + D_A phi'.
+    ``p``: EHAParams of the nominal model.  Used here and by commissioning (its MD03 step)."""
+    if chamber1:
+        q = (p.V01 + p.D_A * phi) / p.beta_e * p1_rate
+    else:
+        q = -(p.V02 - p.D_A * phi) / p.beta_e * p2_rate
+    return (q + p.C_t * dp + p.D_A * phi_rate) / p.D_P
+
+
 class FlowDeadBand:
     """The adaptive estimate b^ of the pump drive's dead band from the delivered flow (see above)."""
 
@@ -72,14 +84,9 @@ class FlowDeadBand:
         prev, self.prev = self.prev, (angle, p1, p2)
         if prev is None or dt <= 0.0:
             return math.nan
-        p = self.p
-        dphi = (angle - prev[0]) / dt
-        dp = 0.5 * ((p1 - p2) + (prev[1] - prev[2]))
-        if p1 + prev[1] >= p2 + prev[2]:
-            q = (p.V01 + p.D_A * angle) / p.beta_e * (p1 - prev[1]) / dt
-        else:
-            q = -(p.V02 - p.D_A * angle) / p.beta_e * (p2 - prev[2]) / dt
-        return (q + p.C_t * dp + p.D_A * dphi) / p.D_P
+        return delivered_pump_speed(self.p, angle, (p1 - prev[1]) / dt, (p2 - prev[2]) / dt,
+                                    0.5 * ((p1 - p2) + (prev[1] - prev[2])), (angle - prev[0]) / dt,
+                                    p1 + prev[1] >= p2 + prev[2])
 
     def step(self, angle, p1, p2, u_applied: float, dt: float) -> float:
         w = self.delivered(angle, p1, p2, dt)

@@ -48,6 +48,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ehs_core.deadzone import delivered_pump_speed
 from ehs_core.params import ConfigError, ParamSet, from_mapping, pfield
 
 from .calibration import FORWARD, REVERSE, STOP
@@ -129,7 +130,7 @@ def fit_line(xs, ys):
 class Commissioning:
     """The procedure on one bus (see the module docstring)."""
 
-    def __init__(self, cfg, nominal, settings: CommissionParams, bus, dt: float, operator, emulator=None,
+    def __init__(self, cfg, nominal, settings: CommissionParams, bus, dt: float, operator,
                  log=print):
         self.cfg = cfg                     # BridgeNodeConfig of the bench file
         self.m = nominal                   # EHAParams: the nominal model (D_P, C_t, beta_e, V01, V02, D_A)
@@ -137,7 +138,6 @@ class Commissioning:
         self.bus = bus
         self.dt = dt
         self.operator = operator           # operator(action, text): the operator does it (or the emulator)
-        self.emulator = emulator
         self.log = log
         # frames decoded raw: no calibration (encoder +1 from 0, transmitters without offsets)
         raw = BridgeParams(md03=cfg.bridge.md03, encoder=dataclasses.replace(cfg.bridge.encoder, direction=1.0,
@@ -197,15 +197,12 @@ class Commissioning:
         ``phi``: the pressurised chamber's continuity (2.10)/(2.11) with phi' = 0,
         D_P w = V1/beta_e P1' + C_t (P1 - P2) = -V2/beta_e P2' + C_t (P1 - P2).  The chamber at the
         higher pressure is used: the other one's anti-cavitation valve may be open."""
-        m = self.m
         if len(ts) < 10:
             return math.nan, math.nan
         dp = sum(a - b for a, b in zip(p1, p2)) / len(ts)
-        if sum(p1) >= sum(p2):
-            q = (m.V01 + m.D_A * phi) / m.beta_e * _slope(ts, p1) + m.C_t * dp
-        else:
-            q = -(m.V02 - m.D_A * phi) / m.beta_e * _slope(ts, p2) + m.C_t * dp
-        return q / m.D_P, dp
+        chamber1 = sum(p1) >= sum(p2)
+        rate1, rate2 = (_slope(ts, p1), 0.0) if chamber1 else (0.0, _slope(ts, p2))
+        return delivered_pump_speed(self.m, phi, rate1, rate2, dp, 0.0, chamber1), dp
 
     def _pump(self, xs, phi):
         return self.pump_speed([x.t for x in xs], [x.p1 for x in xs], [x.p2 for x in xs], phi)
@@ -488,7 +485,7 @@ def main(argv=None) -> int:
     from ehs_runtime.scenario import load_yaml, node_parameters
 
     from .bridge_config import bridge_config
-    from .protocol import open_bus
+    from .protocol import Codec, open_bus
     try:
         path = find_config(a.bench)
         doc = load_yaml(path)
@@ -524,13 +521,13 @@ def main(argv=None) -> int:
             bus.shutdown()
             print(f"commission: emulator.scenario: {err}", file=sys.stderr)
             return 2
-        _th, emu_core = start_emulator(plant, Codec_of(cfg), e.rig_md03(cfg.bridge.md03), cfg.bridge.transmitter,
+        _th, emu_core = start_emulator(plant, Codec(cfg.can), e.rig_md03(cfg.bridge.md03), cfg.bridge.transmitter,
                                        cfg.can.channel, 10 ** 9, cfg.run.dt, False, stop,
                                        encoder=e.rig_encoder(cfg.bridge.encoder),
                                        p_offsets=(e.rig_p1_offset, e.rig_p2_offset))
         print(f"commission: the emulated bench on the virtual bus '{cfg.can.channel}' (rig of {e.scenario})",
               flush=True)
-    c = Commissioning(cfg, choice.params, settings, bus, cfg.run.dt, _operator(a.yes, emu_core), emu_core)
+    c = Commissioning(cfg, choice.params, settings, bus, cfg.run.dt, _operator(a.yes, emu_core))
     code = 0
     try:
         ok = c.all()
@@ -562,11 +559,6 @@ def main(argv=None) -> int:
     print(f"commission: {'PASS' if ok else 'FAIL'} ({sum(st.passed for st in c.steps)} of {len(c.steps)} steps)",
           flush=True)
     return code if code else (0 if ok else 1)
-
-
-def Codec_of(cfg):
-    from .protocol import Codec
-    return Codec(cfg.can)
 
 
 if __name__ == "__main__":

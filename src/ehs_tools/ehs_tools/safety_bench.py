@@ -624,24 +624,21 @@ def _process_bench_file(tmp: Path, channel: str) -> Path:
     return f
 
 
-def _stop_lines(log: Path, after: float, who: str):
-    """(time, reason) of the first stop after ``after`` (wall clock) in the board's log
-    ("sim_board: motor stopped at sample N (t T): REASON") or the bridge's ("[ERROR] [T] [ehs_bridge]:
-    motor stopped: REASON")."""
-    import re
-    pat = (re.compile(r"motor stopped at sample \d+ \(t ([0-9.]+)\): (.*)") if who == "board" else
-           re.compile(r"\[(\d+\.\d+)\] \[ehs_bridge\]: motor stopped: (.*)"))
-    for line in log.read_text(errors="replace").splitlines():
-        m = pat.search(line)
-        if m and float(m.group(1)) >= after:
-            return float(m.group(1)), m.group(2)
-    return None
+_STOP_PATTERNS = {"board": r"motor stopped at sample \d+ \(t ([0-9.]+)\): (.*)",            # sim_board's log
+                  "bridge": r"\[(\d+\.\d+)\] \[ehs_bridge\]: motor stopped: (.*)"}      # the bridge's latch
 
 
-def _stops(log: Path) -> list:
+def _stops(log: Path, who: str = "board") -> list:
+    """[(wall-clock time, reason)] of every motor stop in the board's log ("sim_board: motor stopped at
+    sample N (t T): REASON") or the bridge's ("[ERROR] [T] [ehs_bridge]: motor stopped: REASON")."""
     import re
-    pat = re.compile(r"motor stopped at sample \d+ \(t ([0-9.]+)\): (.*)")
+    pat = re.compile(_STOP_PATTERNS[who])
     return [(float(m.group(1)), m.group(2)) for m in map(pat.search, log.read_text(errors="replace").splitlines()) if m]
+
+
+def _stop_lines(log: Path, after: float, who: str):
+    """(time, reason) of the first stop at or after ``after``, or None."""
+    return next((x for x in _stops(log, who) if x[0] >= after), None)
 
 
 def _last_event(log: Path) -> str:
