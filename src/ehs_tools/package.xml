@@ -20,6 +20,8 @@
   <exec_depend>ehs_runtime</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip: rosbags (not in rosdep; scripts/requirements-bench.txt) -->
   <test_depend>python3-pytest</test_depend>

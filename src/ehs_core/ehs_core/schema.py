@@ -8,7 +8,7 @@ configuration is built from a nested mapping (what a scenario gives that role) b
     model: {type, param_set, params: {...}}                               # the NOMINAL model
     plant role:       plant: {param_set, substeps, initial_angle, input_limit, params: {...}}  (TRUE plant)
                       disturbance: {d1, d2, tau}, sensors: {...}, lockstep: {...}
-    controller role:  trajectory, controller: {type, params}, observer: {type, params}, guard, output
+    controller role:  trajectory, controller: {type, params}, observer: {type, params}, guard, output, excitation
     observer role:    observer: {type, params}, name
 
 Loading is strict: an unknown key, a missing key, a wrong type or an out-of-range value
@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from .disturbances import DisturbanceParams
+from .excitation import ExcitationParams
 from .files import load_param_set, param_set_names
 from .params import ConfigError, ParamSet, ParamSpec, from_mapping, pfield, specs
 from .registry import CONTROLLERS, OBSERVERS, PLANTS
@@ -248,6 +249,7 @@ class ControllerConfig:
     observer_params: Any
     guard: GuardParams
     output: OutputParams
+    excitation: ExcitationParams = ExcitationParams()
 
     @property
     def output_limit(self) -> float:
@@ -286,7 +288,7 @@ def plant_config(d: Mapping) -> PlantConfig:
 
 def controller_config(d: Mapping) -> ControllerConfig:
     d = dict(d)
-    _check_unknown(d, ("run", "model", "trajectory", "controller", "observer", "guard", "output"))
+    _check_unknown(d, ("run", "model", "trajectory", "controller", "observer", "guard", "output", "excitation"))
     run = from_mapping(RunParams, _section(d, "run"), "run")
     nominal, rest = _model_choice(_section(d, "model"), "model", "type")
     _check_unknown(rest, (), "model.")
@@ -300,6 +302,7 @@ def controller_config(d: Mapping) -> ControllerConfig:
         raise ConfigError("observer.type", f"controller '{ctype}' needs observer {' or '.join(need)}; got '{otype}'")
     guard = from_mapping(GuardParams, _section(d, "guard"), "guard")
     output = from_mapping(OutputParams, _section(d, "output"), "output")
+    excitation = from_mapping(ExcitationParams, _section(d, "excitation"), "excitation")
     model = nominal.model
     full = model.default_input_limit
     if output.limit > full:
@@ -316,7 +319,7 @@ def controller_config(d: Mapping) -> ControllerConfig:
     return ControllerConfig(
         run=run, nominal=nominal, trajectory=traj,
         controller_type=ctype, controller_params=cparams,
-        observer_type=otype, observer_params=oparams, guard=guard, output=output,
+        observer_type=otype, observer_params=oparams, guard=guard, output=output, excitation=excitation,
     )
 
 
@@ -422,4 +425,5 @@ def controller_specs(c: ControllerConfig) -> list[ParamSpec]:
     out += specs(type(c.observer_params), "observer.params.", c.observer_params)
     out += specs(GuardParams, "guard.", c.guard)
     out += specs(OutputParams, "output.", c.output)
+    out += specs(ExcitationParams, "excitation.", c.excitation)
     return out

@@ -8,7 +8,10 @@ Shapes:
 * ``ramped_cosine``: offset + A (1 - cos(w t + phase)) (1 - exp(-lam t))
   covers (3.44), Ch4 slow/fast, (5.53), (5.54) and Ch7 cases 1 and 2;
 * ``sine``: offset + A sin(w t + phase), covers Ch6 slow and fast;
-* ``constant``: a set point (bench commissioning).
+* ``constant``: a set point (bench commissioning);
+* ``multisine``, ``chirp``, ``ramps``: identification signals (ehs_core.excitation, issue 19):
+  offset + a multisine or a chirp of peak ``amplitude``, or triangles offset -+ amplitude at speeds
+  from ``speed_min`` to ``speed_max`` (in ``unit``/s) for the friction curve.
 
 The presets below are the thesis's trajectories by name (``trajectory.type``).
 """
@@ -18,6 +21,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from .excitation import Chirp, Multisine, Ramps
 from .params import ConfigError, ParamSet, pfield
 from .signals import Reference
 
@@ -27,7 +31,7 @@ DEG = math.pi / 180.0
 @dataclass(frozen=True)
 class TrajectoryParams(ParamSet):
     """``trajectory.*`` in a scenario.  ``type`` is a shape or a thesis preset name."""
-    type: str = pfield(doc="shape (ramped_cosine, sine, constant) or thesis preset (see PRESETS), whose shape "
+    type: str = pfield(doc="shape (ramped_cosine, sine, constant; multisine, chirp, ramps for identification) or thesis preset (see PRESETS), whose shape "
                        "parameters are its own", runtime=False)
     amplitude: float = pfield(0.0, doc="amplitude A (shapes only)", unit="unit", lo=-1000.0, hi=1000.0)
     omega: float = pfield(0.0, doc="angular frequency w (shapes only)", unit="rad/s", lo=0.0, hi=1000.0)
@@ -36,11 +40,34 @@ class TrajectoryParams(ParamSet):
     ramp_rate: float = pfield(1.0, doc="lam of the (1 - exp(-lam t)) start-up factor; 0 = none (shapes only)",
                               unit="1/s", lo=0.0, hi=1000.0)
     unit: str = pfield("deg", doc="unit of amplitude and offset (shapes only)", choices=("deg", "rad"))
+    # identification shapes (issue 19; ehs_core.excitation)
+    f_lo: float = pfield(0.05, doc="multisine: lowest tone; chirp: start frequency", unit="Hz", lo=0.0, hi=1.0e4)
+    f_hi: float = pfield(2.0, doc="multisine: highest tone; chirp: end frequency", unit="Hz", lo=0.0, hi=1.0e4)
+    n_tones: int = pfield(20, doc="multisine: number of tones", lo=1, hi=10000, runtime=False)
+    period: float = pfield(20.0, doc="multisine: period (1/period is its frequency resolution); chirp: sweep time",
+                           unit="s", lo=0.0, lo_open=True, hi=1.0e5, runtime=False)
+    speed_min: float = pfield(0.02, doc="ramps: the slowest speed", unit="unit/s", lo=0.0, lo_open=True, hi=1.0e4,
+                              runtime=False)
+    speed_max: float = pfield(1.0, doc="ramps: the fastest speed", unit="unit/s", lo=0.0, lo_open=True, hi=1.0e4,
+                              runtime=False)
+    n_speeds: int = pfield(8, doc="ramps: number of speeds (log-spaced), each up and down once", lo=1, hi=1000,
+                           runtime=False)
 
     def validate(self):
         if self.type not in SHAPES and self.type not in PRESETS:
             raise ConfigError("type", f"unknown trajectory '{self.type}'; valid: "
                                       f"{', '.join(sorted(SHAPES) + sorted(PRESETS))}")
+        if self.type in SHAPES:
+            # a shape parameter the shape does not read would be accepted and ignored
+            used = SHAPE_FIELDS[self.type]
+            for f in dataclasses.fields(self):
+                if f.name not in used and f.name not in ("type", "unit") and getattr(self, f.name) != f.default:
+                    raise ConfigError(f.name, f"the shape '{self.type}' does not use it (it reads "
+                                              f"{', '.join(sorted(used))})")
+            if self.type in ("multisine", "chirp") and self.f_hi < self.f_lo:
+                raise ConfigError("f_hi", f"must be >= f_lo ({self.f_lo:g})")
+            if self.type == "ramps" and self.speed_max < self.speed_min:
+                raise ConfigError("speed_max", f"must be >= speed_min ({self.speed_min:g})")
         if self.type in PRESETS:
             # a preset's shape is the thesis's: a shape parameter beside it would be accepted and ignored
             for f in dataclasses.fields(self):
@@ -102,7 +129,25 @@ class Constant:
         return Reference(t, self.c0)
 
 
-SHAPES = {"ramped_cosine", "sine", "constant"}
+class _Shape:
+    """An ehs_core.excitation signal (a tuple of value and three derivatives) as a Reference."""
+
+    def __init__(self, sig):
+        self.sig = sig
+
+    def __call__(self, t: float) -> Reference:
+        return Reference(t, *self.sig(t))
+
+
+SHAPE_FIELDS = {
+    "ramped_cosine": {"amplitude", "omega", "phase", "offset", "ramp_rate"},
+    "sine": {"amplitude", "omega", "phase", "offset"},
+    "constant": {"offset"},
+    "multisine": {"amplitude", "offset", "f_lo", "f_hi", "n_tones", "period"},
+    "chirp": {"amplitude", "offset", "f_lo", "f_hi", "period"},
+    "ramps": {"amplitude", "offset", "speed_min", "speed_max", "n_speeds"},
+}
+SHAPES = set(SHAPE_FIELDS)
 
 PI = math.pi
 # name -> (shape, kwargs, unit, thesis source)
@@ -129,6 +174,14 @@ def make_trajectory(params: TrajectoryParams):
                   offset=params.offset, ramp_rate=params.ramp_rate)
         unit = params.unit
     scale = DEG if unit == "deg" else 1.0
+    p = params
+    if shape == "multisine":
+        return _Shape(Multisine(p.amplitude * scale, p.f_lo, p.f_hi, p.n_tones, p.period, p.offset * scale))
+    if shape == "chirp":
+        return _Shape(Chirp(p.amplitude * scale, p.f_lo, p.f_hi, p.period, p.offset * scale))
+    if shape == "ramps":
+        return _Shape(Ramps(p.amplitude * scale, p.speed_min * scale, p.speed_max * scale, p.n_speeds,
+                            p.offset * scale))
     if shape == "ramped_cosine":
         return RampedCosine(scale=scale, **kw)
     if shape == "sine":

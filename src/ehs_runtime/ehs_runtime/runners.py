@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,6 +44,8 @@ class RunLog:
     est_x2: list
     est_d1: list
     est_d2: list
+    p1: list = field(default_factory=list)      # the measured chamber pressures (what the bench's bags hold)
+    p2: list = field(default_factory=list)
 
     @classmethod
     def empty(cls):
@@ -57,6 +59,9 @@ class RunLog:
         self.saturated.append(c.saturated); self.safe.append(safe)
         self.x2.append(truth.x2); self.d1.append(truth.d1); self.d2.append(truth.d2)
         self.est_x2.append(est.state("x2")); self.est_d1.append(est.d1); self.est_d2.append(est.d2)
+
+    def add_pressures(self, m) -> None:
+        self.p1.append(m.p1); self.p2.append(m.p2)
 
 
 def run_offline(scn: Scenario, shadow_observers: tuple = ()) -> RunLog:
@@ -72,6 +77,7 @@ def run_offline(scn: Scenario, shadow_observers: tuple = ()) -> RunLog:
         c = out.command
         est = out.estimates[0]
         log.add(m.t, m.k, out.reference.r, m.angle, tr, c.u, c, c.safe, est)
+        log.add_pressures(m)
         if m.k < n:
             plant.advance(c.u)
     return log
@@ -133,6 +139,7 @@ def run_continuous(scn: Scenario) -> RunLog:
         tr = plant.truth()
         r = traj(t)
         log.add(t, k, r.r, m.angle, tr, u, c, False, est)
+        log.add_pressures(m)
         if k == n:
             break
         hint = [u]
@@ -197,6 +204,7 @@ def run_hold(scn: Scenario) -> RunLog:
             obs.feedback(c)
         tr = plant.truth()
         log.add(t, k, r.r, a, tr, u, c, False, est)
+        log.add_pressures(m)
         if k == n:
             break
         plant.u = u

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from ehs_core.deadzone import DeadZoneCompensator, FlowDeadBand
+from ehs_core.excitation import Excitation
 from ehs_core.registry import CONTROLLERS, OBSERVERS
 from ehs_core.safety import SensorGuard
 from ehs_core.schema import ControllerConfig
@@ -58,6 +59,8 @@ class ControlStack:
             est = FlowDeadBand(self.model.params, o.dead_band, o.adapt_time, o.adapt_max or 0.5 * lim,
                                o.dead_zone_smoothing)
         self.dz = DeadZoneCompensator(o.dead_zone, o.dead_band, o.dead_zone_smoothing, est)
+        # closed-loop identification: a signal of the run time added to the command (ehs_core.excitation)
+        self.excitation = Excitation(cfg.excitation)
         self.reset()
 
     def reset(self):
@@ -137,6 +140,10 @@ class ControlStack:
         estimates = tuple(o.step(m, self.u_prev, dt) for o in self.observers)
         est: Estimate = estimates[0]
         cmd = self.controller.step(ref, m, est, dt)
+        if self.excitation.active:
+            v = self.excitation.value(m.t)
+            cmd = Command(cmd.u + v, cmd.u_raw + v, cmd.saturated, cmd.e1, cmd.virtual_names + ("excitation",),
+                          tuple(cmd.virtual) + (v,))
         if not math.isfinite(cmd.u) or not math.isfinite(cmd.u_raw):
             cmd = safe_command(self.safe_value, e1, f"sample {m.k}: controller output is not finite ({cmd.u_raw})")
             if self.cfg.guard.latch:

@@ -164,6 +164,7 @@ def _table(rows) -> list[str]:
 def parameters_md() -> str:
     from ehs_core import schema
     from ehs_core.disturbances import DisturbanceParams
+    from ehs_core.excitation import ExcitationParams
     from ehs_core.params import specs
     from ehs_core.registry import CONTROLLERS, OBSERVERS, PLANTS
     from ehs_core.safety import GuardParams
@@ -210,6 +211,8 @@ def parameters_md() -> str:
           "`observer.params.*`: see [Observers](#observers).", ""]
     L += group("the input guard", GuardParams, "guard.")
     L += group("the output", schema.OutputParams, "output.")
+    L += group("the input excitation (closed-loop identification; docs/identification.md)", ExcitationParams,
+               "excitation.")
     L += ["## `ehs_observer` - a shadow observer (observer_node)", "",
           "`observer.type`, `observer.params.*` as for the controller, and `name` (read-only): the label of the "
           "output topic `ehs/estimate/<name>` (default: the observer type).", ""]

@@ -1,0 +1,586 @@
+"""Identification of the EHA (2.9)-(2.14) from recorded angle, pressures and command (issue 19).
+
+The numerics behind ``./ehs identify`` (ehs_tools.identify is the command and its report); the
+method is docs/identification.md's:
+
+1. **Equation error** (linear least squares) where the model is linear in its parameters.  The
+   derivatives come from a Savitzky-Golay smoothing differentiator (Savitzky and Golay, "Smoothing
+   and differentiation of data by simplified least squares procedures", Anal. Chem. 36(8), 1964),
+   and every signal of one regression goes through the same filter, so that its lag is common:
+
+   * the torque balance (2.9):  D_A (P1 - P2) = J phi'' + B phi' + A_f S_f(phi') + tau_g,
+     linear in (J, B, A_f, tau_g) for a given Stribeck shape (tau1, tau2), which is searched on a grid;
+   * the continuity of each chamber (2.10)-(2.11):
+         D_A phi' = D_P w - C_t (P1 - P2) - (V01 + D_A phi) P1' / beta_e
+         D_A phi' = D_P w - C_t (P1 - P2) + (V02 - D_A phi) P2' / beta_e
+     with w = DZ(u; b) the drive's output (ehs_core.deadzone): linear in (D_P, C_t, 1/beta_e) for a
+     given dead band b, which is searched on a grid.
+2. **Output error** by simulation, multiple shooting (Bock and Plitt, "A multiple shooting algorithm
+   for direct solution of optimal control problems", IFAC 1984; for identification, Bock 1983 and
+   the survey of Schittkowski, *Numerical Data Fitting in Dynamical Systems*, 2002): the records are
+   cut into short segments, each simulated from its own initial state (free parameters), with the
+   recorded command held over each sample as on the bench; the residuals are the measured angle
+   and both pressures minus the simulated ones, each divided by its noise level, and the mismatch
+   of the state at the end of a segment and the start of the next.  All segments are integrated at
+   once (numpy lanes), with RK4 at ``substeps`` per sample; scipy.optimize.least_squares (trust
+   region reflective, bounds) with a finite-difference Jacobian that knows its sparsity.
+3. **Uncertainty and identifiability**: the covariance s^2 (J^T J)^-1 of the output-error fit (the
+   initial states included, so their uncertainty widens the parameters'), 95 % intervals, the
+   condition of the parameters' normalised information matrix and the directions it cannot see.
+
+Nothing here reads a clock or ROS.  The model equations are :class:`ehs_core.models.eha.EHAModel`'s,
+written for arrays (:func:`eha_rhs`; a test holds the two equal).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+GRAVITY = 9.80665
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass
+class Record:
+    """One recorded run, every sample contiguous: the command u_k held over [t_k, t_k+1) and the
+    measurements at t_k."""
+    name: str
+    dt: float
+    u: np.ndarray
+    angle: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+    source: str = ""
+    sha256: str = ""
+    scenario_yaml: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = len(self.u)
+        for name in ("angle", "p1", "p2"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{self.name}: {name} has {len(getattr(self, name))} samples, u {n}")
+
+    @property
+    def n(self) -> int:
+        return len(self.u)
+
+    def piece(self, i0: int, i1: int, name: str | None = None) -> "Record":
+        return Record(name or self.name, self.dt, self.u[i0:i1], self.angle[i0:i1], self.p1[i0:i1], self.p2[i0:i1],
+                      self.source, self.sha256, self.scenario_yaml, dict(self.meta))
+
+
+def contiguous(ks, min_len: int) -> list:
+    """(start, end) index ranges of runs of consecutive sample numbers, at least ``min_len`` long."""
+    out, i0 = [], 0
+    for i in range(1, len(ks) + 1):
+        if i == len(ks) or ks[i] != ks[i - 1] + 1:
+            if i - i0 >= min_len:
+                out.append((i0, i))
+            i0 = i
+    return out
+
+
+# ----------------------------------------------------------------------------- the model
+# the parameters the EHA identification estimates, in order; J is the total inertia about the
+# shaft (J_A plus the load's m r^2) and tau_g the gravity torque (load_sign m g r)
+EHA_PARAMS = ("J", "B", "A_f", "tau1", "tau2", "tau_g", "D_P", "C_t", "beta_e", "dead_band")
+UNITS = {"J": "kg m^2", "B": "N m s/rad", "A_f": "N m", "tau1": "s/rad", "tau2": "s/rad", "tau_g": "N m",
+         "D_P": "m^3/rad", "C_t": "m^3/(s Pa)", "beta_e": "Pa", "dead_band": "rad/s"}
+DOCS = {"J": "inertia about the shaft (J_A + m r^2)", "B": "viscous friction B_f", "A_f": "Coulomb friction A_f",
+        "tau1": "S_f's first tanh slope", "tau2": "S_f's second tanh slope", "tau_g": "gravity torque of the load",
+        "D_P": "pump displacement per commanded rad (D_P x the drive's speed gain)",
+        "C_t": "total leakage", "beta_e": "effective bulk modulus", "dead_band": "the drive's dead band b"}
+# physical bounds of the output-error search
+BOUNDS = {"J": (1e-5, 1e3), "B": (0.0, 1e5), "A_f": (0.0, 1e5), "tau1": (0.5, 5000.0), "tau2": (0.0, 500.0),
+          "tau_g": (-1e4, 1e4), "D_P": (1e-10, 1e-3), "C_t": (0.0, 1e-8), "beta_e": (1e7, 1e11),
+          "dead_band": (0.0, 1e4)}
+
+
+class Fixed:
+    """What the identification does not estimate: the geometry (D_A, V01, V02: drawings and data
+    sheets), the valves V3-V6, the pilot-operated check valves, the drive's limit and lag - the prior
+    parameter set's values."""
+
+    def __init__(self, prior):
+        p = prior
+        self.prior = prior
+        self.D_A, self.V01, self.V02 = p.D_A, p.V01, p.V02
+        self.Vmin1, self.Vmin2 = p.V_min_frac * p.V01, p.V_min_frac * p.V02
+        self.P_tank, self.P_relief, self.K_relief, self.K_check = p.P_tank, p.P_relief, p.K_relief, p.K_check
+        self.po_lock_speed, self.C_At_frac = p.po_lock_speed, p.C_At_frac
+        self.omega_max = p.omega_max
+        if p.motor_tc > 0.0:
+            raise ValueError("the prior set has a motor lag (motor_tc > 0): the identification models the drive "
+                             "as a dead zone without lag (docs/identification.md)")
+
+
+def dead_zone(u, b):
+    """DZ(u; b) on arrays (ehs_core.deadzone.dead_zone)."""
+    return np.sign(u) * np.maximum(np.abs(u) - b, 0.0)
+
+
+def drive(u, th: dict, fx: Fixed):
+    """The pump speed the drive delivers for the command u: saturated to omega_max, then the dead band."""
+    return dead_zone(np.clip(u, -fx.omega_max, fx.omega_max), th["dead_band"])
+
+
+def eha_rhs(x, w, th: dict, fx: Fixed):
+    """(2.9)-(2.12) with the valves, as EHAModel.derivatives, for arrays: x = (phi, phi', P1, P2)."""
+    phi, v, P1, P2 = x
+    DA = fx.D_A
+    dp = P1 - P2
+    torque = DA * dp - th["B"] * v - th["A_f"] * (np.tanh(th["tau1"] * v) - np.tanh(th["tau2"] * v)) - th["tau_g"]
+    acc = torque / th["J"]
+    v1 = np.maximum(fx.V01 + DA * phi, fx.Vmin1)
+    v2 = np.maximum(fx.V02 - DA * phi, fx.Vmin2)
+    q3 = fx.K_relief * np.maximum(P1 - fx.P_relief, 0.0)
+    q4 = fx.K_relief * np.maximum(P2 - fx.P_relief, 0.0)
+    q5 = fx.K_check * np.maximum(fx.P_tank - P1, 0.0)
+    q6 = fx.K_check * np.maximum(fx.P_tank - P2, 0.0)
+    leak = th["C_t"] * dp
+    qp = th["D_P"] * w
+    if fx.po_lock_speed > 0.0:
+        closed = np.abs(w) < fx.po_lock_speed
+        qp = np.where(closed, 0.0, qp)
+        leak = np.where(closed, leak * fx.C_At_frac, leak)
+    b = th["beta_e"]
+    dP1 = b / v1 * (qp - leak + q5 - q3 - DA * v)
+    dP2 = b / v2 * (-qp + leak + q6 - q4 + DA * v)
+    return v, acc, dP1, dP2
+
+
+def simulate(x0, u, dt: float, th: dict, fx: Fixed, substeps: int):
+    """Integrate every lane from x0 (4 arrays of n lanes) under the commands u (n lanes x L samples,
+    each held over its sample) with RK4; returns phi, P1, P2 (n x (L + 1): the state at every sample
+    and after the last) as the sensors see them."""
+    n, L = u.shape
+    h = dt / substeps
+    phi, v, P1, P2 = (np.array(c, dtype=float) for c in x0)
+    out = np.empty((3, n, L + 1))
+    end = np.empty((4, n))
+    for j in range(L + 1):
+        out[0, :, j], out[1, :, j], out[2, :, j] = phi, P1, P2
+        if j == L:
+            break
+        w = drive(u[:, j], th, fx)
+        x = (phi, v, P1, P2)
+        for _ in range(substeps):
+            k1 = eha_rhs(x, w, th, fx)
+            k2 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), w, th, fx)
+            k3 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), w, th, fx)
+            k4 = eha_rhs(tuple(a + h * b for a, b in zip(x, k3)), w, th, fx)
+            x = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
+        phi, v, P1, P2 = x
+    end[:] = (phi, v, P1, P2)
+    return out, end
+
+
+# ----------------------------------------------------------------------------- equation error
+def savgol(x, window: int, order: int, deriv: int, dt: float):
+    from scipy.signal import savgol_filter
+    return savgol_filter(x, window, order, deriv=deriv, delta=dt, mode="interp")
+
+
+@dataclass
+class Smoothed:
+    """The smoothed signals and derivatives of one record (one Savitzky-Golay filter for all)."""
+    phi: np.ndarray
+    v: np.ndarray
+    acc: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+    dp1: np.ndarray
+    dp2: np.ndarray
+
+
+def smooth(rec: Record, window: int, order: int = 3) -> Smoothed:
+    dt = rec.dt
+    return Smoothed(savgol(rec.angle, window, order, 0, dt), savgol(rec.angle, window, order, 1, dt),
+                    savgol(rec.angle, window, order, 2, dt), savgol(rec.p1, window, order, 0, dt),
+                    savgol(rec.p2, window, order, 0, dt), savgol(rec.p1, window, order, 1, dt),
+                    savgol(rec.p2, window, order, 1, dt))
+
+
+def noise_levels(recs: list, window: int = 7) -> tuple:
+    """(sigma_phi, sigma_p): the measurement noise.  The residual of a short Savitzky-Golay smoother
+    (``window`` samples, cubic: it follows the dynamics up to ~100 Hz at 1 kHz) has variance
+    sigma^2 (1 - h0), h0 its central weight; the angle's is floored at the encoder's resolution over
+    sqrt(12) (its quantisation)."""
+    from scipy.signal import savgol_coeffs
+    h0 = float(savgol_coeffs(window, 3)[window // 2])
+    ra, rp = [], []
+    for r in recs:
+        ra.append(r.angle - savgol(r.angle, window, 3, 0, r.dt))
+        rp.append(r.p1 - savgol(r.p1, window, 3, 0, r.dt))
+        rp.append(r.p2 - savgol(r.p2, window, 3, 0, r.dt))
+    k = 1.0 / math.sqrt(1.0 - h0)
+    sa = k * float(np.sqrt(np.mean(np.concatenate(ra) ** 2)))
+    sp = k * float(np.sqrt(np.mean(np.concatenate(rp) ** 2)))
+    steps = np.abs(np.diff(np.concatenate([r.angle for r in recs])))
+    steps = steps[steps > 0]
+    q = float(np.min(steps)) if len(steps) else 0.0
+    return max(sa, q / math.sqrt(12.0), 1e-7), max(sp, 1.0)
+
+
+@dataclass
+class EquationError:
+    theta: dict            # the estimates (initial values of the output-error fit)
+    torque_rms: float      # residual rms of the torque balance [N m]
+    flow_rms: float        # residual rms of the continuity [m^3/s]
+    grids: dict            # what was searched
+    excitation: dict = field(default_factory=dict)   # per parameter: how well the records excite it (0..1+)
+
+
+def _rel_se(A, y, sol) -> np.ndarray:
+    """Relative standard errors |se_i / theta_i| of a linear least-squares fit (the regression's own
+    residual variance; the rank/condition check of the regressors)."""
+    n, p = A.shape
+    res = y - A @ sol
+    s2 = float(res @ res) / max(n - p, 1)
+    try:
+        cov = np.linalg.inv(A.T @ A) * s2
+    except np.linalg.LinAlgError:
+        return np.full(p, np.inf)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(divide="ignore"):
+        return np.where(sol != 0, se / np.abs(sol), np.inf)
+
+
+def equation_error(recs: list, fx: Fixed, window: int, valve_margin: float = 2e5, trim: int = 0) -> EquationError:
+    """Step 1: the torque balance and the continuity by linear least squares (module docstring)."""
+    S = [smooth(r, window) for r in recs]
+    cut = max(trim, window)        # the filter's ends are extrapolations
+
+    def cat(f):
+        return np.concatenate([f(s, r)[cut:-cut] for s, r in zip(S, recs)])
+    acc, v = cat(lambda s, r: s.acc), cat(lambda s, r: s.v)
+    phi = cat(lambda s, r: s.phi)
+    p1, p2, dp1, dp2 = cat(lambda s, r: s.p1), cat(lambda s, r: s.p2), cat(lambda s, r: s.dp1), cat(lambda s, r: s.dp2)
+    dp = p1 - p2
+    y = fx.D_A * dp
+    best = None
+    tau1s = (20.0, 40.0, 60.0, 80.0, 100.0, 150.0, 200.0, 300.0, 500.0)
+    ratios = (0.01, 0.02, 0.05, 0.1, 0.2)
+    for t1 in tau1s:
+        for rt in ratios:
+            t2 = t1 * rt
+            A = np.column_stack([acc, v, np.tanh(t1 * v) - np.tanh(t2 * v), np.ones_like(v)])
+            sol, *_ = np.linalg.lstsq(A, y, rcond=None)
+            res = float(np.sqrt(np.mean((A @ sol - y) ** 2)))
+            if best is None or res < best[0]:
+                best = (res, t1, t2, sol)
+    t_rms, t1, t2, (J, B, Af, tg) = best
+    A = np.column_stack([acc, v, np.tanh(t1 * v) - np.tanh(t2 * v), np.ones_like(v)])
+    rse_t = _rel_se(A, y, np.array([J, B, Af, tg]))
+    # the continuity, where no valve V3-V6 acts (they are not in the regression)
+    ok = ((p1 > fx.P_tank + valve_margin) & (p2 > fx.P_tank + valve_margin) & (p1 < fx.P_relief - valve_margin)
+          & (p2 < fx.P_relief - valve_margin))
+    V1 = fx.V01 + fx.D_A * phi
+    V2 = fx.V02 - fx.D_A * phi
+    u_all = np.clip(np.concatenate([r.u for r in recs]), -fx.omega_max, fx.omega_max)
+    bbest = None
+    for b in np.linspace(0.0, 0.4 * fx.omega_max, 81):
+        w = np.concatenate([savgol(dead_zone(np.clip(r.u, -fx.omega_max, fx.omega_max), b), window, 3, 0, r.dt)
+                            [cut:-cut] for r in recs])
+        yy = np.concatenate([fx.D_A * v[ok], fx.D_A * v[ok]])
+        A = np.vstack([np.column_stack([w[ok], -dp[ok], -(V1 * dp1)[ok]]),
+                       np.column_stack([w[ok], -dp[ok], (V2 * dp2)[ok]])])
+        sol, *_ = np.linalg.lstsq(A, yy, rcond=None)
+        res = float(np.sqrt(np.mean((A @ sol - yy) ** 2)))
+        if bbest is None or res < bbest[0]:
+            bbest = (res, b, sol)
+    f_rms, b, (DP, Ct, inv_beta) = bbest
+    del u_all
+    w = np.concatenate([savgol(dead_zone(np.clip(r.u, -fx.omega_max, fx.omega_max), b), window, 3, 0, r.dt)
+                        [cut:-cut] for r in recs])
+    yy = np.concatenate([fx.D_A * v[ok], fx.D_A * v[ok]])
+    A = np.vstack([np.column_stack([w[ok], -dp[ok], -(V1 * dp1)[ok]]),
+                   np.column_stack([w[ok], -dp[ok], (V2 * dp2)[ok]])])
+    rse_f = _rel_se(A, yy, np.array([DP, Ct, inv_beta]))
+    # the grid-searched ones: the Stribeck knee is seen where 0.2/tau1 < |phi'| < 2/tau1 (the steep tanh
+    # turns there), the dead band where the command crosses it (both sides, in motion)
+    knee = float(np.mean((np.abs(v) > 0.2 / t1) & (np.abs(v) < 2.0 / t1)))
+    uu = np.abs(np.concatenate([r.u[cut:-cut] for r in recs]))
+    crossing = min(float(np.mean(uu < 0.8 * b)), float(np.mean(uu > 1.2 * b))) if b > 0 else \
+        float(np.mean(uu > 0.05 * fx.omega_max))
+    # excitation figure per parameter: 1 / (10 x relative standard error) for the regressions (1 =
+    # a 10 % standard error), the share of samples for the grids (x20: 1 = 5 % of the samples)
+    # the inertia is seen where the acceleration stands out of the noise the differentiator makes of
+    # the angle's (quantisation) noise: SNR of phi'' (10 = 1)
+    from scipy.signal import savgol_coeffs
+    h2 = savgol_coeffs(window, 3, deriv=2, delta=recs[0].dt)
+    sig_phi = noise_levels(recs)[0]
+    snr_acc = float(np.sqrt(np.mean(acc ** 2))) / (sig_phi * float(np.linalg.norm(h2)))
+    exc = {"J": min(0.1 / rse_t[0], snr_acc / 10.0), "B": 0.1 / rse_t[1], "A_f": 0.1 / rse_t[2], "tau_g": 0.1 / rse_t[3],
+           "D_P": 0.1 / rse_f[0], "C_t": 0.1 / rse_f[1], "beta_e": 0.1 / rse_f[2],
+           "tau1": 20.0 * knee, "tau2": 0.1 / rse_t[2], "dead_band": 20.0 * crossing}
+    pr = fx.prior
+    theta = {"J": J, "B": B, "A_f": Af, "tau1": t1, "tau2": t2, "tau_g": tg, "D_P": DP, "C_t": Ct,
+             "beta_e": 1.0 / inv_beta if inv_beta > 0 else pr.beta_e, "dead_band": b}
+    # a regression that came out unphysical starts the refinement from the prior set
+    for k, fallback in (("J", pr.J_A), ("B", pr.B), ("A_f", pr.A_f), ("D_P", pr.D_P), ("C_t", pr.C_t)):
+        lo, hi = BOUNDS[k]
+        if not lo < theta[k] < hi:
+            theta[k] = fallback
+    return EquationError({k: float(v) for k, v in theta.items()}, t_rms, f_rms,
+                         {"tau1": tau1s, "tau2/tau1": ratios, "dead_band": (0.0, 0.4 * fx.omega_max, 81)},
+                         {k: float(min(v, 1e6)) for k, v in exc.items()})
+
+
+# ----------------------------------------------------------------------------- output error
+@dataclass
+class Segments:
+    """The records cut into segments of L samples (lanes), with the chain of neighbours."""
+    u: np.ndarray           # lanes x L
+    y: np.ndarray           # 3 x lanes x (L + 1): measured phi, P1, P2 at the segment's samples and the next
+    x0: np.ndarray          # 4 x lanes: smoothed initial states
+    follows: np.ndarray     # lane i's successor in the same record (when it is a lane too), or -1
+    start: list             # lane -> (record index, first sample)
+
+
+def segments(recs: list, L: int, window: int, budget: int = 0) -> Segments:
+    """Every record cut into segments of L samples; with a ``budget`` (samples), that many samples'
+    worth of segments spread evenly over the records (a chain is kept where neighbours both stay)."""
+    us, ys, x0s, start = [], [], [], []
+    for ri, r in enumerate(recs):
+        s = smooth(r, window)
+        for i in range((r.n - 1) // L):
+            a, b = i * L, (i + 1) * L
+            us.append(r.u[a:b])
+            ys.append((r.angle[a:b + 1], r.p1[a:b + 1], r.p2[a:b + 1]))
+            x0s.append((s.phi[a], s.v[a], s.p1[a], s.p2[a]))
+            start.append((ri, a))
+    if not us:
+        raise ValueError(f"no record is longer than one segment ({L} samples)")
+    keep = list(range(len(us)))
+    if budget and len(us) * L > budget:
+        k = max(1, budget // L)
+        keep = sorted(set(int(round(x)) for x in np.linspace(0, len(us) - 1, k)))
+    pos = {start[i]: j for j, i in enumerate(keep)}
+    follows = [pos.get((start[i][0], start[i][1] + L), -1) for i in keep]
+    return Segments(np.array([us[i] for i in keep]), np.transpose(np.array([ys[i] for i in keep]), (1, 0, 2)),
+                    np.array([x0s[i] for i in keep]).T, np.array(follows), [start[i] for i in keep])
+
+
+STATE_SCALE = (1e-3, 1e-2, 1e5, 1e5)       # rad, rad/s, Pa, Pa: the initial states' units in the search
+
+
+@dataclass
+class OutputError:
+    theta: dict
+    se: dict                 # standard errors
+    cost: float
+    nfev: int
+    status: str
+    s2: float                # residual variance (normalised units)
+    condition: float         # of the normalised information matrix of the parameters
+    weak: list               # (eigenvalue ratio, {param: weight}) of its poorly seen directions
+    correlation: dict        # the largest |correlations|: (a, b) -> r
+    at_bound: list
+    rms: dict                # residual rms per channel in physical units
+    n_segments: int
+    x0: dict = None          # (record, first sample) -> the segment's fitted initial state
+
+
+def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple, L: int, window: int,
+                 substeps: int, max_nfev: int = 60, defect_weight: float = 3.0, x0_init: dict | None = None,
+                 budget: int = 0, log=None) -> OutputError:
+    """Step 2 (module docstring): multiple shooting, least_squares over the free parameters and every
+    segment's initial state."""
+    from scipy.optimize import least_squares
+
+    seg = segments(recs, L, window, budget)
+    if x0_init:
+        # initial states fitted by an earlier stage where a segment starts at one of its starts
+        for j, st in enumerate(seg.start):
+            if st in x0_init:
+                seg.x0[:, j] = x0_init[st]
+    nl = seg.u.shape[0]
+    dt = recs[0].dt
+    nf = len(free)
+    scale = np.array([abs(theta0[k]) if theta0[k] != 0 else 1.0 for k in free])
+    ss = np.array(STATE_SCALE)
+    lo = np.concatenate([[BOUNDS[k][0] / s for k, s in zip(free, scale)], np.full(4 * nl, -np.inf)])
+    hi = np.concatenate([[BOUNDS[k][1] / s for k, s in zip(free, scale)], np.full(4 * nl, np.inf)])
+    z0 = np.concatenate([[theta0[k] / s for k, s in zip(free, scale)], (seg.x0 / ss[:, None]).T.ravel()])
+    z0 = np.clip(z0, lo, hi)
+    sig = np.array([sigma[0], sigma[1], sigma[1]])
+    chain = np.nonzero(seg.follows >= 0)[0]
+    dscale = ss * 1.0
+
+    def unpack(z):
+        th = dict(theta0)
+        for k, s, v in zip(free, scale, z[:nf]):
+            th[k] = v * s
+        x0 = z[nf:].reshape(nl, 4).T * ss[:, None]
+        return th, x0
+
+    def residuals(z):
+        th, x0 = unpack(z)
+        out, end = simulate(x0, seg.u, dt, th, fx, substeps)
+        r = ((out[:, :, :-1] - seg.y[:, :, :-1]) / sig[:, None, None])      # 3 x lanes x L
+        parts = [np.transpose(r, (1, 0, 2)).reshape(nl, -1)]               # lane-major
+        d = (end[:, chain] - x0[:, seg.follows[chain]]) / dscale[:, None] * defect_weight
+        res = np.concatenate([parts[0].ravel(), d.T.ravel()])
+        return np.where(np.isfinite(res), res, 1e6)
+
+    m_data = nl * 3 * L
+    m = m_data + 4 * len(chain)
+    nxt = seg.follows[chain]
+
+    def jacobian(z):
+        """Finite differences, grouped: a segment's simulation depends on its own initial state only, so
+        one perturbed simulation gives a state component's columns for every segment at once; a defect's
+        dependence on the next segment's initial state is -weight (analytic).  Sparse (CSR)."""
+        from scipy.sparse import coo_matrix
+        th, x0 = unpack(z)
+        base_out, base_end = simulate(x0, seg.u, dt, th, fx, substeps)
+        eps = np.sqrt(np.finfo(float).eps)
+
+        def diffs(out, end, hstep):
+            dd = (out[:, :, :-1] - base_out[:, :, :-1]) / sig[:, None, None] / hstep      # 3 x lanes x L
+            blk = np.transpose(dd, (1, 0, 2)).reshape(nl, 3 * L)
+            de = (end - base_end)[:, chain] / dscale[:, None] * defect_weight / hstep        # 4 x chain
+            return blk, de
+        R, C, V = [], [], []
+        all_rows = np.arange(m)
+        for i in range(nf):                       # the model's parameters: one simulation each
+            zz = z.copy()
+            hstep = eps * max(abs(z[i]), 1.0)
+            if zz[i] + hstep > hi[i]:
+                hstep = -hstep
+            zz[i] += hstep
+            th2, _ = unpack(zz)
+            out, end = simulate(x0, seg.u, dt, th2, fx, substeps)
+            blk, de = diffs(out, end, hstep)
+            R.append(all_rows)
+            C.append(np.full(m, i))
+            V.append(np.concatenate([blk.ravel(), de.T.ravel()]))
+        rows = np.arange(nl)[:, None] * 3 * L + np.arange(3 * L)[None, :]
+        drow = m_data + 4 * np.arange(len(chain))
+        for c in range(4):                        # each initial-state component, every segment at once
+            hstep = eps * max(float(np.max(np.abs(z[nf + c::4]))), 1.0)
+            x2 = x0.copy()
+            x2[c] += hstep * ss[c]
+            out, end = simulate(x2, seg.u, dt, th, fx, substeps)
+            blk, de = diffs(out, end, hstep)
+            cols = nf + 4 * np.arange(nl) + c
+            R.append(rows.ravel())
+            C.append(np.repeat(cols, 3 * L))
+            V.append(blk.ravel())
+            for cc in range(4):                   # the end state's component cc against x0's component c
+                R.append(drow + cc)
+                C.append(cols[chain])
+                V.append(de[cc])
+            R.append(drow + c)                    # - x0 of the next segment
+            C.append(nf + 4 * nxt + c)
+            V.append(np.full(len(chain), -defect_weight * ss[c] / dscale[c]))
+        return coo_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
+                          shape=(m, len(z))).tocsr()
+    res = least_squares(residuals, z0, jac=jacobian, bounds=(lo, hi), method="trf", tr_solver="lsmr",
+                        x_scale="jac", max_nfev=max_nfev, verbose=0, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    th, x0_fit = unpack(res.x)
+    # covariance s^2 (J^T J)^-1, its parameters' block: the inverse of the Schur complement
+    # A - B D^-1 B^T of J^T J (D: the initial states' block, sparse) - the initial states' uncertainty
+    # widens the parameters'
+    import scipy.sparse
+    from scipy.sparse.linalg import splu
+    Jm = res.jac.tocsc() if hasattr(res.jac, "tocsc") else np.asarray(res.jac)
+    dof = max(m - len(res.x), 1)
+    s2 = 2.0 * res.cost / dof
+    JTJ = (Jm.T @ Jm).tocsc()
+    A = JTJ[:nf, :nf].toarray()
+    Bm = JTJ[:nf, nf:].toarray()
+    D = JTJ[nf:, nf:].tocsc()
+    D = D + 1e-12 * float(abs(D).max()) * scipy.sparse.identity(D.shape[0], format="csc")
+    info = A - Bm @ splu(D).solve(Bm.T)
+    cp = np.linalg.pinv(info, rcond=1e-14) * s2
+    se = {k: float(math.sqrt(max(cp[i, i], 0.0)) * s) for i, (k, s) in enumerate(zip(free, scale))}
+    # identifiability: that information normalised to unit diagonal; small eigenvalues = directions
+    # of parameter space the data cannot see
+    dg = np.sqrt(np.maximum(np.diag(info), 1e-300))
+    N = info / np.outer(dg, dg)
+    ev, evec = np.linalg.eigh(N)
+    ev = np.maximum(ev, 0.0)
+    cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
+    weak = []
+    for i in range(nf):
+        ratio = ev[i] / ev[-1] if ev[-1] > 0 else 0.0
+        if ratio < 1e-4:
+            comp = {k: round(float(evec[j, i]), 3) for j, k in enumerate(free) if abs(evec[j, i]) > 0.2}
+            weak.append((float(ratio), comp))
+    corr = {}
+    sd = np.sqrt(np.maximum(np.diag(cp), 1e-300))
+    R = cp / np.outer(sd, sd)
+    for i in range(nf):
+        for j in range(i + 1, nf):
+            if abs(R[i, j]) > 0.9:
+                corr[(free[i], free[j])] = float(R[i, j])
+    at_bound = [k for k, v in zip(free, res.x[:nf]) if np.isclose(v, lo[free.index(k)], rtol=1e-6, atol=1e-12)
+                or np.isclose(v, hi[free.index(k)], rtol=1e-6, atol=1e-12)]
+    fr = res.fun[:m_data].reshape(nl, 3, L)
+    rms = {"angle": float(np.sqrt(np.mean(fr[:, 0] ** 2)) * sigma[0]),
+           "p1": float(np.sqrt(np.mean(fr[:, 1] ** 2)) * sigma[1]),
+           "p2": float(np.sqrt(np.mean(fr[:, 2] ** 2)) * sigma[1])}
+    if log:
+        log(f"output error: {res.nfev} evaluations, cost {res.cost:.4g}, {res.message}")
+    return OutputError({k: float(v) for k, v in th.items()}, se, float(res.cost), int(res.nfev), str(res.message),
+                       float(s2), cond, weak, corr, at_bound, rms, nl,
+                       {st: x0_fit[:, j].copy() for j, st in enumerate(seg.start)})
+
+
+def nrmse_fit(y, yhat) -> float:
+    """The fit figure 100 (1 - |y - yhat| / |y - mean(y)|) [%] (100 = exact; 0 = no better than the mean)."""
+    y, yhat = np.asarray(y, float), np.asarray(yhat, float)
+    den = float(np.linalg.norm(y - y.mean()))
+    return 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / den) if den > 0 else math.nan
+
+
+@dataclass
+class Result:
+    """What :func:`identify_eha` found: the estimates, their uncertainty, and how it got there."""
+    theta: dict
+    se: dict
+    equation_error: EquationError
+    stages: list             # OutputError per segment length
+    sigma: tuple
+    free: tuple
+    fixed: dict              # name -> value of what was not estimated
+
+
+def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, window: int = 31, stages: tuple = (10, 50, 100),
+                 substeps: int = 8, max_nfev: int = 40, budget: int = 60000, log=None) -> Result:
+    """Equation error, then output error over segments of growing length (each stage starts from the
+    last one's parameters and initial states: short segments keep the first stage near the equation
+    error's convex problem, long ones see the slow dynamics; Bock's multiple shooting is used the same
+    way to widen the region of convergence)."""
+    fx = Fixed(prior)
+    for r in recs:
+        if abs(r.dt - recs[0].dt) > 1e-12:
+            raise ValueError(f"records of different sample periods ({r.name}: {r.dt}, {recs[0].name}: {recs[0].dt})")
+    ee = equation_error(recs, fx, window)
+    theta = dict(ee.theta)
+    sig = noise_levels(recs)
+    if log:
+        log(f"equation error: torque rms {ee.torque_rms:.3g} N m, flow rms {ee.flow_rms:.3g} m^3/s; noise: angle "
+            f"{sig[0]:.3g} rad, pressure {sig[1]:.3g} Pa")
+    out, x0 = [], None
+    for L in stages:
+        oe = output_error(recs, fx, theta, free, sig, L, window, substeps, max_nfev=max_nfev, x0_init=x0,
+                          budget=budget, log=log)
+        theta, x0 = dict(oe.theta), oe.x0
+        out.append(oe)
+        # the next stage weighs each channel by this one's residual (the maximum-likelihood weighting
+        # of a Gaussian error of unknown level per channel), never below the measurement noise
+        sig = (max(oe.rms["angle"], sig[0]), max(0.5 * (oe.rms["p1"] + oe.rms["p2"]), sig[1]))
+        if log:
+            log(f"  segments of {L} samples ({oe.n_segments}): " + ", ".join(f"{k} {theta[k]:.4g}" for k in free))
+    last = out[-1]
+    fixed = {"D_A": prior.D_A, "V01": prior.V01, "V02": prior.V02, "omega_max": prior.omega_max,
+             "P_relief": prior.P_relief, "K_relief": prior.K_relief, "K_check": prior.K_check,
+             "P_tank": prior.P_tank}
+    fixed.update({k: theta[k] for k in EHA_PARAMS if k not in free})
+    return Result(theta, last.se, ee, out, sig, tuple(free), fixed)

@@ -1,0 +1,428 @@
+"""Identify the bench's model from its bags: a named parameter set with its provenance (issue 19).
+
+    ./ehs identify BAG... --out config/plants/NAME.yaml [--validate BAG...] [--prior eha_bench_derived]
+                   [--report DIR] [--fix tau1,tau2] [--skip 1.0] [--load-mass KG --drum-radius M] [--json]
+
+Reads the command, the angle and both pressures of every bag (any ehs bag: the simulator's, the
+bridge's, a ``ros2 bag record`` of the graph), estimates the parameters of (2.9)-(2.14) and the
+drive's dead band (ehs_tools.ident: equation error, then output error by multiple shooting), and
+writes
+
+* ``--out``: a parameter set (``model``, ``params`` as every set in config/plants, selectable with
+  ``param_set: NAME``) with an ``identified`` block: the bags and their sha256, date, git commit,
+  every estimate with its 95 % interval and whether the data identified it, the values that were
+  fixed, the validation figures;
+* ``--report``: report.md, report.json and plots/ (the validation records measured vs simulated
+  with the identified model and with the prior set).
+
+Validation: each ``--validate`` bag (records the fit did not see) is re-run in closed loop with
+the identified plant - its own scenario (stored in the bag) with the identified parameters in
+place of the plant's - and compared with what was measured: the fit figure
+NRMSE = 100 (1 - |y - y_sim| / |y - mean(y)|) per channel.  A bag without its scenario is simulated
+in open loop from its first sample (an integrating actuator drifts there: read the figure with that).
+
+docs/identification.md explains the method, the experiments to record and how to read the report.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ehs_core import jsonio
+from ehs_core.files import load_param_set
+from ehs_core.params import ConfigError
+
+from . import ident
+
+GRAVITY = ident.GRAVITY
+
+
+class IdentifyError(Exception):
+    pass
+
+
+def bag_sha256(path: Path) -> str:
+    """sha256 over the bag's files (names and bytes, in name order)."""
+    h = hashlib.sha256()
+    for f in sorted(p for p in Path(path).rglob("*") if p.is_file()):
+        h.update(f.relative_to(path).as_posix().encode())
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def _declared_load(meta: dict) -> tuple:
+    """(m_load, r_drum, load_sign) as the bag's run declared them (a simulated plant's parameters),
+    or None."""
+    p = meta.get("ehs.parameters")
+    try:
+        tp = p["plant"]["true"]["params"]
+        return float(tp["m_load"]), float(tp["r_drum"]), float(tp["load_sign"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def records_from_bag(path: str, skip: float, min_len: int) -> list:
+    """The bag's contiguous stretches of samples with a command and valid sensors, after ``skip`` s."""
+    from ehs_record import bagio
+    run = bagio.read_run(path)
+    dt = run.dt
+    u = dict(zip(run.k, run.u))
+    safe = dict(zip(run.k, run.safe))
+    ks = [k for k in run.k if k * dt >= skip and k in run.sensors and not safe[k]
+          and all(math.isfinite(v) for v in run.sensors[k]) and math.isfinite(u[k])]
+    pieces = ident.contiguous(ks, min_len)
+    if not pieces:
+        raise IdentifyError(f"{path}: no stretch of {min_len} consecutive samples with a command and valid sensors "
+                            f"after {skip:g} s (samples: {len(run.k)}, usable: {len(ks)})")
+    sha = bag_sha256(Path(path))
+    out = []
+    for i, (a, b) in enumerate(pieces):
+        kk = ks[a:b]
+        name = run.label if len(pieces) == 1 else f"{run.label}#{i}"
+        out.append(ident.Record(name, dt, np.array([u[k] for k in kk]),
+                                np.array([run.sensors[k][0] for k in kk]), np.array([run.sensors[k][1] for k in kk]),
+                                np.array([run.sensors[k][2] for k in kk]), source=str(path), sha256=sha,
+                                scenario_yaml=run.metadata.get("ehs.scenario_yaml", ""),
+                                meta={"k0": kk[0], "load": _declared_load(run.metadata)}))
+    return out
+
+
+# ----------------------------------------------------------------------------- the parameter set
+def param_set_values(theta: dict, prior, load: tuple) -> dict:
+    """The nominal model's parameters (what config/plants sets hold) from the estimates: J_A is the
+    shaft's inertia less the declared load's m r^2."""
+    m, r, _sign = load
+    vals = {f: getattr(prior, f) for f in ("B", "A_f", "J_A", "D_A", "D_P", "beta_e", "C_t", "V01", "V02",
+                                           "tau1", "tau2")}
+    vals.update(B=theta["B"], A_f=theta["A_f"], J_A=theta["J"] - m * r * r, D_P=theta["D_P"],
+                beta_e=theta["beta_e"], C_t=theta["C_t"], tau1=theta["tau1"], tau2=theta["tau2"])
+    return {k: float(v) for k, v in vals.items()}
+
+
+def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3) -> dict:
+    """Per parameter: identified or not, and why not.  Three checks, each of which alone has been seen
+    to pass on records that cannot tell (docs/identification.md): the output-error interval (it is
+    local: at a wrong optimum it can be narrow), the records' excitation of the parameter (the
+    equation-error regressions' relative standard errors, the acceleration's signal-to-noise ratio, the
+    share of samples on the friction knee and across the dead band: ident.equation_error), and the
+    search bounds."""
+    last = res.stages[-1]
+    weak_members = {}
+    for ratio, comp in last.weak:
+        for k, w in comp.items():
+            if abs(w) >= 0.5:
+                weak_members[k] = ratio
+    out = {}
+    for k in res.free:
+        v, se = res.theta[k], res.se[k]
+        half = 1.96 * se
+        why = []
+        if k in last.at_bound:
+            why.append("at its bound")
+        if v != 0 and half / abs(v) > rel_ci:
+            why.append(f"95 % interval +-{100 * half / abs(v):.0f} %")
+        ex = res.equation_error.excitation.get(k, math.inf)
+        if ex < min_excitation:
+            why.append(f"the records hardly excite it (excitation {ex:.2f} < {min_excitation:g})")
+        caution = ""
+        if k in weak_members:
+            others = sorted({kk for _r, comp in last.weak if k in comp for kk in comp if kk != k})
+            caution = (f"moves with {', '.join(others)} in a direction the records barely separate (eigenvalue "
+                       f"ratio {weak_members[k]:.1e}): a model error shifts them together")
+        out[k] = {"value": v, "ci95": half, "unit": ident.UNITS[k], "doc": ident.DOCS[k], "excitation": ex,
+                  "identified": not why, "why_not": "; ".join(why), "caution": caution}
+    return out
+
+
+def validate(rec: ident.Record, theta: dict, prior_name: str, prior, load: tuple) -> dict:
+    """Closed-loop replay of the record's own scenario with the identified plant (or open loop)."""
+    vals = param_set_values(theta, prior, load)
+    ident_sim = _replay(rec, vals, theta["dead_band"], prior_name, load) if rec.scenario_yaml else None
+    mode = "closed-loop replay of the bag's scenario"
+    if ident_sim is None:
+        mode = "open loop from the first sample (no scenario in the bag)"
+        ident_sim = _open_loop(rec, theta, prior)
+    prior_theta = {"J": prior.J_A + load[0] * load[1] ** 2, "B": prior.B, "A_f": prior.A_f, "tau1": prior.tau1,
+                   "tau2": prior.tau2, "tau_g": load[2] * load[0] * GRAVITY * load[1], "D_P": prior.D_P,
+                   "C_t": prior.C_t, "beta_e": prior.beta_e, "dead_band": 0.0}
+    prior_vals = param_set_values(prior_theta, prior, load)
+    prior_sim = (_replay(rec, prior_vals, 0.0, prior_name, load) if rec.scenario_yaml else None) \
+        or _open_loop(rec, prior_theta, prior)
+    fig = {}
+    for name, sim in (("identified", ident_sim), ("prior", prior_sim)):
+        fig[name] = {ch: ident.nrmse_fit(getattr(rec, ch), sim[ch]) for ch in ("angle", "p1", "p2")}
+    return {"record": rec.name, "bag": rec.source, "sha256": rec.sha256, "mode": mode, "nrmse": fig,
+            "series": {"identified": ident_sim, "prior": prior_sim}}
+
+
+def _replay(rec: ident.Record, vals: dict, dead_band: float, prior_name: str, load: tuple) -> dict | None:
+    from ehs_runtime.runners import run
+    from ehs_runtime.scenario import load_scenario
+    doc = yaml.safe_load(rec.scenario_yaml)
+    try:
+        plant = doc["ehs_plant"]["ros__parameters"]["plant"]
+    except (KeyError, TypeError):
+        return None
+    plant["param_set"] = prior_name
+    plant["params"] = dict(vals, m_load=load[0], r_drum=load[1], load_sign=load[2])
+    plant["dead_band"] = float(dead_band)
+    plant.pop("dead_band_end", None)
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        yaml.safe_dump(doc, f)
+        tmp = f.name
+    try:
+        log = run(load_scenario(tmp))
+    except ConfigError:
+        return None
+    finally:
+        os.unlink(tmp)
+    k0 = rec.meta.get("k0", 0)
+    sl = slice(k0, k0 + rec.n)
+    out = {"angle": np.array(log.y)[sl], "p1": np.array(log.p1)[sl], "p2": np.array(log.p2)[sl]}
+    if len(out["angle"]) != rec.n:
+        return None
+    return out
+
+
+def _open_loop(rec: ident.Record, theta: dict, prior) -> dict:
+    fx = ident.Fixed(prior)
+    s = ident.smooth(rec, 31)
+    x0 = np.array([[s.phi[0]], [s.v[0]], [s.p1[0]], [s.p2[0]]])
+    out, _ = ident.simulate(x0, rec.u[None, :-1], rec.dt, theta, fx, 8)
+    return {"angle": out[0, 0], "p1": out[1, 0], "p2": out[2, 0]}
+
+
+# ----------------------------------------------------------------------------- report
+def plot_validation(v: dict, rec: ident.Record, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = np.arange(rec.n) * rec.dt
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    for ax, ch, scale, unit in zip(axes, ("angle", "p1", "p2"), (180 / math.pi, 1e-6, 1e-6), ("deg", "MPa", "MPa")):
+        ax.plot(t, getattr(rec, ch) * scale, "k", lw=0.8, label="measured")
+        ax.plot(t, v["series"]["identified"][ch] * scale, "C0", lw=0.8,
+                label=f"identified model (fit {v['nrmse']['identified'][ch]:.1f} %)")
+        ax.plot(t, v["series"]["prior"][ch] * scale, "C3", lw=0.6, alpha=0.7,
+                label=f"prior set (fit {v['nrmse']['prior'][ch]:.1f} %)")
+        ax.set_ylabel(f"{ch} [{unit}]")
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s] (from the record's first usable sample)")
+    fig.suptitle(f"validation: {rec.name} ({v['mode']})")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                              cwd=Path(__file__).resolve().parent).stdout.strip()
+    except Exception:  # noqa: BLE001
+        return ""
+
+
+def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_name: str, prior, load: tuple,
+                  recs: list, vals: list, judged: dict) -> dict:
+    params = param_set_values(res.theta, prior, load)
+    last = res.stages[-1]
+    m, r, sign = load
+    bags = {}
+    for rc in recs:
+        b = bags.setdefault(rc.source, {"path": rc.source, "sha256": rc.sha256, "samples": 0})
+        b["samples"] += rc.n
+    est = {}
+    for k, j in judged.items():
+        key = {"J": "J_total", "tau_g": "tau_gravity"}.get(k, k)
+        est[key] = dict(j)
+    identified = {
+        "tool": "ehs identify (docs/identification.md)", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "git_commit": git_commit(), "prior": prior_name, "model": "eha (2.9)-(2.14) + drive dead band",
+        "bags": list(bags.values()),
+        "declared_load": {"m_load": m, "r_drum": r, "load_sign": sign,
+                          "J_A": "J_total - m_load r_drum^2",
+                          "m_load_from_tau_gravity": (res.theta["tau_g"] / (sign * GRAVITY * r)) if r > 0 else None},
+        "estimates": est,
+        "not_identified": sorted(k for k, j in judged.items() if not j["identified"]),
+        "fixed": res.fixed,
+        "drive": {"dead_band": res.theta["dead_band"], "unit": "rad/s",
+                  "use": "output.dead_zone: fixed with output.dead_band (docs/deadzone.md)"},
+        "fit": {"segments": [s.n_segments for s in res.stages], "cost": last.cost, "status": last.status,
+                "residual_rms": last.rms, "noise": {"angle": res.sigma[0], "pressure": res.sigma[1]},
+                "condition": last.condition,
+                "weak_directions": [{"eigenvalue_ratio": a, "parameters": c} for a, c in last.weak],
+                "correlations_above_0.9": {f"{a}/{b}": c for (a, b), c in last.correlation.items()},
+                "equation_error": {"theta": res.equation_error.theta, "torque_rms": res.equation_error.torque_rms,
+                                   "flow_rms": res.equation_error.flow_rms}},
+        "validation": [{"record": v["record"], "bag": v["bag"], "sha256": v["sha256"], "mode": v["mode"],
+                        "nrmse_percent": v["nrmse"]} for v in vals],
+    }
+    doc = {"model": "eha",
+           "source": f"identified by ./ehs identify from {len(bags)} bag(s) on {identified['date'][:10]} "
+                     f"(prior {prior_name}; see 'identified')",
+           "params": params, "identified": json.loads(jsonio.dumps(identified))}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    header = (f"# {name}: IDENTIFIED by ./ehs identify (docs/identification.md) - select it with param_set: {name}.\n"
+              f"# Provenance, intervals, what the data could not identify and the validation: 'identified' below.\n")
+    out.write_text(header + yaml.safe_dump(doc, sort_keys=False, width=110))
+    report.mkdir(parents=True, exist_ok=True)
+    for v, rc in zip(vals, [v["rec"] for v in vals]):
+        plot_validation(v, rc, report / "plots" / f"validation_{rc.name}.png")
+    summary = {"param_set": str(out), "params": params, "identified": identified}
+    (report / "report.json").write_text(jsonio.dumps(summary, indent=1))
+    (report / "report.md").write_text(report_md(name, out, identified, params))
+    return summary
+
+
+def _fmt(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def report_md(name: str, out: Path, idf: dict, params: dict) -> str:
+    L = [f"# Identification: {name}", "",
+         f"Parameter set: `{out}` (select it with `param_set: {name}`).  Prior (the fixed geometry and the "
+         f"start): `{idf['prior']}`.  {idf['date']}, commit {idf['git_commit'][:10] or 'unknown'}.", "",
+         "## Data", "", "| bag | sha256 | samples used |", "|---|---|---|"]
+    L += [f"| `{b['path']}` | `{b['sha256'][:16]}` | {b['samples']} |" for b in idf["bags"]]
+    L += ["", "## Estimates", "",
+          "95 % intervals from the output-error fit's Jacobian (s^2 (J^T J)^-1, the segments' initial states "
+          "included).  They hold for this model structure; they do not contain the bias of a wrong structure "
+          "or of a local minimum (docs/identification.md, 'Reading the report').", "",
+          "| parameter | estimate | 95 % interval | unit | identified | |", "|---|---|---|---|---|---|"]
+    for k, e in idf["estimates"].items():
+        L.append(f"| {k} | {_fmt(e['value'])} | +-{_fmt(e['ci95'])} | {e['unit']} | "
+                 f"{'yes' if e['identified'] else '**no**'} | {e['why_not'] or e['caution'] or e['doc']} |")
+    dl = idf["declared_load"]
+    L += ["", f"J_A = J_total - m r^2 with the declared load m = {dl['m_load']:g} kg, r = {dl['r_drum']:g} m; "
+          f"the gravity torque implies m = {_fmt(dl['m_load_from_tau_gravity'])} kg.", "",
+          "Not identified by these records: " + (", ".join(idf["not_identified"]) or "none") + ".", "",
+          "Fixed (not estimated; the prior's): " + ", ".join(f"{k} = {_fmt(v)}" for k, v in idf["fixed"].items()), "",
+          "## Fit", ""]
+    f = idf["fit"]
+    L += [f"- output error over segments of {f['segments']} (per stage), cost {f['cost']:.4g}, {f['status']}",
+          f"- residual rms: angle {f['residual_rms']['angle']:.3g} rad, p1 {f['residual_rms']['p1']:.3g} Pa, "
+          f"p2 {f['residual_rms']['p2']:.3g} Pa (noise estimated at {f['noise']['angle']:.3g} rad, "
+          f"{f['noise']['pressure']:.3g} Pa)",
+          f"- condition of the normalised information matrix: {f['condition']:.3g}"]
+    for w in f["weak_directions"]:
+        L.append(f"- weakly seen direction (eigenvalue ratio {w['eigenvalue_ratio']:.2e}): {w['parameters']}")
+    for pair, c in f["correlations_above_0.9"].items():
+        L.append(f"- correlation {pair}: {c:.3f}")
+    L += ["", "## Validation (records the fit did not use)", "",
+          "| record | mode | fit angle | fit p1 | fit p2 | prior: angle | p1 | p2 |", "|---|---|---|---|---|---|---|---|"]
+    for v in idf["validation"]:
+        a, b = v["nrmse_percent"]["identified"], v["nrmse_percent"]["prior"]
+        L.append(f"| {v['record']} | {v['mode']} | {a['angle']:.1f} % | {a['p1']:.1f} % | {a['p2']:.1f} % | "
+                 f"{b['angle']:.1f} % | {b['p1']:.1f} % | {b['p2']:.1f} % |")
+        L.append("")
+        L.append(f"![validation {v['record']}](plots/validation_{v['record']}.png)")
+        L.append("")
+    L += ["", "## The parameter set", "", "```yaml", yaml.safe_dump({"params": params}, sort_keys=False).rstrip(),
+          "```", ""]
+    return "\n".join(L)
+
+
+# ----------------------------------------------------------------------------- command
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ehs identify", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", nargs="+", help="bags to fit (ehs runs with the command, angle and pressures)")
+    ap.add_argument("--out", required=True, help="the parameter set to write (config/plants/NAME.yaml)")
+    ap.add_argument("--validate", nargs="*", default=[], help="bags NOT used in the fit, to validate on")
+    ap.add_argument("--model", default="eha", choices=("eha",),
+                    help="the plant model (the valve system's identification is not built yet)")
+    ap.add_argument("--prior", default="eha_bench_derived",
+                    help="parameter set for the fixed geometry (D_A, V01, V02), the valves and the start")
+    ap.add_argument("--report", default="", help="report folder (default: runs/identify_NAME)")
+    ap.add_argument("--fix", default="", help="comma-separated parameters to keep at the equation error's "
+                                              f"estimate (of {', '.join(ident.EHA_PARAMS)})")
+    ap.add_argument("--skip", type=float, default=1.0, help="seconds at the start of each bag to leave out")
+    ap.add_argument("--segments", default="10,50,100", help="output-error segment lengths per stage [samples]")
+    ap.add_argument("--substeps", type=int, default=8, help="RK4 steps per sample in the simulation")
+    ap.add_argument("--max-nfev", type=int, default=40, help="output-error evaluations per stage")
+    ap.add_argument("--load-mass", type=float, default=None, help="the load hanging on the drum [kg] (default: "
+                                                                  "what the bag declares, else 0)")
+    ap.add_argument("--drum-radius", type=float, default=None, help="the drum's radius [m]")
+    ap.add_argument("--load-sign", type=float, default=None, choices=(1.0, -1.0))
+    ap.add_argument("--json", action="store_true", help="print the summary as JSON")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    if out.suffix != ".yaml":
+        print("ehs identify: --out must be a .yaml file (config/plants/NAME.yaml)", file=sys.stderr)
+        return 2
+    name = out.stem
+    report = Path(a.report or f"runs/identify_{name}")
+    log = (lambda s: print(s, file=sys.stderr, flush=True))
+    try:
+        prior = load_param_set(a.prior, "eha")
+        fix = tuple(x for x in a.fix.split(",") if x)
+        bad = [x for x in fix if x not in ident.EHA_PARAMS]
+        if bad:
+            raise IdentifyError(f"--fix: unknown parameter(s) {', '.join(bad)}; valid: {', '.join(ident.EHA_PARAMS)}")
+        free = tuple(k for k in ident.EHA_PARAMS if k not in fix)
+        stages = tuple(int(x) for x in a.segments.split(","))
+        if not stages or min(stages) < 2:
+            raise IdentifyError("--segments: lengths of at least 2 samples")
+        recs = []
+        for b in a.bags:
+            recs += records_from_bag(b, a.skip, 4 * max(stages))
+        vrecs = []
+        for b in a.validate:
+            vrecs += records_from_bag(b, a.skip, 100)
+        declared = next((r.meta["load"] for r in recs if r.meta.get("load")), None) or (0.0, 0.05, 1.0)
+        load = (a.load_mass if a.load_mass is not None else declared[0],
+                a.drum_radius if a.drum_radius is not None else declared[1],
+                a.load_sign if a.load_sign is not None else declared[2])
+        log(f"identify: {len(recs)} record(s), {sum(r.n for r in recs)} samples; declared load {load[0]:g} kg on "
+            f"r = {load[1]:g} m")
+        t0 = time.perf_counter()
+        res = ident.identify_eha(recs, prior, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev,
+                                 log=log)
+        log(f"identify: fitted in {time.perf_counter() - t0:.0f} s")
+        judged = judge(res)
+        vals = []
+        for r in vrecs:
+            v = validate(r, res.theta, a.prior, prior, load)
+            v["rec"] = r
+            vals.append(v)
+            log(f"validation {r.name}: fit angle {v['nrmse']['identified']['angle']:.1f} %, p1 "
+                f"{v['nrmse']['identified']['p1']:.1f} %, p2 {v['nrmse']['identified']['p2']:.1f} % "
+                f"(prior set: {v['nrmse']['prior']['angle']:.1f} / {v['nrmse']['prior']['p1']:.1f} / "
+                f"{v['nrmse']['prior']['p2']:.1f} %)")
+        summary = write_outputs(out, report, name, res, a.prior, prior, load, recs, vals, judged)
+    except (IdentifyError, ConfigError, ValueError) as e:
+        print(f"ehs identify: {e}", file=sys.stderr)
+        return 1
+    except Exception as e:  # noqa: BLE001 - a bag that cannot be read
+        from ehs_record.bagio import BagError
+        if isinstance(e, BagError):
+            print(f"ehs identify: {e}", file=sys.stderr)
+            return 1
+        raise
+    if a.json:
+        print(jsonio.dumps(summary, indent=1))
+    else:
+        for k, e in summary["identified"]["estimates"].items():
+            print(f"{k:12s} {e['value']:12.5g} +- {e['ci95']:.3g} {e['unit']:12s} "
+                  f"{'' if e['identified'] else 'NOT IDENTIFIED: ' + e['why_not']}")
+        print(f"wrote {out} and {report}/report.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
