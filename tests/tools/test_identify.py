@@ -127,3 +127,101 @@ def test_slow_ramps_alone_identify_the_friction_but_not_the_inertia(tmp_path):
     rec, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0)
     ee = ident.equation_error([rec], ident.Fixed(load_param_set("eha_bench_derived", "eha")), 31)
     assert ee.excitation["J"] < 0.3 and ee.excitation["B"] > 1.0 and ee.excitation["tau_g"] > 1.0, ee.excitation
+
+
+def test_esmobc_with_the_identified_set_tracks_as_with_the_true_model():
+    """Issue 19's second Done-when, on the committed set config/plants/eha_identified.yaml (written by
+    ./ehs identify from the identification bags; its provenance is in the file): ESMOBC on Ch. 6 a) with
+    the plant eha_ident_truth, the identified nominal model within 10 % of the true one's M_e - and the
+    prior set, which the identification started from, not (so the check can fail)."""
+    from ehs_core.files import find_config, load_yaml
+    from ehs_runtime.batch import run_one
+    doc = load_yaml(find_config("plants/eha_identified.yaml"))
+    assert doc["identified"]["bags"] and all(len(b["sha256"]) == 64 for b in doc["identified"]["bags"])
+    me = {n: run_one(f"scenarios/ident_ch6a_esmobc_{n}.yaml")["M_e_deg"] for n in ("truemodel", "identified", "prior")}
+    assert abs(me["identified"] / me["truemodel"] - 1.0) <= 0.10, me
+    assert me["prior"] / me["truemodel"] - 1.0 > 0.2, me
+
+
+@pytest.mark.ros
+def test_identify_from_bags_writes_a_selectable_set_with_provenance_and_a_report(tmp_path):
+    """The command as a user runs it: an experiment's bags in, a parameter set (selectable by
+    param_set, the bags' sha256 in it, a validation figure) and a report out; bad input refused."""
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+
+    from ehs_tools.identify import bag_sha256
+
+    def cli(*args, timeout=600):
+        p = subprocess.run([sys.executable, "-m", "ehs_tools.cli", *map(str, args)], capture_output=True, text=True,
+                           timeout=timeout)
+        return p.returncode, p.stdout, p.stderr
+    exp = tmp_path / "exp.yaml"
+    exp.write_text(yaml.safe_dump({"experiment": {"name": "id", "duration": 4.0, "runs": [
+        {"label": "ms", "scenario": "scenarios/ident_eha_multisine.yaml"},
+        {"label": "chirp", "scenario": "scenarios/ident_eha_chirp.yaml"}]}}))
+    code, _, err = cli("experiment", exp, "--out", tmp_path / "runs")
+    assert code == 0, err[-3000:]
+    bags = tmp_path / "runs" / "bags"
+    out = tmp_path / "plants" / "eha_test_id.yaml"
+    code, stdout, err = cli("identify", bags / "ms", "--validate", bags / "chirp", "--out", out, "--report",
+                            tmp_path / "rep", "--segments", "10", "--max-nfev", "6", "--json")
+    assert code == 0, err[-3000:]
+    summary = json.loads(stdout)
+    doc = yaml.safe_load(out.read_text())
+    assert doc["model"] == "eha" and set(doc["params"]) >= {"J_A", "B", "A_f", "D_P", "C_t", "beta_e"}
+    idf = doc["identified"]
+    assert idf["bags"][0]["sha256"] == bag_sha256(bags / "ms")
+    assert idf["declared_load"]["m_load"] == 1.0
+    assert idf["validation"][0]["record"] == "chirp" and "closed-loop" in idf["validation"][0]["mode"]
+    assert math.isfinite(idf["validation"][0]["nrmse_percent"]["identified"]["angle"])
+    assert summary["params"] == doc["params"]
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Validation" in md and (tmp_path / "rep" / "plots" / "validation_chirp.png").stat().st_size > 10_000
+    # the set loads as a parameter set of the model (what param_set: does)
+    from ehs_core.models.eha import EHAParams
+    from ehs_core.params import from_mapping
+    from_mapping(EHAParams, doc["params"], "params")
+    # bad input: a clear message, exit 1, nothing written
+    code, _, err = cli("identify", bags / "ms", "--out", tmp_path / "x.yaml", "--fix", "J,nonsense")
+    assert code == 1 and "nonsense" in err and not (tmp_path / "x.yaml").exists()
+    code, _, err = cli("identify", tmp_path / "nobag", "--out", tmp_path / "y.yaml")
+    assert code == 1 and "no such bag" in err
+    before = out.read_text()
+    code, _, err = cli("identify", bags / "ms", "--out", out)
+    assert code == 2 and "--force" in err and out.read_text() == before
+
+
+def test_the_valve_array_model_is_the_plant_model():
+    """ValveFixed.rhs in (phi, phi', P_L) is ValveModel.derivatives (2.6) in (x1, x2, x3 = D_m P_L / J)."""
+    from ehs_core.models.valve import ValveModel
+    p = load_param_set("valve_ident_truth", "valve")
+    model, fx = ValveModel(p), ident.ValveFixed(p)
+    th = {"J": p.J, "B": p.B, "tau_c": p.tau_c, "tau_s": p.tau_s, "beta_e": p.beta_e, "C_t": p.C_t, "k_t": p.k_t,
+          "P_s": p.P_s, "dead_band": 0.0}
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        phi, v, PL, u = rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-9e6, 9e6), rng.uniform(-10, 10)
+        d = model.derivatives(0.0, (phi, v, p.D_m * PL / p.J), u)
+        got = fx.rhs((np.array([phi]), np.array([v]), np.array([PL])), np.array([u]), th)
+        assert float(got[0][0]) == pytest.approx(d[0]) and float(got[1][0]) == pytest.approx(d[1], rel=1e-9)
+        assert float(got[2][0]) == pytest.approx(d[2] * p.J / p.D_m, rel=1e-9, abs=1e-3)
+
+
+def test_identify_recovers_the_valve_system(tmp_path):
+    """--model valve: the test plant valve_ident_truth (Table 5-1 moved off) from a multisine and a slow
+    ramps record, through quantisation and noise; and no dead band is claimed where there is none."""
+    from ehs_tools.identify import judge
+    ms, scn = _records(tmp_path, "ident_valve_multisine.yaml", 20.0)
+    rp, _ = _records(tmp_path, "ident_valve_ramps.yaml", 60.0)       # the friction knee needs the slow legs
+    prior = load_param_set("table_5_1", "valve")
+    res = ident.identify([ms, rp], ident.ValveFixed(prior), stages=(10, 50), max_nfev=20, budget=16000)
+    p = scn.plant.true.params
+    for k, tol in (("J", 0.10), ("B", 0.10), ("beta_e", 0.15), ("C_t", 0.15), ("k_t", 0.05), ("tau_c", 0.15)):
+        assert res.theta[k] == pytest.approx(getattr(p, k), rel=tol), (k, res.theta[k], getattr(p, k))
+        assert abs(getattr(prior, k) / getattr(p, k) - 1.0) > 0.05 or k == "k_t"
+    j = judge(res)
+    assert not j["dead_band"]["identified"] and j["J"]["identified"]

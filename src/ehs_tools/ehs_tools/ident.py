@@ -99,10 +99,15 @@ BOUNDS = {"J": (1e-5, 1e3), "B": (0.0, 1e5), "A_f": (0.0, 1e5), "tau1": (0.5, 50
           "dead_band": (0.0, 1e4)}
 
 
-class Fixed:
-    """What the identification does not estimate: the geometry (D_A, V01, V02: drawings and data
-    sheets), the valves V3-V6, the pilot-operated check valves, the drive's limit and lag - the prior
-    parameter set's values."""
+class EHAFixed:
+    """The EHA's identification model: what is estimated (EHA_PARAMS) and what is not - the geometry
+    (D_A, V01, V02: drawings and data sheets), the valves V3-V6, the pilot-operated check valves, the
+    drive's limit and lag, at the prior parameter set's values."""
+    kind = "eha"
+    params, bounds, units, docs = EHA_PARAMS, BOUNDS, UNITS, DOCS
+    n_states = 4
+    substeps = 8            # RK4 steps per sample: A_f tau1 / J ~ 2e4 1/s is stable at h = 125 us
+    state_scale = (1e-3, 1e-2, 1e5, 1e5)        # rad, rad/s, Pa, Pa: the initial states' units in the search
 
     def __init__(self, prior):
         p = prior
@@ -112,9 +117,49 @@ class Fixed:
         self.P_tank, self.P_relief, self.K_relief, self.K_check = p.P_tank, p.P_relief, p.K_relief, p.K_check
         self.po_lock_speed, self.C_At_frac = p.po_lock_speed, p.C_At_frac
         self.omega_max = p.omega_max
+        self.limit = p.omega_max
         if p.motor_tc > 0.0:
             raise ValueError("the prior set has a motor lag (motor_tc > 0): the identification models the drive "
                              "as a dead zone without lag (docs/identification.md)")
+
+    def rhs(self, x, w, th):
+        return eha_rhs(x, w, th, self)
+
+    def outputs(self, x, th):
+        return x[0], x[2], x[3]
+
+    def x0_from(self, s, a: int) -> tuple:
+        return (s.phi[a], s.v[a], s.p1[a], s.p2[a])
+
+    def equation_error(self, recs, window):
+        return equation_error(recs, self, window)
+
+    def fixed_values(self) -> dict:
+        p = self.prior
+        return {"D_A": p.D_A, "V01": p.V01, "V02": p.V02, "omega_max": p.omega_max, "P_relief": p.P_relief,
+                "K_relief": p.K_relief, "K_check": p.K_check, "P_tank": p.P_tank}
+
+    def prior_theta(self, load: tuple) -> dict:
+        p, (m, r, sign) = self.prior, load
+        return {"J": p.J_A + m * r * r, "B": p.B, "A_f": p.A_f, "tau1": p.tau1, "tau2": p.tau2,
+                "tau_g": sign * m * GRAVITY * r, "D_P": p.D_P, "C_t": p.C_t, "beta_e": p.beta_e, "dead_band": 0.0}
+
+    def param_set_values(self, theta: dict, load: tuple) -> dict:
+        """The nominal model's parameters (what config/plants sets hold): J_A is the shaft's inertia
+        less the declared load's m r^2."""
+        m, r, _sign = load
+        p = self.prior
+        vals = {f: getattr(p, f) for f in ("B", "A_f", "J_A", "D_A", "D_P", "beta_e", "C_t", "V01", "V02",
+                                           "tau1", "tau2")}
+        vals.update(B=theta["B"], A_f=theta["A_f"], J_A=theta["J"] - m * r * r, D_P=theta["D_P"],
+                    beta_e=theta["beta_e"], C_t=theta["C_t"], tau1=theta["tau1"], tau2=theta["tau2"])
+        return {k: float(v) for k, v in vals.items()}
+
+    def plant_overrides(self, vals: dict, load: tuple) -> dict:
+        return dict(vals, m_load=load[0], r_drum=load[1], load_sign=load[2])
+
+
+Fixed = EHAFixed
 
 
 def dead_zone(u, b):
@@ -122,12 +167,12 @@ def dead_zone(u, b):
     return np.sign(u) * np.maximum(np.abs(u) - b, 0.0)
 
 
-def drive(u, th: dict, fx: Fixed):
-    """The pump speed the drive delivers for the command u: saturated to omega_max, then the dead band."""
-    return dead_zone(np.clip(u, -fx.omega_max, fx.omega_max), th["dead_band"])
+def drive(u, th: dict, fx):
+    """What the drive delivers for the command u: saturated to its limit, then the dead band."""
+    return dead_zone(np.clip(u, -fx.limit, fx.limit), th["dead_band"])
 
 
-def eha_rhs(x, w, th: dict, fx: Fixed):
+def eha_rhs(x, w, th: dict, fx):
     """(2.9)-(2.12) with the valves, as EHAModel.derivatives, for arrays: x = (phi, phi', P1, P2)."""
     phi, v, P1, P2 = x
     DA = fx.D_A
@@ -152,30 +197,27 @@ def eha_rhs(x, w, th: dict, fx: Fixed):
     return v, acc, dP1, dP2
 
 
-def simulate(x0, u, dt: float, th: dict, fx: Fixed, substeps: int):
-    """Integrate every lane from x0 (4 arrays of n lanes) under the commands u (n lanes x L samples,
-    each held over its sample) with RK4; returns phi, P1, P2 (n x (L + 1): the state at every sample
-    and after the last) as the sensors see them."""
+def simulate(x0, u, dt: float, th: dict, fx, substeps: int):
+    """Integrate every lane from x0 (fx.n_states arrays of n lanes) under the commands u (n lanes x L
+    samples, each held over its sample) with RK4; returns the outputs (angle, P1, P2: 3 x n x (L + 1),
+    at every sample and after the last) as the sensors see them, and the state at the end."""
     n, L = u.shape
     h = dt / substeps
-    phi, v, P1, P2 = (np.array(c, dtype=float) for c in x0)
+    x = tuple(np.array(c, dtype=float) for c in x0)
     out = np.empty((3, n, L + 1))
-    end = np.empty((4, n))
+    rhs = fx.rhs
     for j in range(L + 1):
-        out[0, :, j], out[1, :, j], out[2, :, j] = phi, P1, P2
+        out[0, :, j], out[1, :, j], out[2, :, j] = fx.outputs(x, th)
         if j == L:
             break
         w = drive(u[:, j], th, fx)
-        x = (phi, v, P1, P2)
         for _ in range(substeps):
-            k1 = eha_rhs(x, w, th, fx)
-            k2 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), w, th, fx)
-            k3 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), w, th, fx)
-            k4 = eha_rhs(tuple(a + h * b for a, b in zip(x, k3)), w, th, fx)
+            k1 = rhs(x, w, th)
+            k2 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), w, th)
+            k3 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), w, th)
+            k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)), w, th)
             x = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
-        phi, v, P1, P2 = x
-    end[:] = (phi, v, P1, P2)
-    return out, end
+    return out, np.array(x)
 
 
 # ----------------------------------------------------------------------------- equation error
@@ -249,7 +291,7 @@ def _rel_se(A, y, sol) -> np.ndarray:
         return np.where(sol != 0, se / np.abs(sol), np.inf)
 
 
-def equation_error(recs: list, fx: Fixed, window: int, valve_margin: float = 2e5, trim: int = 0) -> EquationError:
+def equation_error(recs: list, fx, window: int, valve_margin: float = 2e5, trim: int = 0) -> EquationError:
     """Step 1: the torque balance and the continuity by linear least squares (module docstring)."""
     S = [smooth(r, window) for r in recs]
     cut = max(trim, window)        # the filter's ends are extrapolations
@@ -336,12 +378,12 @@ class Segments:
     """The records cut into segments of L samples (lanes), with the chain of neighbours."""
     u: np.ndarray           # lanes x L
     y: np.ndarray           # 3 x lanes x (L + 1): measured phi, P1, P2 at the segment's samples and the next
-    x0: np.ndarray          # 4 x lanes: smoothed initial states
+    x0: np.ndarray          # states x lanes: smoothed initial states
     follows: np.ndarray     # lane i's successor in the same record (when it is a lane too), or -1
     start: list             # lane -> (record index, first sample)
 
 
-def segments(recs: list, L: int, window: int, budget: int = 0) -> Segments:
+def segments(recs: list, L: int, window: int, budget: int = 0, fx=None) -> Segments:
     """Every record cut into segments of L samples; with a ``budget`` (samples), that many samples'
     worth of segments spread evenly over the records (a chain is kept where neighbours both stay)."""
     us, ys, x0s, start = [], [], [], []
@@ -351,7 +393,7 @@ def segments(recs: list, L: int, window: int, budget: int = 0) -> Segments:
             a, b = i * L, (i + 1) * L
             us.append(r.u[a:b])
             ys.append((r.angle[a:b + 1], r.p1[a:b + 1], r.p2[a:b + 1]))
-            x0s.append((s.phi[a], s.v[a], s.p1[a], s.p2[a]))
+            x0s.append(fx.x0_from(s, a) if fx is not None else (s.phi[a], s.v[a], s.p1[a], s.p2[a]))
             start.append((ri, a))
     if not us:
         raise ValueError(f"no record is longer than one segment ({L} samples)")
@@ -365,7 +407,6 @@ def segments(recs: list, L: int, window: int, budget: int = 0) -> Segments:
                     np.array([x0s[i] for i in keep]).T, np.array(follows), [start[i] for i in keep])
 
 
-STATE_SCALE = (1e-3, 1e-2, 1e5, 1e5)       # rad, rad/s, Pa, Pa: the initial states' units in the search
 
 
 @dataclass
@@ -385,14 +426,14 @@ class OutputError:
     x0: dict = None          # (record, first sample) -> the segment's fitted initial state
 
 
-def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple, L: int, window: int,
+def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int, window: int,
                  substeps: int, max_nfev: int = 60, defect_weight: float = 3.0, x0_init: dict | None = None,
                  budget: int = 0, log=None) -> OutputError:
     """Step 2 (module docstring): multiple shooting, least_squares over the free parameters and every
     segment's initial state."""
     from scipy.optimize import least_squares
 
-    seg = segments(recs, L, window, budget)
+    seg = segments(recs, L, window, budget, fx)
     if x0_init:
         # initial states fitted by an earlier stage where a segment starts at one of its starts
         for j, st in enumerate(seg.start):
@@ -401,10 +442,16 @@ def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple,
     nl = seg.u.shape[0]
     dt = recs[0].dt
     nf = len(free)
-    scale = np.array([abs(theta0[k]) if theta0[k] != 0 else 1.0 for k in free])
-    ss = np.array(STATE_SCALE)
-    lo = np.concatenate([[BOUNDS[k][0] / s for k, s in zip(free, scale)], np.full(4 * nl, -np.inf)])
-    hi = np.concatenate([[BOUNDS[k][1] / s for k, s in zip(free, scale)], np.full(4 * nl, np.inf)])
+    # each parameter in units of its start (a zero start: the prior's value, else a typical size - a
+    # unit step of 1 m^3/(s Pa) in C_t would make every finite difference diverge)
+    prior_th = fx.prior_theta((0.0, 0.05, 1.0))
+    typical = {"dead_band": 0.01 * fx.limit, "C_t": 1e-12, "tau_c": 1.0, "tau_s": 1.0, "tau_g": 1.0}
+    scale = np.array([abs(theta0[k]) or abs(prior_th.get(k, 0.0)) or typical.get(k, 1.0) for k in free])
+    ns = fx.n_states
+    ss = np.array(fx.state_scale)
+    bounds = fx.bounds
+    lo = np.concatenate([[bounds[k][0] / s for k, s in zip(free, scale)], np.full(ns * nl, -np.inf)])
+    hi = np.concatenate([[bounds[k][1] / s for k, s in zip(free, scale)], np.full(ns * nl, np.inf)])
     z0 = np.concatenate([[theta0[k] / s for k, s in zip(free, scale)], (seg.x0 / ss[:, None]).T.ravel()])
     z0 = np.clip(z0, lo, hi)
     sig = np.array([sigma[0], sigma[1], sigma[1]])
@@ -415,7 +462,7 @@ def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple,
         th = dict(theta0)
         for k, s, v in zip(free, scale, z[:nf]):
             th[k] = v * s
-        x0 = z[nf:].reshape(nl, 4).T * ss[:, None]
+        x0 = z[nf:].reshape(nl, ns).T * ss[:, None]
         return th, x0
 
     def residuals(z):
@@ -428,7 +475,7 @@ def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple,
         return np.where(np.isfinite(res), res, 1e6)
 
     m_data = nl * 3 * L
-    m = m_data + 4 * len(chain)
+    m = m_data + ns * len(chain)
     nxt = seg.follows[chain]
 
     def jacobian(z):
@@ -443,7 +490,7 @@ def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple,
         def diffs(out, end, hstep):
             dd = (out[:, :, :-1] - base_out[:, :, :-1]) / sig[:, None, None] / hstep      # 3 x lanes x L
             blk = np.transpose(dd, (1, 0, 2)).reshape(nl, 3 * L)
-            de = (end - base_end)[:, chain] / dscale[:, None] * defect_weight / hstep        # 4 x chain
+            de = (end - base_end)[:, chain] / dscale[:, None] * defect_weight / hstep        # states x chain
             return blk, de
         R, C, V = [], [], []
         all_rows = np.arange(m)
@@ -460,26 +507,27 @@ def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple,
             C.append(np.full(m, i))
             V.append(np.concatenate([blk.ravel(), de.T.ravel()]))
         rows = np.arange(nl)[:, None] * 3 * L + np.arange(3 * L)[None, :]
-        drow = m_data + 4 * np.arange(len(chain))
-        for c in range(4):                        # each initial-state component, every segment at once
-            hstep = eps * max(float(np.max(np.abs(z[nf + c::4]))), 1.0)
+        drow = m_data + ns * np.arange(len(chain))
+        for c in range(ns):                        # each initial-state component, every segment at once
+            hstep = eps * max(float(np.max(np.abs(z[nf + c::ns]))), 1.0)
             x2 = x0.copy()
             x2[c] += hstep * ss[c]
             out, end = simulate(x2, seg.u, dt, th, fx, substeps)
             blk, de = diffs(out, end, hstep)
-            cols = nf + 4 * np.arange(nl) + c
+            cols = nf + ns * np.arange(nl) + c
             R.append(rows.ravel())
             C.append(np.repeat(cols, 3 * L))
             V.append(blk.ravel())
-            for cc in range(4):                   # the end state's component cc against x0's component c
+            for cc in range(ns):                  # the end state's component cc against x0's component c
                 R.append(drow + cc)
                 C.append(cols[chain])
                 V.append(de[cc])
             R.append(drow + c)                    # - x0 of the next segment
-            C.append(nf + 4 * nxt + c)
+            C.append(nf + ns * nxt + c)
             V.append(np.full(len(chain), -defect_weight * ss[c] / dscale[c]))
-        return coo_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
-                          shape=(m, len(z))).tocsr()
+        vals = np.concatenate(V)
+        vals[~np.isfinite(vals)] = 0.0          # a perturbed simulation that diverged says nothing here
+        return coo_matrix((vals, (np.concatenate(R), np.concatenate(C))), shape=(m, len(z))).tocsr()
     res = least_squares(residuals, z0, jac=jacobian, bounds=(lo, hi), method="trf", tr_solver="lsmr",
                         x_scale="jac", max_nfev=max_nfev, verbose=0, xtol=1e-10, ftol=1e-10, gtol=1e-10)
     th, x0_fit = unpack(res.x)
@@ -496,13 +544,22 @@ def output_error(recs: list, fx: Fixed, theta0: dict, free: tuple, sigma: tuple,
     Bm = JTJ[:nf, nf:].toarray()
     D = JTJ[nf:, nf:].tocsc()
     D = D + 1e-12 * float(abs(D).max()) * scipy.sparse.identity(D.shape[0], format="csc")
-    info = A - Bm @ splu(D).solve(Bm.T)
-    cp = np.linalg.pinv(info, rcond=1e-14) * s2
+    try:
+        info = A - Bm @ splu(D).solve(Bm.T)
+        if not np.all(np.isfinite(info)):
+            raise ValueError("non-finite information matrix")
+        cp = np.linalg.pinv(info, rcond=1e-14) * s2
+    except (ValueError, RuntimeError, np.linalg.LinAlgError):
+        # the fit ended where the simulation is unstable: no interval can be given
+        info = np.full((nf, nf), np.nan)
+        cp = np.full((nf, nf), np.inf)
     se = {k: float(math.sqrt(max(cp[i, i], 0.0)) * s) for i, (k, s) in enumerate(zip(free, scale))}
     # identifiability: that information normalised to unit diagonal; small eigenvalues = directions
     # of parameter space the data cannot see
     dg = np.sqrt(np.maximum(np.diag(info), 1e-300))
     N = info / np.outer(dg, dg)
+    if not np.all(np.isfinite(N)):
+        N = np.eye(nf) * 0.0
     ev, evec = np.linalg.eigh(N)
     ev = np.maximum(ev, 0.0)
     cond = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
@@ -546,28 +603,38 @@ class Result:
     se: dict
     equation_error: EquationError
     stages: list             # OutputError per segment length
-    sigma: tuple
+    sigma: tuple             # the measurement noise (angle [rad], pressure [Pa]) as estimated from the records
     free: tuple
     fixed: dict              # name -> value of what was not estimated
+    weights: tuple = ()      # the last stage's residual scales (angle, pressure)
+    units: dict = field(default_factory=dict)
+    docs: dict = field(default_factory=dict)
 
 
-def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, window: int = 31, stages: tuple = (10, 50, 100),
-                 substeps: int = 8, max_nfev: int = 40, budget: int = 60000, log=None) -> Result:
+def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, **kw) -> Result:
+    """:func:`identify` for the EHA (2.9)-(2.14) with the prior set's geometry."""
+    return identify(recs, EHAFixed(prior), free, **kw)
+
+
+def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages: tuple = (10, 50, 100),
+             substeps: int = 0, max_nfev: int = 40, budget: int = 60000, log=None) -> Result:
     """Equation error, then output error over segments of growing length (each stage starts from the
     last one's parameters and initial states: short segments keep the first stage near the equation
     error's convex problem, long ones see the slow dynamics; Bock's multiple shooting is used the same
-    way to widen the region of convergence)."""
-    fx = Fixed(prior)
+    way to widen the region of convergence).  ``fx``: the model (EHAFixed, ValveFixed)."""
+    free = tuple(fx.params if free is None else free)
+    substeps = substeps or fx.substeps
     for r in recs:
         if abs(r.dt - recs[0].dt) > 1e-12:
             raise ValueError(f"records of different sample periods ({r.name}: {r.dt}, {recs[0].name}: {recs[0].dt})")
-    ee = equation_error(recs, fx, window)
+    ee = fx.equation_error(recs, window)
     theta = dict(ee.theta)
     sig = noise_levels(recs)
     if log:
         log(f"equation error: torque rms {ee.torque_rms:.3g} N m, flow rms {ee.flow_rms:.3g} m^3/s; noise: angle "
             f"{sig[0]:.3g} rad, pressure {sig[1]:.3g} Pa")
     out, x0 = [], None
+    noise = sig
     for L in stages:
         oe = output_error(recs, fx, theta, free, sig, L, window, substeps, max_nfev=max_nfev, x0_init=x0,
                           budget=budget, log=log)
@@ -575,12 +642,140 @@ def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, window: int = 31, 
         out.append(oe)
         # the next stage weighs each channel by this one's residual (the maximum-likelihood weighting
         # of a Gaussian error of unknown level per channel), never below the measurement noise
-        sig = (max(oe.rms["angle"], sig[0]), max(0.5 * (oe.rms["p1"] + oe.rms["p2"]), sig[1]))
+        sig = (max(oe.rms["angle"], noise[0]), max(0.5 * (oe.rms["p1"] + oe.rms["p2"]), noise[1]))
         if log:
             log(f"  segments of {L} samples ({oe.n_segments}): " + ", ".join(f"{k} {theta[k]:.4g}" for k in free))
     last = out[-1]
-    fixed = {"D_A": prior.D_A, "V01": prior.V01, "V02": prior.V02, "omega_max": prior.omega_max,
-             "P_relief": prior.P_relief, "K_relief": prior.K_relief, "K_check": prior.K_check,
-             "P_tank": prior.P_tank}
-    fixed.update({k: theta[k] for k in EHA_PARAMS if k not in free})
-    return Result(theta, last.se, ee, out, sig, tuple(free), fixed)
+    fixed = fx.fixed_values()
+    fixed.update({k: theta[k] for k in fx.params if k not in free})
+    return Result(theta, last.se, ee, out, noise, tuple(free), fixed, sig, dict(fx.units), dict(fx.docs))
+
+
+# ----------------------------------------------------------------------------- the valve system
+VALVE_PARAMS = ("J", "B", "tau_c", "tau_s", "beta_e", "C_t", "k_t", "P_s", "dead_band")
+VALVE_UNITS = {"J": "kg m^2", "B": "N m s/rad", "tau_c": "N m", "tau_s": "N m", "beta_e": "Pa",
+               "C_t": "m^3/(s Pa)", "k_t": "m^3/(s V Pa^0.5)", "P_s": "Pa", "dead_band": "V"}
+VALVE_DOCS = {"J": "inertia of the actuator and load", "B": "viscous friction", "tau_c": "Coulomb friction",
+              "tau_s": "Stribeck (static excess) friction", "beta_e": "effective bulk modulus",
+              "C_t": "internal leakage", "k_t": "the valve's total load flow coefficient (2.5)",
+              "P_s": "supply pressure", "dead_band": "the valve's dead band (overlap)"}
+VALVE_BOUNDS = {"J": (1e-5, 1e3), "B": (0.0, 1e5), "tau_c": (0.0, 1e5), "tau_s": (0.0, 1e5), "beta_e": (1e7, 1e11),
+                "C_t": (0.0, 1e-8), "k_t": (1e-12, 1e-4), "P_s": (1e5, 1e8), "dead_band": (0.0, 5.0)}
+
+
+class ValveFixed:
+    """The valve-controlled system's identification model (2.1)-(2.6) in the physical state
+    (phi, phi', P_L): J phi'' = D_m P_L - tau_f(phi'), (V_t / 4 beta_e) P_L' = k_t w sqrt(P_s - sign(w) P_L)
+    - D_m phi' - Q_i(P_L), with P1 = (P_s + P_L)/2, P2 = (P_s - P_L)/2 (V-6).  Fixed from the prior: the
+    geometry D_m and V_t, the Stribeck velocity omega_s and the tanh slope c_f of the friction, the
+    polynomial leakage C_0, C_2 of Table 5-1, the valve's +-10 V range."""
+    kind = "valve"
+    params, bounds, units, docs = VALVE_PARAMS, VALVE_BOUNDS, VALVE_UNITS, VALVE_DOCS
+    n_states = 3
+    substeps = 20           # (tau_c + tau_s) c_f / J ~ 3-4e4 1/s (Table 5-1): RK4 needs h < ~80 us
+    state_scale = (1e-3, 1e-2, 1e5)
+
+    def __init__(self, prior):
+        from ehs_core.models.valve import VALVE_LIMIT
+        p = prior
+        self.prior = prior
+        self.D_m, self.V_t, self.omega_s, self.c_f, self.C_0, self.C_2 = p.D_m, p.V_t, p.omega_s, p.c_f, p.C_0, p.C_2
+        self.limit = VALVE_LIMIT
+
+    def friction(self, v, th):
+        return th["B"] * v + (th["tau_c"] + th["tau_s"] * np.exp(-np.abs(v) / self.omega_s)) * np.tanh(self.c_f * v)
+
+    def rhs(self, x, w, th):
+        phi, v, PL = x
+        acc = (self.D_m * PL - self.friction(v, th)) / th["J"]
+        arg = th["P_s"] - np.sign(w) * PL
+        q = th["k_t"] * w * np.sqrt(np.maximum(arg, 0.0))
+        leak = th["C_t"] * PL + self.C_0 * PL * np.abs(PL) + self.C_2 * np.sign(PL)
+        dPL = 4.0 * th["beta_e"] / self.V_t * (q - self.D_m * v - leak)
+        return v, acc, dPL
+
+    def outputs(self, x, th):
+        return x[0], 0.5 * (th["P_s"] + x[2]), 0.5 * (th["P_s"] - x[2])
+
+    def x0_from(self, s, a: int) -> tuple:
+        return (s.phi[a], s.v[a], s.p1[a] - s.p2[a])
+
+    def fixed_values(self) -> dict:
+        p = self.prior
+        return {"D_m": p.D_m, "V_t": p.V_t, "omega_s": p.omega_s, "c_f": p.c_f, "C_0": p.C_0, "C_2": p.C_2,
+                "limit": self.limit}
+
+    def prior_theta(self, load: tuple) -> dict:
+        p = self.prior
+        return {"J": p.J, "B": p.B, "tau_c": p.tau_c, "tau_s": p.tau_s, "beta_e": p.beta_e, "C_t": p.C_t,
+                "k_t": p.k_t, "P_s": p.P_s, "dead_band": 0.0}
+
+    def param_set_values(self, theta: dict, load: tuple) -> dict:
+        p = self.prior
+        vals = {f: float(getattr(p, f)) for f in ("J", "B", "D_m", "beta_e", "C_t", "k_t", "P_s", "V_t", "tau_c",
+                                                  "tau_s", "omega_s", "c_f", "C_0", "C_2")}
+        vals.update({k: float(theta[k]) for k in ("J", "B", "beta_e", "C_t", "k_t", "P_s", "tau_c", "tau_s")})
+        return vals
+
+    def plant_overrides(self, vals: dict, load: tuple) -> dict:
+        return dict(vals)
+
+    def equation_error(self, recs: list, window: int) -> EquationError:
+        """The torque balance J phi'' + B phi' + tau_c tanh(c_f phi') + tau_s e^(-|phi'|/omega_s) tanh(c_f phi')
+        = D_m P_L (linear in J, B, tau_c, tau_s) and the continuity
+        D_m phi' = k_t w sqrt(P_s - sign(w) P_L) - C_t P_L - (V_t/4) P_L' / beta_e - C_0 P_L|P_L| - C_2 sign P_L
+        (linear in k_t, C_t, 1/beta_e for a given dead band, searched on a grid; P_s is the mean of P1 + P2)."""
+        S = [smooth(r, window) for r in recs]
+        cut = window
+
+        def cat(f):
+            return np.concatenate([f(s)[cut:-cut] for s in S])
+        acc, v = cat(lambda s: s.acc), cat(lambda s: s.v)
+        PL = cat(lambda s: s.p1 - s.p2)
+        dPL = cat(lambda s: s.dp1 - s.dp2)
+        Ps = float(np.mean(np.concatenate([r.p1 + r.p2 for r in recs])))
+        th_t = np.tanh(self.c_f * v)
+        A = np.column_stack([acc, v, th_t, np.exp(-np.abs(v) / self.omega_s) * th_t])
+        y = self.D_m * PL
+        sol, *_ = np.linalg.lstsq(A, y, rcond=None)
+        t_rms = float(np.sqrt(np.mean((A @ sol - y) ** 2)))
+        rse_t = _rel_se(A, y, sol)
+        J, B, tc, ts = sol
+        leak_poly = self.C_0 * PL * np.abs(PL) + self.C_2 * np.sign(PL)
+        best = None
+        for b in np.linspace(0.0, 0.3 * self.limit, 61):
+            w = np.concatenate([savgol(dead_zone(np.clip(r.u, -self.limit, self.limit), b), window, 3, 0, r.dt)
+                                [cut:-cut] for r in recs])
+            g = w * np.sqrt(np.maximum(Ps - np.sign(w) * PL, 0.0))
+            Af = np.column_stack([g, -PL, -0.25 * self.V_t * dPL])
+            yy = self.D_m * v + leak_poly
+            fs, *_ = np.linalg.lstsq(Af, yy, rcond=None)
+            res = float(np.sqrt(np.mean((Af @ fs - yy) ** 2)))
+            if best is None or res < best[0]:
+                best = (res, b, fs, Af, yy)
+        f_rms, b, (kt, Ct, inv_beta), Af, yy = best
+        rse_f = _rel_se(Af, yy, np.array([kt, Ct, inv_beta]))
+        from scipy.signal import savgol_coeffs
+        h2 = savgol_coeffs(window, 3, deriv=2, delta=recs[0].dt)
+        snr_acc = float(np.sqrt(np.mean(acc ** 2))) / (noise_levels(recs)[0] * float(np.linalg.norm(h2)))
+        uu = np.abs(np.concatenate([r.u[cut:-cut] for r in recs]))
+        crossing = min(float(np.mean(uu < 0.8 * b)), float(np.mean(uu > 1.2 * b))) if b > 0 else \
+            float(np.mean(uu > 0.05 * self.limit))
+        p = self.prior
+        # a friction term the regression puts at or below zero starts from the prior's (a start on the
+        # bound 0 has sent the output error off to a stiff corner)
+        theta = {"J": J, "B": B, "tau_c": tc if tc > 0.0 else p.tau_c, "tau_s": ts if ts > 0.0 else p.tau_s,
+                 "beta_e": 1.0 / inv_beta if inv_beta > 0 else p.beta_e, "C_t": max(Ct, 0.0), "k_t": kt, "P_s": Ps,
+                 "dead_band": b}
+        for k, fallback in (("J", p.J), ("B", p.B), ("k_t", p.k_t)):
+            lo, hi = VALVE_BOUNDS[k]
+            if not lo < theta[k] < hi:
+                theta[k] = fallback
+        exc = {"J": min(0.1 / rse_t[0], snr_acc / 10.0), "B": 0.1 / rse_t[1], "tau_c": 0.1 / rse_t[2],
+               "tau_s": 0.1 / rse_t[3], "k_t": 0.1 / rse_f[0], "C_t": 0.1 / rse_f[1], "beta_e": 0.1 / rse_f[2],
+               "P_s": math.inf, "dead_band": 20.0 * crossing}
+        return EquationError({k: float(v) for k, v in theta.items()}, t_rms, f_rms,
+                             {"dead_band": (0.0, 0.3 * self.limit, 61)}, {k: float(min(v, 1e6)) for k, v in exc.items()})
+
+
+MODELS = {"eha": EHAFixed, "valve": ValveFixed}

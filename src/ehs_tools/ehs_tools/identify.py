@@ -101,38 +101,43 @@ def records_from_bag(path: str, skip: float, min_len: int) -> list:
 
 
 # ----------------------------------------------------------------------------- the parameter set
-def param_set_values(theta: dict, prior, load: tuple) -> dict:
-    """The nominal model's parameters (what config/plants sets hold) from the estimates: J_A is the
-    shaft's inertia less the declared load's m r^2."""
-    m, r, _sign = load
-    vals = {f: getattr(prior, f) for f in ("B", "A_f", "J_A", "D_A", "D_P", "beta_e", "C_t", "V01", "V02",
-                                           "tau1", "tau2")}
-    vals.update(B=theta["B"], A_f=theta["A_f"], J_A=theta["J"] - m * r * r, D_P=theta["D_P"],
-                beta_e=theta["beta_e"], C_t=theta["C_t"], tau1=theta["tau1"], tau2=theta["tau2"])
-    return {k: float(v) for k, v in vals.items()}
+def fit_ratio(res: ident.Result) -> dict:
+    """The last stage's residual rms over the records' noise, per channel (1 = the model explains the
+    records down to their noise)."""
+    rms = res.stages[-1].rms
+    return {"angle": rms["angle"] / res.sigma[0], "pressure": 0.5 * (rms["p1"] + rms["p2"]) / res.sigma[1]}
 
 
-def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3) -> dict:
+def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3, max_fit_ratio: float = 3.0) -> dict:
     """Per parameter: identified or not, and why not.  Three checks, each of which alone has been seen
     to pass on records that cannot tell (docs/identification.md): the output-error interval (it is
     local: at a wrong optimum it can be narrow), the records' excitation of the parameter (the
     equation-error regressions' relative standard errors, the acceleration's signal-to-noise ratio, the
     share of samples on the friction knee and across the dead band: ident.equation_error), and the
-    search bounds."""
+    search bounds.  Above all of them: a fit that leaves residuals of more than ``max_fit_ratio`` times
+    the records' noise has found a local minimum or misses dynamics, and nothing of it is identified."""
     last = res.stages[-1]
     weak_members = {}
     for ratio, comp in last.weak:
         for k, w in comp.items():
             if abs(w) >= 0.5:
                 weak_members[k] = ratio
+    ratio = fit_ratio(res)
+    units, docs = res.units, res.docs
     out = {}
     for k in res.free:
         v, se = res.theta[k], res.se[k]
         half = 1.96 * se
         why = []
+        if max(ratio.values()) > max_fit_ratio:
+            ch = max(ratio, key=ratio.get)
+            why.append(f"the fit leaves {ratio[ch]:.1f}x the noise on the {ch}: a local minimum or dynamics the "
+                       f"model lacks - no estimate of this fit is to be trusted")
         if k in last.at_bound:
-            why.append("at its bound")
-        if v != 0 and half / abs(v) > rel_ci:
+            why.append("at its lower bound: the records show none" if v == 0.0 else "at a bound of the search")
+        if abs(v) <= half:
+            why.append("consistent with zero (its 95 % interval contains 0): the records show none")
+        elif half / abs(v) > rel_ci:
             why.append(f"95 % interval +-{100 * half / abs(v):.0f} %")
         ex = res.equation_error.excitation.get(k, math.inf)
         if ex < min_excitation:
@@ -142,33 +147,31 @@ def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3) 
             others = sorted({kk for _r, comp in last.weak if k in comp for kk in comp if kk != k})
             caution = (f"moves with {', '.join(others)} in a direction the records barely separate (eigenvalue "
                        f"ratio {weak_members[k]:.1e}): a model error shifts them together")
-        out[k] = {"value": v, "ci95": half, "unit": ident.UNITS[k], "doc": ident.DOCS[k], "excitation": ex,
+        out[k] = {"value": v, "ci95": half, "unit": units[k], "doc": docs[k], "excitation": ex,
                   "identified": not why, "why_not": "; ".join(why), "caution": caution}
     return out
 
 
-def validate(rec: ident.Record, theta: dict, prior_name: str, prior, load: tuple) -> dict:
-    """Closed-loop replay of the record's own scenario with the identified plant (or open loop)."""
-    vals = param_set_values(theta, prior, load)
-    ident_sim = _replay(rec, vals, theta["dead_band"], prior_name, load) if rec.scenario_yaml else None
+def validate(rec: ident.Record, theta: dict, prior_name: str, fx, load: tuple) -> dict:
+    """Closed-loop replay of the record's own scenario with the identified plant (or open loop), beside
+    the same with the prior set."""
+    out = {}
     mode = "closed-loop replay of the bag's scenario"
-    if ident_sim is None:
-        mode = "open loop from the first sample (no scenario in the bag)"
-        ident_sim = _open_loop(rec, theta, prior)
-    prior_theta = {"J": prior.J_A + load[0] * load[1] ** 2, "B": prior.B, "A_f": prior.A_f, "tau1": prior.tau1,
-                   "tau2": prior.tau2, "tau_g": load[2] * load[0] * GRAVITY * load[1], "D_P": prior.D_P,
-                   "C_t": prior.C_t, "beta_e": prior.beta_e, "dead_band": 0.0}
-    prior_vals = param_set_values(prior_theta, prior, load)
-    prior_sim = (_replay(rec, prior_vals, 0.0, prior_name, load) if rec.scenario_yaml else None) \
-        or _open_loop(rec, prior_theta, prior)
-    fig = {}
-    for name, sim in (("identified", ident_sim), ("prior", prior_sim)):
-        fig[name] = {ch: ident.nrmse_fit(getattr(rec, ch), sim[ch]) for ch in ("angle", "p1", "p2")}
+    prior_theta = fx.prior_theta(load)
+    for name, th in (("identified", theta), ("prior", prior_theta)):
+        sim = _replay(rec, fx.plant_overrides(fx.param_set_values(th, load), load), th["dead_band"], prior_name) \
+            if rec.scenario_yaml else None
+        if sim is None:
+            mode = "open loop from the first sample (no usable scenario in the bag)"
+            sim = _open_loop(rec, th, fx)
+        out[name] = sim
+    fig = {name: {ch: ident.nrmse_fit(getattr(rec, ch), sim[ch]) for ch in ("angle", "p1", "p2")}
+           for name, sim in out.items()}
     return {"record": rec.name, "bag": rec.source, "sha256": rec.sha256, "mode": mode, "nrmse": fig,
-            "series": {"identified": ident_sim, "prior": prior_sim}}
+            "series": out}
 
 
-def _replay(rec: ident.Record, vals: dict, dead_band: float, prior_name: str, load: tuple) -> dict | None:
+def _replay(rec: ident.Record, plant_params: dict, dead_band: float, prior_name: str) -> dict | None:
     from ehs_runtime.runners import run
     from ehs_runtime.scenario import load_scenario
     doc = yaml.safe_load(rec.scenario_yaml)
@@ -177,7 +180,7 @@ def _replay(rec: ident.Record, vals: dict, dead_band: float, prior_name: str, lo
     except (KeyError, TypeError):
         return None
     plant["param_set"] = prior_name
-    plant["params"] = dict(vals, m_load=load[0], r_drum=load[1], load_sign=load[2])
+    plant["params"] = dict(plant_params)
     plant["dead_band"] = float(dead_band)
     plant.pop("dead_band_end", None)
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
@@ -197,11 +200,10 @@ def _replay(rec: ident.Record, vals: dict, dead_band: float, prior_name: str, lo
     return out
 
 
-def _open_loop(rec: ident.Record, theta: dict, prior) -> dict:
-    fx = ident.Fixed(prior)
+def _open_loop(rec: ident.Record, theta: dict, fx) -> dict:
     s = ident.smooth(rec, 31)
-    x0 = np.array([[s.phi[0]], [s.v[0]], [s.p1[0]], [s.p2[0]]])
-    out, _ = ident.simulate(x0, rec.u[None, :-1], rec.dt, theta, fx, 8)
+    x0 = [np.array([c]) for c in fx.x0_from(s, 0)]
+    out, _ = ident.simulate(x0, rec.u[None, :-1], rec.dt, theta, fx, fx.substeps)
     return {"angle": out[0, 0], "p1": out[1, 0], "p2": out[2, 0]}
 
 
@@ -230,16 +232,21 @@ def plot_validation(v: dict, rec: ident.Record, path: Path) -> None:
 
 
 def git_commit() -> str:
+    """HEAD of the source tree this runs from, '+dirty' when it has uncommitted changes."""
+    here = Path(__file__).resolve().parent
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                              cwd=Path(__file__).resolve().parent).stdout.strip()
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=here).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=here).stdout.strip()
     except Exception:  # noqa: BLE001
         return ""
+    return f"{rev}+dirty" if rev and dirty else rev
 
 
-def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_name: str, prior, load: tuple,
+def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_name: str, fx, load: tuple,
                   recs: list, vals: list, judged: dict) -> dict:
-    params = param_set_values(res.theta, prior, load)
+    params = fx.param_set_values(res.theta, load)
     last = res.stages[-1]
     m, r, sign = load
     bags = {}
@@ -248,22 +255,26 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
         b["samples"] += rc.n
     est = {}
     for k, j in judged.items():
-        key = {"J": "J_total", "tau_g": "tau_gravity"}.get(k, k)
+        key = {"J": "J_total", "tau_g": "tau_gravity"}.get(k, k) if fx.kind == "eha" else k
         est[key] = dict(j)
     identified = {
         "tool": "ehs identify (docs/identification.md)", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "git_commit": git_commit(), "prior": prior_name, "model": "eha (2.9)-(2.14) + drive dead band",
+        "git_commit": git_commit(), "prior": prior_name,
+        "model": {"eha": "eha (2.9)-(2.14) + drive dead band", "valve": "valve (2.1)-(2.6) + valve dead band"}[fx.kind],
         "bags": list(bags.values()),
-        "declared_load": {"m_load": m, "r_drum": r, "load_sign": sign,
-                          "J_A": "J_total - m_load r_drum^2",
-                          "m_load_from_tau_gravity": (res.theta["tau_g"] / (sign * GRAVITY * r)) if r > 0 else None},
+        "declared_load": ({"m_load": m, "r_drum": r, "load_sign": sign, "J_A": "J_total - m_load r_drum^2",
+                           "m_load_from_tau_gravity": (res.theta["tau_g"] / (sign * GRAVITY * r)) if r > 0 else None}
+                          if fx.kind == "eha" else None),
         "estimates": est,
         "not_identified": sorted(k for k, j in judged.items() if not j["identified"]),
         "fixed": res.fixed,
-        "drive": {"dead_band": res.theta["dead_band"], "unit": "rad/s",
-                  "use": "output.dead_zone: fixed with output.dead_band (docs/deadzone.md)"},
+        "drive": {"dead_band": res.theta["dead_band"], "unit": fx.units["dead_band"],
+                  "use": "output.dead_zone: fixed with output.dead_band (docs/deadzone.md); plant.dead_band in a "
+                         "simulation of this bench"},
         "fit": {"segments": [s.n_segments for s in res.stages], "cost": last.cost, "status": last.status,
                 "residual_rms": last.rms, "noise": {"angle": res.sigma[0], "pressure": res.sigma[1]},
+                "residual_over_noise": fit_ratio(res),
+                "weights": {"angle": res.weights[0], "pressure": res.weights[1]},
                 "condition": last.condition,
                 "weak_directions": [{"eigenvalue_ratio": a, "parameters": c} for a, c in last.weak],
                 "correlations_above_0.9": {f"{a}/{b}": c for (a, b), c in last.correlation.items()},
@@ -272,7 +283,7 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
         "validation": [{"record": v["record"], "bag": v["bag"], "sha256": v["sha256"], "mode": v["mode"],
                         "nrmse_percent": v["nrmse"]} for v in vals],
     }
-    doc = {"model": "eha",
+    doc = {"model": fx.kind,
            "source": f"identified by ./ehs identify from {len(bags)} bag(s) on {identified['date'][:10]} "
                      f"(prior {prior_name}; see 'identified')",
            "params": params, "identified": json.loads(jsonio.dumps(identified))}
@@ -308,12 +319,18 @@ def report_md(name: str, out: Path, idf: dict, params: dict) -> str:
         L.append(f"| {k} | {_fmt(e['value'])} | +-{_fmt(e['ci95'])} | {e['unit']} | "
                  f"{'yes' if e['identified'] else '**no**'} | {e['why_not'] or e['caution'] or e['doc']} |")
     dl = idf["declared_load"]
-    L += ["", f"J_A = J_total - m r^2 with the declared load m = {dl['m_load']:g} kg, r = {dl['r_drum']:g} m; "
-          f"the gravity torque implies m = {_fmt(dl['m_load_from_tau_gravity'])} kg.", "",
-          "Not identified by these records: " + (", ".join(idf["not_identified"]) or "none") + ".", "",
+    if dl:
+        L += ["", f"J_A = J_total - m r^2 with the declared load m = {dl['m_load']:g} kg, r = {dl['r_drum']:g} m; "
+              f"the gravity torque implies m = {_fmt(dl['m_load_from_tau_gravity'])} kg."]
+    L += ["", "Not identified by these records: " + (", ".join(idf["not_identified"]) or "none") + ".", "",
           "Fixed (not estimated; the prior's): " + ", ".join(f"{k} = {_fmt(v)}" for k, v in idf["fixed"].items()), "",
           "## Fit", ""]
     f = idf["fit"]
+    worst = max(f["residual_over_noise"].values())
+    if worst > 3.0:
+        L += [f"**The fit does not explain the records: its residual is {worst:.1f}x their noise.** A local "
+              "minimum (try other --segments, or a record that excites the friction knee) or dynamics the model "
+              "lacks (a drive lag, friction of another shape); no estimate here is to be trusted.", ""]
     L += [f"- output error over segments of {f['segments']} (per stage), cost {f['cost']:.4g}, {f['status']}",
           f"- residual rms: angle {f['residual_rms']['angle']:.3g} rad, p1 {f['residual_rms']['p1']:.3g} Pa, "
           f"p2 {f['residual_rms']['p2']:.3g} Pa (noise estimated at {f['noise']['angle']:.3g} rad, "
@@ -344,37 +361,47 @@ def main(argv=None) -> int:
     ap.add_argument("bags", nargs="+", help="bags to fit (ehs runs with the command, angle and pressures)")
     ap.add_argument("--out", required=True, help="the parameter set to write (config/plants/NAME.yaml)")
     ap.add_argument("--validate", nargs="*", default=[], help="bags NOT used in the fit, to validate on")
-    ap.add_argument("--model", default="eha", choices=("eha",),
-                    help="the plant model (the valve system's identification is not built yet)")
-    ap.add_argument("--prior", default="eha_bench_derived",
-                    help="parameter set for the fixed geometry (D_A, V01, V02), the valves and the start")
+    ap.add_argument("--model", default="eha", choices=("eha", "valve"),
+                    help="the plant model: the pump-controlled EHA (2.9)-(2.14) or the valve system (2.1)-(2.6)")
+    ap.add_argument("--prior", default="",
+                    help="parameter set for the fixed geometry (EHA: D_A, V01, V02 and the valves; valve: D_m, V_t) "
+                         "and the friction shape (default: eha_bench_derived; valve: table_3_1)")
     ap.add_argument("--report", default="", help="report folder (default: runs/identify_NAME)")
     ap.add_argument("--fix", default="", help="comma-separated parameters to keep at the equation error's "
-                                              f"estimate (of {', '.join(ident.EHA_PARAMS)})")
+                                              "estimate (EHA: " + ", ".join(ident.EHA_PARAMS) + "; valve: "
+                                              + ", ".join(ident.VALVE_PARAMS) + ")")
     ap.add_argument("--skip", type=float, default=1.0, help="seconds at the start of each bag to leave out")
     ap.add_argument("--segments", default="10,50,100", help="output-error segment lengths per stage [samples]")
-    ap.add_argument("--substeps", type=int, default=8, help="RK4 steps per sample in the simulation")
+    ap.add_argument("--substeps", type=int, default=0, help="RK4 steps per sample in the simulation (default: the "
+                                                            "model's, 8 for the EHA, 20 for the valve system)")
     ap.add_argument("--max-nfev", type=int, default=40, help="output-error evaluations per stage")
     ap.add_argument("--load-mass", type=float, default=None, help="the load hanging on the drum [kg] (default: "
                                                                   "what the bag declares, else 0)")
     ap.add_argument("--drum-radius", type=float, default=None, help="the drum's radius [m]")
     ap.add_argument("--load-sign", type=float, default=None, choices=(1.0, -1.0))
+    ap.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
     out = Path(a.out)
     if out.suffix != ".yaml":
         print("ehs identify: --out must be a .yaml file (config/plants/NAME.yaml)", file=sys.stderr)
         return 2
+    if out.exists() and not a.force:
+        print(f"ehs identify: {out} exists (a parameter set others may select): choose another name or --force",
+              file=sys.stderr)
+        return 2
     name = out.stem
     report = Path(a.report or f"runs/identify_{name}")
     log = (lambda s: print(s, file=sys.stderr, flush=True))
     try:
-        prior = load_param_set(a.prior, "eha")
+        prior_name = a.prior or {"eha": "eha_bench_derived", "valve": "table_3_1"}[a.model]
+        prior = load_param_set(prior_name, a.model)
+        fx = ident.MODELS[a.model](prior)
         fix = tuple(x for x in a.fix.split(",") if x)
-        bad = [x for x in fix if x not in ident.EHA_PARAMS]
+        bad = [x for x in fix if x not in fx.params]
         if bad:
-            raise IdentifyError(f"--fix: unknown parameter(s) {', '.join(bad)}; valid: {', '.join(ident.EHA_PARAMS)}")
-        free = tuple(k for k in ident.EHA_PARAMS if k not in fix)
+            raise IdentifyError(f"--fix: unknown parameter(s) {', '.join(bad)}; valid: {', '.join(fx.params)}")
+        free = tuple(k for k in fx.params if k not in fix)
         stages = tuple(int(x) for x in a.segments.split(","))
         if not stages or min(stages) < 2:
             raise IdentifyError("--segments: lengths of at least 2 samples")
@@ -388,23 +415,22 @@ def main(argv=None) -> int:
         load = (a.load_mass if a.load_mass is not None else declared[0],
                 a.drum_radius if a.drum_radius is not None else declared[1],
                 a.load_sign if a.load_sign is not None else declared[2])
-        log(f"identify: {len(recs)} record(s), {sum(r.n for r in recs)} samples; declared load {load[0]:g} kg on "
-            f"r = {load[1]:g} m")
+        log(f"identify ({a.model}): {len(recs)} record(s), {sum(r.n for r in recs)} samples"
+            + (f"; declared load {load[0]:g} kg on r = {load[1]:g} m" if a.model == "eha" else ""))
         t0 = time.perf_counter()
-        res = ident.identify_eha(recs, prior, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev,
-                                 log=log)
+        res = ident.identify(recs, fx, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev, log=log)
         log(f"identify: fitted in {time.perf_counter() - t0:.0f} s")
         judged = judge(res)
         vals = []
         for r in vrecs:
-            v = validate(r, res.theta, a.prior, prior, load)
+            v = validate(r, res.theta, prior_name, fx, load)
             v["rec"] = r
             vals.append(v)
             log(f"validation {r.name}: fit angle {v['nrmse']['identified']['angle']:.1f} %, p1 "
                 f"{v['nrmse']['identified']['p1']:.1f} %, p2 {v['nrmse']['identified']['p2']:.1f} % "
                 f"(prior set: {v['nrmse']['prior']['angle']:.1f} / {v['nrmse']['prior']['p1']:.1f} / "
                 f"{v['nrmse']['prior']['p2']:.1f} %)")
-        summary = write_outputs(out, report, name, res, a.prior, prior, load, recs, vals, judged)
+        summary = write_outputs(out, report, name, res, prior_name, fx, load, recs, vals, judged)
     except (IdentifyError, ConfigError, ValueError) as e:
         print(f"ehs identify: {e}", file=sys.stderr)
         return 1

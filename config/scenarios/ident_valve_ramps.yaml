@@ -1,0 +1,25 @@
+# Issue 19: identification experiment on the valve system (2.1)-(2.6) - slow triangles (+-4 deg) at six speeds from 0.5 to 30 deg/s, no excitation: the friction curve with its Stribeck knee (omega_s = 0.57 deg/s).
+# Closed loop around a SAFE, LOW-GAIN PID (K_P 100 V/rad, K_I 50: Ch. 5's PID has K_P 750); the excitation is added to
+# its command (ehs_core.excitation).  The simulated plant: the TEST set valve_ident_truth (non-nominal), the encoder's
+# 20,000 counts/rev and the transmitters' noise (25 kPa rms, 12-bit ADC).  docs/identification.md.
+/**:
+  ros__parameters:
+    run: {name: ident_valve_ramps, dt: 0.001, duration: 60.0, mode: lockstep}
+    model: {type: valve, param_set: table_5_1}
+ehs_plant:
+  ros__parameters:
+    plant:
+      param_set: valve_ident_truth
+      substeps: 20      # RK4 stable on the friction tanh: (tau_c + tau_s) c_f / J = 3e4 1/s needs h < 9e-5 s
+      initial_angle: -0.06981317007977318
+    sensors:
+      seed: 16
+      encoder: {enabled: true}
+      pressure: {enabled: true, noise_std: 25000.0}
+ehs_controller:
+  ros__parameters:
+    trajectory: {type: ramps, amplitude: 4.0, offset: 0.0, speed_min: 0.5, speed_max: 30.0, n_speeds: 6}
+    controller:
+      type: pid
+      params: {kp: 100.0, ki: 50.0, kd: 0.0}
+    guard: {angle_min: -1.0, angle_max: 1.0, use_pressures: false}
