@@ -9,6 +9,7 @@ experiment:
     - {label: a true model, scenario: scenarios/ident_ch6a_esmobc_truemodel.yaml}
     - {label: a identified, scenario: scenarios/ident_ch6a_esmobc_identified.yaml}
     - {label: a prior, scenario: scenarios/ident_ch6a_esmobc_prior.yaml}
+    - {label: a identified + dead band, scenario: scenarios/ident_ch6a_esmobc_identified_dz.yaml}
     - {label: b true model, scenario: scenarios/ident_ch6b_esmobc_truemodel.yaml}
     - {label: b identified, scenario: scenarios/ident_ch6b_esmobc_identified.yaml}
     - {label: b prior, scenario: scenarios/ident_ch6b_esmobc_prior.yaml}
