@@ -103,13 +103,25 @@ def wait_for(cond, timeout=20.0, step=0.02):
     return False
 
 
-def call_service(node, srv_type, name, request, timeout=10.0):
-    """Call a service of a node under test and return its response."""
+READ_ONLY_SERVICES = ("/describe_parameters", "/get_parameters", "/list_parameters", "/get_parameter_types",
+                      "/get_state")
+
+
+def call_service(node, srv_type, name, request, timeout=30.0):
+    """Call a service of a node under test and return its response.  A read-only service (parameters,
+    lifecycle state) is asked again every 2 s until it answers: a request sent while the server's
+    response writer has not yet matched the client's reader is lost (DDS discovery: seen in a full
+    run, 'describe_parameters did not answer' although the service was listed); a service with an
+    effect (reset, e-stop) is asked once."""
     cli = node.create_client(srv_type, name)
     assert cli.wait_for_service(timeout_sec=timeout), f"no service {name}"
-    fut = cli.call_async(request)
-    assert wait_for(fut.done, timeout=timeout), f"{name} did not answer"
-    return fut.result()
+    resend = name.endswith(READ_ONLY_SERVICES)
+    t0 = time.monotonic()
+    while True:
+        fut = cli.call_async(request)
+        if wait_for(fut.done, timeout=2.0 if resend else timeout):
+            return fut.result()
+        assert resend and time.monotonic() - t0 < timeout, f"{name} did not answer"
 
 
 def stop_all(*procs, sig=signal.SIGINT, timeout=20):
