@@ -1,0 +1,81 @@
+"""./ehs sweep (issue 20; ehs_tools.sweep): studies over scenario fields."""
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+import yaml
+
+from ehs_core.params import ConfigError
+from ehs_tools import sweep
+
+
+def _study(tmp_path, **over):
+    st = {"name": "t", "cases": [{"label": "DESMO-BC", "scenario": "scenarios/ch4_slow_desmo_bc.yaml"},
+                                 {"label": "SESO-BC", "scenario": "scenarios/ch4_slow_seso_bc.yaml"}],
+          "mode": "monte_carlo", "samples": 4, "seed": 3, "duration": 0.4,
+          "vary": {"plant.params.J": {"uniform": [-0.2, 0.2], "relative": True},
+                   "controller.params.k1": {"values": [300.0, 450.0]}}}
+    st.update(over)
+    f = tmp_path / "study.yaml"
+    f.write_text(yaml.safe_dump({"study": st}))
+    return f
+
+
+def test_points_are_drawn_per_index_and_applied_to_the_named_field(tmp_path):
+    st = sweep.load_study(str(_study(tmp_path)))
+    p1, p2 = sweep.points(st), sweep.points(st)
+    assert p1 == p2 and len(p1) == 4
+    tl = sweep.tasks(st)
+    assert len(tl) == 8
+    # relative: J = 0.2 (Table 3-1) x (1 + U(-0.2, 0.2)), the same draw for both cases
+    js = [t["values"]["plant.params.J"] for t in tl]
+    assert all(0.16 <= j <= 0.24 for j in js) and js[:4] == js[4:]
+    assert {t["values"]["controller.params.k1"] for t in tl} <= {300.0, 450.0}
+    doc = dict(tl[0]["doc"])
+    sweep.set_field(doc, "plant.params.J", 0.123)
+    assert doc["ehs_plant"]["ros__parameters"]["plant"]["params"]["J"] == 0.123
+
+
+def test_a_grid_is_every_combination(tmp_path):
+    f = _study(tmp_path, mode="grid", vary={"plant.params.J": {"values": [0.18, 0.22]},
+                                            "controller.params.k1": {"values": [300.0, 400.0, 450.0]}})
+    st = sweep.load_study(str(f))
+    assert len(sweep.points(st)) == 6
+
+
+@pytest.mark.parametrize("vary, why", [
+    ({"plant.params.J": {"uniform": [0.1]}}, "two numbers"),
+    ({"plant.params.J": {"uniform": [0, 1], "values": [1]}}, "exactly one"),
+    ({"nonsense.x": {"values": [1]}}, "unknown section"),
+    ({"plant.params.J": {"gauss": [0, 1]}}, "unknown key"),
+])
+def test_a_bad_study_is_refused_with_the_field_named(tmp_path, vary, why):
+    with pytest.raises(ConfigError) as e:
+        sweep.load_study(str(_study(tmp_path, vary=vary)))
+    assert why in str(e.value)
+
+
+def test_same_seed_same_results_in_one_process_or_a_pool(tmp_path):
+    """The study's determinism: a point's result does not depend on who runs it."""
+    st = sweep.load_study(str(_study(tmp_path)))
+    tl = sweep.tasks(st)
+    one = sweep.execute(tl, 1)
+    pool = sweep.execute(tl, 2)
+    key = ("case", "point", "M_e", "digest")
+    assert [tuple(r[k] for k in key) for r in one] == [tuple(r[k] for k in key) for r in pool]
+    assert all(math.isfinite(r["M_e"]) and not r["error"] for r in one)
+    # different draws give different runs (the variation reaches the plant)
+    assert len({r["digest"] for r in one if r["case"] == "DESMO-BC"}) > 1
+
+
+def test_the_command_writes_a_table_and_a_report(tmp_path):
+    f = _study(tmp_path, samples=3)
+    assert sweep.main([str(f), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "out" / "results.csv")))
+    assert len(rows) == 6 and {"plant.params.J", "M_e", "digest"} <= set(rows[0])
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "Sensitivity" in md and "plant.params.J" in md
+    assert (tmp_path / "out" / "plots" / "M_e_histogram.png").stat().st_size > 5000
+    assert sweep.main([str(tmp_path / "missing.yaml")]) == 2
