@@ -79,3 +79,11 @@ def test_the_command_writes_a_table_and_a_report(tmp_path):
     assert "Sensitivity" in md and "plant.params.J" in md
     assert (tmp_path / "out" / "plots" / "M_e_histogram.png").stat().st_size > 5000
     assert sweep.main([str(tmp_path / "missing.yaml")]) == 2
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (__import__("pathlib").Path(__file__).resolve().parents[2]
+                                                          / "config" / "studies").glob("*.yaml")))
+def test_every_shipped_study_validates(name):
+    st = sweep.load_study(f"studies/{name}")
+    tl = sweep.tasks(st)
+    assert tl and len(tl) == len(st["cases"]) * len(sweep.points(st))
