@@ -84,7 +84,12 @@ class Scenario:
 
 def load_scenario(path) -> Scenario:
     src = str(path)
-    doc = load_yaml(find_config(src))
+    return scenario_from_doc(load_yaml(find_config(src)), src)
+
+
+def scenario_from_doc(doc: Any, src: str = "<document>") -> Scenario:
+    """A scenario from its parsed parameters file (``src`` names it in errors): what a study or a replay
+    that edits a scenario in memory loads, without a file."""
     try:
         pc = plant_config(node_parameters(doc, PLANT_NODE, src))
         cc = controller_config(node_parameters(doc, CONTROLLER_NODE, src))

@@ -29,10 +29,8 @@ import argparse
 import hashlib
 import json
 import math
-import os
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -173,7 +171,7 @@ def validate(rec: ident.Record, theta: dict, prior_name: str, fx, load: tuple) -
 
 def _replay(rec: ident.Record, plant_params: dict, dead_band: float, prior_name: str) -> dict | None:
     from ehs_runtime.runners import run
-    from ehs_runtime.scenario import load_scenario
+    from ehs_runtime.scenario import scenario_from_doc
     doc = yaml.safe_load(rec.scenario_yaml)
     try:
         plant = doc["ehs_plant"]["ros__parameters"]["plant"]
@@ -183,15 +181,10 @@ def _replay(rec: ident.Record, plant_params: dict, dead_band: float, prior_name:
     plant["params"] = dict(plant_params)
     plant["dead_band"] = float(dead_band)
     plant.pop("dead_band_end", None)
-    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
-        yaml.safe_dump(doc, f)
-        tmp = f.name
     try:
-        log = run(load_scenario(tmp))
+        log = run(scenario_from_doc(doc, f"{rec.source} (replay)"))
     except ConfigError:
         return None
-    finally:
-        os.unlink(tmp)
     k0 = rec.meta.get("k0", 0)
     sl = slice(k0, k0 + rec.n)
     out = {"angle": np.array(log.y)[sl], "p1": np.array(log.p1)[sl], "p2": np.array(log.p2)[sl]}

@@ -41,12 +41,10 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ehs_core import jsonio
 from ehs_core.files import find_config, load_yaml
@@ -193,24 +191,19 @@ def run_point(task: dict) -> dict:
     """One offline closed-loop run (a plain function of plain data: a pool's or a Ray task's)."""
     from ehs_runtime.batch import digest
     from ehs_runtime.runners import run_offline
-    from ehs_runtime.scenario import load_scenario, shortened
+    from ehs_runtime.scenario import scenario_from_doc, shortened
     from ehs_core.metrics import RAD2DEG, WindowError, tracking_metrics
     doc = copy.deepcopy(task["doc"])
     for path, value in task["values"].items():
         set_field(doc, path, value)
-    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
-        yaml.safe_dump(doc, f)
-        tmp = f.name
     t0 = time.perf_counter()
     try:
-        scn = load_scenario(tmp)
+        scn = scenario_from_doc(doc, f"{task['row']['case']} point {task['row']['point']}")
         if task.get("duration"):
             scn = shortened(scn, task["duration"])
         log = run_offline(scn)
     except ConfigError as e:
         return {**task["row"], "error": f"{e.path}: {e.message}"}
-    finally:
-        os.unlink(tmp)
     r = scn.plant.run
     try:
         m = tracking_metrics(log.t, log.e, r.window_t0, r.window_t1).scaled(RAD2DEG)
