@@ -25,7 +25,7 @@ def test_the_array_model_is_the_plant_model():
     import dataclasses
     p = dataclasses.replace(load_param_set("eha_ident_truth", "eha"), m_load=1.0)
     model = EHAModel(p)
-    fx = ident.Fixed(p)
+    fx = ident.EHAFixed(p)
     th = _truth_theta(p)
     rng = np.random.default_rng(1)
     for _ in range(50):
@@ -50,7 +50,7 @@ def test_the_simulation_is_the_simulated_plant(tmp_path):
     p = scn.plant.true.params
     x0 = [np.array([v]) for v in EHAModel(p).initial_state(scn.plant.plant.initial_angle, 4.5e6)[:4]]
     out, _ = ident.simulate(x0, np.array([log.u[:-1]]), scn.plant.run.dt, _truth_theta(p, 31.4),
-                            ident.Fixed(scn.plant.true.params), scn.plant.plant.substeps)
+                            ident.EHAFixed(scn.plant.true.params), scn.plant.plant.substeps)
     # the run's true angle (x1 = e + r): what the plant integrated
     truth_angle = np.array(log.e) + np.array(log.r)
     assert np.max(np.abs(out[0, 0] - truth_angle)) < 1e-9
@@ -125,7 +125,7 @@ def test_slow_ramps_alone_identify_the_friction_but_not_the_inertia(tmp_path):
     """The experiments have roles (docs/identification.md): ramps at constant speed see the friction
     curve and the load, not the inertia (the acceleration is zero on each leg)."""
     rec, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0)
-    ee = ident.equation_error([rec], ident.Fixed(load_param_set("eha_bench_derived", "eha")), 31)
+    ee = ident.equation_error([rec], ident.EHAFixed(load_param_set("eha_bench_derived", "eha")), 31)
     assert ee.excitation["J"] < 0.3 and ee.excitation["B"] > 1.0 and ee.excitation["tau_g"] > 1.0, ee.excitation
 
 

@@ -159,9 +159,6 @@ class EHAFixed:
         return dict(vals, m_load=load[0], r_drum=load[1], load_sign=load[2])
 
 
-Fixed = EHAFixed
-
-
 def dead_zone(u, b):
     """DZ(u; b) on arrays (ehs_core.deadzone.dead_zone)."""
     return np.sign(u) * np.maximum(np.abs(u) - b, 0.0)
@@ -291,10 +288,33 @@ def _rel_se(A, y, sol) -> np.ndarray:
         return np.where(sol != 0, se / np.abs(sol), np.inf)
 
 
-def equation_error(recs: list, fx, window: int, valve_margin: float = 2e5, trim: int = 0) -> EquationError:
+def _smoothed_drive(recs: list, b: float, limit: float, window: int, cut: int) -> np.ndarray:
+    """What the drive delivers for each record's commands (saturation, dead band b), through the
+    regressions' Savitzky-Golay filter, ends cut."""
+    return np.concatenate([savgol(dead_zone(np.clip(r.u, -limit, limit), b), window, 3, 0, r.dt)[cut:-cut]
+                           for r in recs])
+
+
+def _crossing(recs: list, b: float, limit: float, cut: int) -> float:
+    """The share of commands on the rarer side of the dead band b (below 0.8 b or above 1.2 b); with no
+    dead band, the share of commands above 5 % of the limit."""
+    uu = np.abs(np.concatenate([r.u[cut:-cut] for r in recs]))
+    if b > 0:
+        return min(float(np.mean(uu < 0.8 * b)), float(np.mean(uu > 1.2 * b)))
+    return float(np.mean(uu > 0.05 * limit))
+
+
+def _acc_snr(recs: list, acc: np.ndarray, window: int) -> float:
+    """The smoothed acceleration's rms over the noise the differentiator makes of the angle's noise."""
+    from scipy.signal import savgol_coeffs
+    h2 = savgol_coeffs(window, 3, deriv=2, delta=recs[0].dt)
+    return float(np.sqrt(np.mean(acc ** 2))) / (noise_levels(recs)[0] * float(np.linalg.norm(h2)))
+
+
+def equation_error(recs: list, fx, window: int, valve_margin: float = 2e5) -> EquationError:
     """Step 1: the torque balance and the continuity by linear least squares (module docstring)."""
     S = [smooth(r, window) for r in recs]
-    cut = max(trim, window)        # the filter's ends are extrapolations
+    cut = window                   # the filter's ends are extrapolations
 
     def cat(f):
         return np.concatenate([f(s, r)[cut:-cut] for s, r in zip(S, recs)])
@@ -313,50 +333,37 @@ def equation_error(recs: list, fx, window: int, valve_margin: float = 2e5, trim:
             sol, *_ = np.linalg.lstsq(A, y, rcond=None)
             res = float(np.sqrt(np.mean((A @ sol - y) ** 2)))
             if best is None or res < best[0]:
-                best = (res, t1, t2, sol)
-    t_rms, t1, t2, (J, B, Af, tg) = best
-    A = np.column_stack([acc, v, np.tanh(t1 * v) - np.tanh(t2 * v), np.ones_like(v)])
-    rse_t = _rel_se(A, y, np.array([J, B, Af, tg]))
+                best = (res, t1, t2, sol, A)
+    t_rms, t1, t2, sol_t, A_t = best
+    J, B, Af, tg = sol_t
+    rse_t = _rel_se(A_t, y, sol_t)
     # the continuity, where no valve V3-V6 acts (they are not in the regression)
     ok = ((p1 > fx.P_tank + valve_margin) & (p2 > fx.P_tank + valve_margin) & (p1 < fx.P_relief - valve_margin)
           & (p2 < fx.P_relief - valve_margin))
     V1 = fx.V01 + fx.D_A * phi
     V2 = fx.V02 - fx.D_A * phi
-    u_all = np.clip(np.concatenate([r.u for r in recs]), -fx.omega_max, fx.omega_max)
+    yy = np.concatenate([fx.D_A * v[ok], fx.D_A * v[ok]])
     bbest = None
     for b in np.linspace(0.0, 0.4 * fx.omega_max, 81):
-        w = np.concatenate([savgol(dead_zone(np.clip(r.u, -fx.omega_max, fx.omega_max), b), window, 3, 0, r.dt)
-                            [cut:-cut] for r in recs])
-        yy = np.concatenate([fx.D_A * v[ok], fx.D_A * v[ok]])
+        w = _smoothed_drive(recs, b, fx.omega_max, window, cut)
         A = np.vstack([np.column_stack([w[ok], -dp[ok], -(V1 * dp1)[ok]]),
                        np.column_stack([w[ok], -dp[ok], (V2 * dp2)[ok]])])
         sol, *_ = np.linalg.lstsq(A, yy, rcond=None)
         res = float(np.sqrt(np.mean((A @ sol - yy) ** 2)))
         if bbest is None or res < bbest[0]:
-            bbest = (res, b, sol)
-    f_rms, b, (DP, Ct, inv_beta) = bbest
-    del u_all
-    w = np.concatenate([savgol(dead_zone(np.clip(r.u, -fx.omega_max, fx.omega_max), b), window, 3, 0, r.dt)
-                        [cut:-cut] for r in recs])
-    yy = np.concatenate([fx.D_A * v[ok], fx.D_A * v[ok]])
-    A = np.vstack([np.column_stack([w[ok], -dp[ok], -(V1 * dp1)[ok]]),
-                   np.column_stack([w[ok], -dp[ok], (V2 * dp2)[ok]])])
-    rse_f = _rel_se(A, yy, np.array([DP, Ct, inv_beta]))
+            bbest = (res, b, sol, A)
+    f_rms, b, sol_f, A_f = bbest
+    DP, Ct, inv_beta = sol_f
+    rse_f = _rel_se(A_f, yy, sol_f)
     # the grid-searched ones: the Stribeck knee is seen where 0.2/tau1 < |phi'| < 2/tau1 (the steep tanh
     # turns there), the dead band where the command crosses it (both sides, in motion)
     knee = float(np.mean((np.abs(v) > 0.2 / t1) & (np.abs(v) < 2.0 / t1)))
-    uu = np.abs(np.concatenate([r.u[cut:-cut] for r in recs]))
-    crossing = min(float(np.mean(uu < 0.8 * b)), float(np.mean(uu > 1.2 * b))) if b > 0 else \
-        float(np.mean(uu > 0.05 * fx.omega_max))
+    crossing = _crossing(recs, b, fx.omega_max, cut)
     # excitation figure per parameter: 1 / (10 x relative standard error) for the regressions (1 =
-    # a 10 % standard error), the share of samples for the grids (x20: 1 = 5 % of the samples)
+    # a 10 % standard error), the share of samples for the grids (x20: 1 = 5 % of the samples);
     # the inertia is seen where the acceleration stands out of the noise the differentiator makes of
     # the angle's (quantisation) noise: SNR of phi'' (10 = 1)
-    from scipy.signal import savgol_coeffs
-    h2 = savgol_coeffs(window, 3, deriv=2, delta=recs[0].dt)
-    sig_phi = noise_levels(recs)[0]
-    snr_acc = float(np.sqrt(np.mean(acc ** 2))) / (sig_phi * float(np.linalg.norm(h2)))
-    exc = {"J": min(0.1 / rse_t[0], snr_acc / 10.0), "B": 0.1 / rse_t[1], "A_f": 0.1 / rse_t[2], "tau_g": 0.1 / rse_t[3],
+    exc = {"J": min(0.1 / rse_t[0], _acc_snr(recs, acc, window) / 10.0), "B": 0.1 / rse_t[1], "A_f": 0.1 / rse_t[2], "tau_g": 0.1 / rse_t[3],
            "D_P": 0.1 / rse_f[0], "C_t": 0.1 / rse_f[1], "beta_e": 0.1 / rse_f[2],
            "tau1": 20.0 * knee, "tau2": 0.1 / rse_t[2], "dead_band": 20.0 * crossing}
     pr = fx.prior
@@ -383,7 +390,7 @@ class Segments:
     start: list             # lane -> (record index, first sample)
 
 
-def segments(recs: list, L: int, window: int, budget: int = 0, fx=None) -> Segments:
+def segments(recs: list, L: int, window: int, fx, budget: int = 0) -> Segments:
     """Every record cut into segments of L samples; with a ``budget`` (samples), that many samples'
     worth of segments spread evenly over the records (a chain is kept where neighbours both stay)."""
     us, ys, x0s, start = [], [], [], []
@@ -393,7 +400,7 @@ def segments(recs: list, L: int, window: int, budget: int = 0, fx=None) -> Segme
             a, b = i * L, (i + 1) * L
             us.append(r.u[a:b])
             ys.append((r.angle[a:b + 1], r.p1[a:b + 1], r.p2[a:b + 1]))
-            x0s.append(fx.x0_from(s, a) if fx is not None else (s.phi[a], s.v[a], s.p1[a], s.p2[a]))
+            x0s.append(fx.x0_from(s, a))
             start.append((ri, a))
     if not us:
         raise ValueError(f"no record is longer than one segment ({L} samples)")
@@ -433,7 +440,7 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
     segment's initial state."""
     from scipy.optimize import least_squares
 
-    seg = segments(recs, L, window, budget, fx)
+    seg = segments(recs, L, window, fx, budget)
     if x0_init:
         # initial states fitted by an earlier stage where a segment starts at one of its starts
         for j, st in enumerate(seg.start):
@@ -456,7 +463,7 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
     z0 = np.clip(z0, lo, hi)
     sig = np.array([sigma[0], sigma[1], sigma[1]])
     chain = np.nonzero(seg.follows >= 0)[0]
-    dscale = ss * 1.0
+    nxt = seg.follows[chain]
 
     def unpack(z):
         th = dict(theta0)
@@ -465,18 +472,19 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
         x0 = z[nf:].reshape(nl, ns).T * ss[:, None]
         return th, x0
 
+    def lane_major(d):
+        """3 x lanes x (L + 1) outputs -> lanes x 3 L residual rows (the last sample is the next segment's)."""
+        return np.transpose(d[:, :, :-1] / sig[:, None, None], (1, 0, 2)).reshape(nl, 3 * L)
+
     def residuals(z):
         th, x0 = unpack(z)
         out, end = simulate(x0, seg.u, dt, th, fx, substeps)
-        r = ((out[:, :, :-1] - seg.y[:, :, :-1]) / sig[:, None, None])      # 3 x lanes x L
-        parts = [np.transpose(r, (1, 0, 2)).reshape(nl, -1)]               # lane-major
-        d = (end[:, chain] - x0[:, seg.follows[chain]]) / dscale[:, None] * defect_weight
-        res = np.concatenate([parts[0].ravel(), d.T.ravel()])
+        d = (end[:, chain] - x0[:, nxt]) / ss[:, None] * defect_weight
+        res = np.concatenate([lane_major(out - seg.y).ravel(), d.T.ravel()])
         return np.where(np.isfinite(res), res, 1e6)
 
     m_data = nl * 3 * L
     m = m_data + ns * len(chain)
-    nxt = seg.follows[chain]
 
     def jacobian(z):
         """Finite differences, grouped: a segment's simulation depends on its own initial state only, so
@@ -488,9 +496,8 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
         eps = np.sqrt(np.finfo(float).eps)
 
         def diffs(out, end, hstep):
-            dd = (out[:, :, :-1] - base_out[:, :, :-1]) / sig[:, None, None] / hstep      # 3 x lanes x L
-            blk = np.transpose(dd, (1, 0, 2)).reshape(nl, 3 * L)
-            de = (end - base_end)[:, chain] / dscale[:, None] * defect_weight / hstep        # states x chain
+            blk = lane_major(out - base_out) / hstep
+            de = (end - base_end)[:, chain] / ss[:, None] * defect_weight / hstep        # states x chain
             return blk, de
         R, C, V = [], [], []
         all_rows = np.arange(m)
@@ -524,7 +531,7 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
                 V.append(de[cc])
             R.append(drow + c)                    # - x0 of the next segment
             C.append(nf + ns * nxt + c)
-            V.append(np.full(len(chain), -defect_weight * ss[c] / dscale[c]))
+            V.append(np.full(len(chain), -defect_weight))
         vals = np.concatenate(V)
         vals[~np.isfinite(vals)] = 0.0          # a perturbed simulation that diverged says nothing here
         return coo_matrix((vals, (np.concatenate(R), np.concatenate(C))), shape=(m, len(z))).tocsr()
@@ -743,24 +750,19 @@ class ValveFixed:
         J, B, tc, ts = sol
         leak_poly = self.C_0 * PL * np.abs(PL) + self.C_2 * np.sign(PL)
         best = None
+        yy = self.D_m * v + leak_poly
         for b in np.linspace(0.0, 0.3 * self.limit, 61):
-            w = np.concatenate([savgol(dead_zone(np.clip(r.u, -self.limit, self.limit), b), window, 3, 0, r.dt)
-                                [cut:-cut] for r in recs])
+            w = _smoothed_drive(recs, b, self.limit, window, cut)
             g = w * np.sqrt(np.maximum(Ps - np.sign(w) * PL, 0.0))
             Af = np.column_stack([g, -PL, -0.25 * self.V_t * dPL])
-            yy = self.D_m * v + leak_poly
             fs, *_ = np.linalg.lstsq(Af, yy, rcond=None)
             res = float(np.sqrt(np.mean((Af @ fs - yy) ** 2)))
             if best is None or res < best[0]:
-                best = (res, b, fs, Af, yy)
-        f_rms, b, (kt, Ct, inv_beta), Af, yy = best
+                best = (res, b, fs, Af)
+        f_rms, b, (kt, Ct, inv_beta), Af = best
         rse_f = _rel_se(Af, yy, np.array([kt, Ct, inv_beta]))
-        from scipy.signal import savgol_coeffs
-        h2 = savgol_coeffs(window, 3, deriv=2, delta=recs[0].dt)
-        snr_acc = float(np.sqrt(np.mean(acc ** 2))) / (noise_levels(recs)[0] * float(np.linalg.norm(h2)))
-        uu = np.abs(np.concatenate([r.u[cut:-cut] for r in recs]))
-        crossing = min(float(np.mean(uu < 0.8 * b)), float(np.mean(uu > 1.2 * b))) if b > 0 else \
-            float(np.mean(uu > 0.05 * self.limit))
+        snr_acc = _acc_snr(recs, acc, window)
+        crossing = _crossing(recs, b, self.limit, cut)
         p = self.prior
         # a friction term the regression puts at or below zero starts from the prior's (a start on the
         # bound 0 has sent the output error off to a stiff corner)
