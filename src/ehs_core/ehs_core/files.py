@@ -53,6 +53,20 @@ def load_yaml(path) -> Any:
         raise ConfigError("", f"{path}: not valid YAML{at}: {what}") from None
 
 
+def load_top_mapping(path, key: str, allowed) -> tuple[Path, dict]:
+    """A config file whose one top-level key ``key`` holds a mapping with keys from ``allowed``
+    (an experiment, a study): (its path, a copy of that mapping), or a ConfigError naming the key."""
+    p = find_config(str(path))
+    doc = load_yaml(p)
+    if not isinstance(doc, Mapping) or not isinstance(doc.get(key), Mapping):
+        raise ConfigError(key, f"{p}: needs a top-level '{key}:' mapping")
+    sec = dict(doc[key])
+    unknown = set(sec) - set(allowed)
+    if unknown:
+        raise ConfigError(f"{key}.{sorted(unknown)[0]}", f"unknown key; valid: {', '.join(sorted(allowed))}")
+    return p, sec
+
+
 def load_param_set(name: str, model: str):
     """A named, validated parameter set (config/plants/<name>.yaml) of the plant model ``model``."""
     path = find_config(f"plants/{name}.yaml")

@@ -187,17 +187,28 @@ def custom_data(p: Path) -> dict:
     return dict(info.get("custom_data") or {})
 
 
+def git_commit(mark_dirty: bool = False) -> str:
+    """HEAD of the source tree the project runs from ('' outside a git checkout); with ``mark_dirty``,
+    '+dirty' appended when tracked files have uncommitted changes."""
+    import subprocess
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=here).stdout.strip()
+        dirty = mark_dirty and rev and subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=5,
+            cwd=here).stdout.strip()
+    except Exception:  # noqa: BLE001
+        return ""
+    return f"{rev}+dirty" if dirty else rev
+
+
 def run_custom_data(label: str, recorded_by: str, scenario: str = "") -> dict:
     """The ``custom_data`` an ehs bag starts with (the recorder's and the tap's): label, writer, time,
     git commit, and the scenario's text and resolved parameters when one is given."""
-    import subprocess
     import time
     out = {"ehs.label": label, "ehs.recorded_by": recorded_by, "ehs.created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent).stdout.strip()
-    except Exception:  # noqa: BLE001
-        rev = ""
+    rev = git_commit()
     if rev:
         out["ehs.git_commit"] = rev
     if scenario:

@@ -44,7 +44,7 @@ from pathlib import Path
 import yaml
 
 from ehs_core import jsonio
-from ehs_core.files import find_config, load_yaml
+from ehs_core.files import find_config, load_top_mapping, load_yaml
 from ehs_core.params import ConfigError, ParamSet, from_mapping, pfield
 from ehs_runtime.scenario import load_scenario
 
@@ -126,14 +126,7 @@ def _scenario_doc(src, where: str) -> tuple[Path, dict]:
 def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
     """Parse and validate an experiment file (every run's scenario included): any fault is a
     ConfigError naming the key."""
-    p = find_config(path)
-    doc = load_yaml(p)
-    if not isinstance(doc, dict) or not isinstance(doc.get("experiment"), dict):
-        raise ConfigError("experiment", f"{p}: needs a top-level 'experiment:' mapping")
-    ex = dict(doc["experiment"])
-    unknown = set(ex) - KEYS
-    if unknown:
-        raise ConfigError(f"experiment.{sorted(unknown)[0]}", f"unknown key; valid: {', '.join(sorted(KEYS))}")
+    p, ex = load_top_mapping(path, "experiment", KEYS)
     runs = ex.pop("runs", None)
     windows_doc = ex.pop("windows", None)
     e = from_mapping(ExperimentParams, ex, "experiment")

@@ -29,7 +29,6 @@ import argparse
 import hashlib
 import json
 import math
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -40,6 +39,7 @@ import yaml
 from ehs_core import jsonio
 from ehs_core.files import load_param_set
 from ehs_core.params import ConfigError
+from ehs_record import bagio
 
 from . import ident
 
@@ -74,7 +74,6 @@ def _declared_load(meta: dict) -> tuple:
 
 def records_from_bag(path: str, skip: float, min_len: int) -> list:
     """The bag's contiguous stretches of samples with a command and valid sensors, after ``skip`` s."""
-    from ehs_record import bagio
     run = bagio.read_run(path)
     dt = run.dt
     u = dict(zip(run.k, run.u))
@@ -224,19 +223,6 @@ def plot_validation(v: dict, rec: ident.Record, path: Path) -> None:
     plt.close(fig)
 
 
-def git_commit() -> str:
-    """HEAD of the source tree this runs from, '+dirty' when it has uncommitted changes."""
-    here = Path(__file__).resolve().parent
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=here).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=here).stdout.strip()
-    except Exception:  # noqa: BLE001
-        return ""
-    return f"{rev}+dirty" if rev and dirty else rev
-
-
 def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_name: str, fx, load: tuple,
                   recs: list, vals: list, judged: dict) -> dict:
     params = fx.param_set_values(res.theta, load)
@@ -252,7 +238,7 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
         est[key] = dict(j)
     identified = {
         "tool": "ehs identify (docs/identification.md)", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "git_commit": git_commit(), "prior": prior_name,
+        "git_commit": bagio.git_commit(mark_dirty=True), "prior": prior_name,
         "model": {"eha": "eha (2.9)-(2.14) + drive dead band", "valve": "valve (2.1)-(2.6) + valve dead band"}[fx.kind],
         "bags": list(bags.values()),
         "declared_load": ({"m_load": m, "r_drum": r, "load_sign": sign, "J_A": "J_total - m_load r_drum^2",
@@ -285,8 +271,8 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
               f"# Provenance, intervals, what the data could not identify and the validation: 'identified' below.\n")
     out.write_text(header + yaml.safe_dump(doc, sort_keys=False, width=110))
     report.mkdir(parents=True, exist_ok=True)
-    for v, rc in zip(vals, [v["rec"] for v in vals]):
-        plot_validation(v, rc, report / "plots" / f"validation_{rc.name}.png")
+    for v in vals:
+        plot_validation(v, v["rec"], report / "plots" / f"validation_{v['rec'].name}.png")
     summary = {"param_set": str(out), "params": params, "identified": identified}
     (report / "report.json").write_text(jsonio.dumps(summary, indent=1))
     (report / "report.md").write_text(report_md(name, out, identified, params))
@@ -424,15 +410,9 @@ def main(argv=None) -> int:
                 f"(prior set: {v['nrmse']['prior']['angle']:.1f} / {v['nrmse']['prior']['p1']:.1f} / "
                 f"{v['nrmse']['prior']['p2']:.1f} %)")
         summary = write_outputs(out, report, name, res, prior_name, fx, load, recs, vals, judged)
-    except (IdentifyError, ConfigError, ValueError) as e:
+    except (IdentifyError, ConfigError, ValueError, bagio.BagError) as e:
         print(f"ehs identify: {e}", file=sys.stderr)
         return 1
-    except Exception as e:  # noqa: BLE001 - a bag that cannot be read
-        from ehs_record.bagio import BagError
-        if isinstance(e, BagError):
-            print(f"ehs identify: {e}", file=sys.stderr)
-            return 1
-        raise
     if a.json:
         print(jsonio.dumps(summary, indent=1))
     else:

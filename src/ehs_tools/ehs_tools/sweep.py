@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from ehs_core import jsonio
-from ehs_core.files import find_config, load_yaml
+from ehs_core.files import find_config, load_top_mapping, load_yaml
 from ehs_core.params import ConfigError
 
 SHARED_ROOTS = ("run", "model")
@@ -145,13 +145,7 @@ class Variation:
 
 
 def load_study(path: str) -> dict:
-    doc = load_yaml(find_config(path))
-    if not isinstance(doc, dict) or not isinstance(doc.get("study"), dict):
-        raise ConfigError("study", f"{path}: a study file has one mapping 'study'")
-    st = dict(doc["study"])
-    unknown = set(st) - STUDY_KEYS
-    if unknown:
-        raise ConfigError(f"study.{sorted(unknown)[0]}", f"unknown key; valid: {', '.join(sorted(STUDY_KEYS))}")
+    _p, st = load_top_mapping(path, "study", STUDY_KEYS)
     cases = st.get("cases")
     if not isinstance(cases, list) or not cases:
         raise ConfigError("study.cases", "a non-empty list of {label, scenario}")
