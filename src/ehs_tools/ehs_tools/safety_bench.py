@@ -647,6 +647,13 @@ def _last_event(log: Path) -> str:
     return ev[-1] if ev else ""
 
 
+def _self_trip(blog: Path, blogb: Path) -> str:
+    """The first stop of the run that was not the controller's own stop command (inside the MD03 dead
+    band): the board's watchdog or the bridge's latch tripped, "" if none."""
+    own = [r for _t, r in _stops(blog) if "a stop command from the PC" not in r]
+    return own[0] if own else ("the bridge's latch" if _stop_lines(blogb, 0.0, "bridge") else "")
+
+
 def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
     """One fault injected into the three-process bench (firmware/sim_board.py --realtime, bridge_node,
     controller_node on loopcan): (ms from the injection to the stop, who saw it, its reason).  A run
@@ -675,10 +682,8 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
             time.sleep(1.0)                                   # the loop runs
             # a trip before the injection (a stall of this VM past a 20-ms watchdog): start again.  The
             # controller's own stop commands (inside the MD03 dead band) are not trips.
-            own = [r for _t, r in _stops(blog) if "a stop command from the PC" not in r]
-            if own or _stop_lines(blogb, 0.0, "bridge"):
-                log(f"ehs bench-safety: {action}: the run tripped by itself before the injection "
-                    f"({(own or ['bridge'])[0]}); again")
+            if (trip := _self_trip(blog, blogb)):
+                log(f"ehs bench-safety: {action}: the run tripped by itself before the injection ({trip}); again")
                 continue
             cli = None
             if action == "estop":        # the e-stop client, started and connected before the instant
@@ -689,6 +694,12 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
                     raise RuntimeError(f"the e-stop client did not connect: {cli.communicate(timeout=30)[1][-500:]}")
             # inject while the motor turns (a stop of a stopped motor is not logged)
             if not _wait(lambda: _last_event(blog) == "driven", 10.0):
+                # a watchdog trip while the e-stop client connected (a stall of this VM) latches the
+                # motor off: that run tripped by itself too; a motor stopped on the controller's
+                # commands alone for 10 s is a fault of the bench
+                if (trip := _self_trip(blog, blogb)):
+                    log(f"ehs bench-safety: {action}: the run tripped by itself before the injection ({trip}); again")
+                    continue
                 raise RuntimeError(f"{action}: the motor does not turn: {blog.read_text()[-500:]}")
             who = "bridge" if action == "stop_board" else "board"
             t0 = time.time()
