@@ -4,7 +4,7 @@ import math
 import pytest
 
 from ehs_core.params import ConfigError
-from ehs_core.sensors import EncoderParams, SensorModel, SensorParams
+from ehs_core.sensors import EncoderParams, PressureSensorParams, SensorModel, SensorParams
 from ehs_hw_bridge.calibration import (FORWARD, REVERSE, STOP, MD03Params, TransmitterParams,
                                        current_from_pressure, md03_command, md03_speed, pressure_from_current)
 
@@ -44,6 +44,21 @@ def test_encoder_counts_to_rad_is_the_simulator_model():
     assert s.counts(0.1) == 0
     assert s.angle_from_counts(-20000) == pytest.approx(0.1 + 2 * math.pi)     # one revolution, x4 decoding
     assert s.angle_from_counts(s.counts(0.5)) == pytest.approx(0.5, abs=2 * math.pi / 20000)
+
+
+def test_the_simulated_transmitter_reads_as_the_bridge_reads_a_real_one():
+    """A chamber at tank pressure (the range's bottom) or beyond the range: the simulator's reading is the
+    bridge's reading of the current a real transmitter sends (NE 43 saturation at 3.8 / 20.5 mA, still
+    valid).  The simulator used to flag anything below 4 mA invalid, so the guard held a pump-driven EHA
+    safe for 98 % of Ch. 7 case 1 (its return chamber at 0 Pa gauge)."""
+    tp = TransmitterParams(range_min=0.0, range_max=2.5e7)
+    s = SensorModel(SensorParams(pressure=PressureSensorParams(enabled=True, bits=0)))
+    for pa in (-5.0e5, -1.0, 0.0, 3.0e6, 2.5e7, 2.6e7, 4.0e7):
+        m = s.measure(0, 0.0, 0.0, pa, pa)
+        want, ok = pressure_from_current(current_from_pressure(pa, tp), tp)
+        assert ok and m.p1_valid and m.p1 == pytest.approx(want, abs=1e-6)
+    nan = s.measure(0, 0.0, 0.0, math.nan, 0.0)
+    assert not nan.p1_valid and nan.p2_valid
 
 
 def test_bad_calibrations():

@@ -39,8 +39,10 @@ class EncoderParams(ParamSet):
 class PressureSensorParams(ParamSet):
     enabled: bool = pfield(False, doc="apply noise, range and quantization", runtime=False)
     noise_std: float = pfield(0.0, doc="standard deviation of additive Gaussian noise", unit="Pa", lo=0.0, hi=1.0e8)
-    range_min: float = pfield(0.0, doc="lower end of the measuring range (4 mA)", unit="Pa", lo=-1.0e7, hi=1.0e9)
-    range_max: float = pfield(2.5e7, doc="upper end of the measuring range (20 mA)", unit="Pa", lo=-1.0e7, hi=1.0e9)
+    range_min: float = pfield(0.0, doc="lower end of the measuring range (4 mA; readings saturate at 3.8 mA, "
+                              "NE 43)", unit="Pa", lo=-1.0e7, hi=1.0e9)
+    range_max: float = pfield(2.5e7, doc="upper end of the measuring range (20 mA; readings saturate at 20.5 mA)",
+                              unit="Pa", lo=-1.0e7, hi=1.0e9)
     bits: int = pfield(12, doc="ADC resolution over the range; 0 = none", lo=0, hi=32)
 
     def validate(self):
@@ -76,8 +78,13 @@ class SensorModel:
         v = value + (self._rng.gauss(0.0, ps.noise_std) if ps.noise_std > 0.0 else 0.0)
         if not math.isfinite(v):
             return math.nan, False
-        valid = ps.range_min <= v <= ps.range_max
-        v = min(max(v, ps.range_min), ps.range_max)
+        # a 4-20 mA transmitter saturates at NAMUR NE 43's 3.8 / 20.5 mA for a pressure beyond its range
+        # and the reading stays valid (as the bridge reads it: ehs_hw_bridge.calibration, fault only
+        # below 3.6 or above 21 mA, which a healthy transmitter never sends): the return chamber of a
+        # pump-driven EHA sits at tank pressure, the range's bottom, noise on both sides of it
+        span = ps.range_max - ps.range_min
+        v = min(max(v, ps.range_min - span * 0.2 / 16.0), ps.range_max + span * 0.5 / 16.0)
+        valid = True
         if ps.bits > 0:
             lsb = (ps.range_max - ps.range_min) / (2 ** ps.bits - 1)
             v = ps.range_min + round((v - ps.range_min) / lsb) * lsb
