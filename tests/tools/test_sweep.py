@@ -61,8 +61,9 @@ def test_same_seed_same_results_in_one_process_or_a_pool(tmp_path):
     """The study's determinism: a point's result does not depend on who runs it."""
     st = sweep.load_study(str(_study(tmp_path)))
     tl = sweep.tasks(st)
-    one = sweep.execute(tl, 1)
-    pool = sweep.execute(tl, 2)
+    one, _ = sweep.execute(tl, 1)
+    pool, where = sweep.execute(tl, 2)
+    assert "2 CPython processes" in where
     key = ("case", "point", "M_e", "digest")
     assert [tuple(r[k] for k in key) for r in one] == [tuple(r[k] for k in key) for r in pool]
     assert all(math.isfinite(r["M_e"]) and not r["error"] for r in one)

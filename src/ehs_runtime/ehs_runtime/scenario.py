@@ -26,6 +26,7 @@ is the kernel's (:mod:`ehs_core.schema`); this module knows only how a file is l
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -67,6 +68,24 @@ def _deep_merge(dst: dict, src: Mapping):
             _deep_merge(dst[k], v)
         else:
             dst[k] = v
+
+
+def with_overlays(doc: Mapping, overlays: list, sources: list | None = None) -> dict:
+    """``doc`` with each overlay's parameters on top, as a node reads several ``--params-file``s (a later
+    file's parameter wins, parameter by parameter): a tuned overlay (./ehs tune) on its scenario."""
+    out = copy.deepcopy(dict(doc))
+    for i, ov in enumerate(overlays):
+        src = (sources or [])[i] if sources and i < len(sources) else f"overlay {i}"
+        if not isinstance(ov, Mapping) or not ov:
+            raise ConfigError("overlay", f"{src}: an overlay is a parameters file (a mapping of node sections)")
+        for key, sec in ov.items():
+            if not isinstance(sec, Mapping) or not isinstance(sec.get("ros__parameters"), Mapping):
+                raise ConfigError("overlay", f"{src}: section '{key}' needs a 'ros__parameters' mapping")
+            dst = out.setdefault(key, {})
+            if not isinstance(dst.get("ros__parameters"), dict):
+                dst["ros__parameters"] = {}
+            _deep_merge(dst["ros__parameters"], sec["ros__parameters"])
+    return out
 
 
 def strip_ros_builtins(params: dict) -> dict:

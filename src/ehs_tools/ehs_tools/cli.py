@@ -17,6 +17,8 @@ COMMANDS = {
     "commission": ("ehs_hw_bridge.commission", "bring up a pump bench: link, transmitters, MD03, encoder, safety chain -> calibration YAML"),
     "identify": ("ehs_tools.identify", "the bench's model from its bags: a named parameter set with provenance, intervals, validation"),
     "sweep": ("ehs_tools.sweep", "grid / Monte-Carlo study over scenario fields: many offline runs, a table and a report"),
+    "tune": ("ehs_tools.tune", "gain tuning with Optuna over a Monte-Carlo set of plants; resumable; writes a TUNED overlay"),
+    "bench-studies": ("ehs_tools.study_bench", "throughput of the study executors: 1 vs 2 processes, PyPy, a local Ray cluster"),
     "bag-check": ("ehs_record.bagcheck", "is every sample in the bag? each per-sample topic checked by sample number"),
     "bag-retime": ("ehs_record.retime", "a copy of a bag on the run's own sample time, for ros2 bag play at the run's rate"),
     "bag-repair": ("ehs_record.repair", "make a bag whose recorder died readable again (as ros2 bag reindex)"),

@@ -1,6 +1,7 @@
 """Grid and Monte-Carlo studies over scenario fields: many offline closed-loop runs (issue 20).
 
-    ./ehs sweep config/studies/ch4_robustness.yaml [--out DIR] [--workers N] [--json]
+    ./ehs sweep config/studies/ch4_robustness.yaml [--out DIR] [--workers N] [--interpreter auto|cpython|pypy]
+                                                   [--ray auto|HOST:PORT] [--json]
 
 A study file::
 
@@ -53,7 +54,12 @@ from ehs_core.params import ConfigError
 SHARED_ROOTS = ("run", "model")
 PLANT_ROOTS = ("plant", "disturbance", "sensors", "lockstep")
 CONTROLLER_ROOTS = ("trajectory", "controller", "observer", "guard", "output", "excitation")
-STUDY_KEYS = {"name", "title", "cases", "mode", "samples", "seed", "duration", "vary", "semantics"}
+STUDY_KEYS = {"name", "title", "cases", "mode", "samples", "seed", "duration", "vary", "tune"}
+METRICS = {"M_e": "deg, (3.41) in the window", "mu_e": "deg, (3.42)", "sigma_e": "deg, (3.43)",
+           "rms": "deg, RMS error in the window", "max_abs_u": "command unit, largest |u|",
+           "u_rms": "command unit, RMS of u (effort)", "u_tv": "command unit/s, total variation of u per second "
+           "(chattering)", "saturated_pct": "% of samples at the output limit",
+           "safe_pct": "% of samples the guard held the actuator safe"}
 
 
 def section_of(path: str) -> str:
@@ -204,8 +210,11 @@ def run_point(task: dict) -> dict:
         met = {"M_e": m.M_e, "mu_e": m.mu_e, "sigma_e": m.sigma_e, "rms": m.rms}
     except (WindowError, ValueError):
         met = {"M_e": math.inf, "mu_e": math.inf, "sigma_e": math.inf, "rms": math.inf}
-    u = np.abs(np.array(log.u))
-    out = {**task["row"], **met, "max_abs_u": float(u.max()),
+    u = np.array(log.u, float)
+    dur = float(log.t[-1] - log.t[0]) if len(log.t) > 1 else 1.0
+    out = {**task["row"], **met, "max_abs_u": float(np.abs(u).max()),
+           "u_rms": float(np.sqrt(np.mean(u * u))),                     # control effort
+           "u_tv": float(np.sum(np.abs(np.diff(u))) / dur),             # chattering: total variation per second
            "saturated_pct": 100.0 * float(np.mean(np.array(log.saturated, dtype=bool))),
            "safe_pct": 100.0 * float(np.mean(np.array(log.safe, dtype=bool))),
            "seconds": time.perf_counter() - t0, "digest": digest(log), "error": ""}
@@ -231,14 +240,15 @@ def tasks(st: dict) -> list:
     return out
 
 
-def execute(task_list: list, workers: int) -> list:
-    """Every task in a local process pool (``workers`` processes; 1 = this process), results in task order."""
-    if workers <= 1:
-        return [run_point(t) for t in task_list]
-    from concurrent.futures import ProcessPoolExecutor
-    import multiprocessing
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-        return list(ex.map(run_point, task_list, chunksize=max(1, len(task_list) // (4 * workers))))
+def execute(task_list: list, workers: int = 1, interpreter: str = "cpython", ray: str = "") -> tuple[list, str]:
+    """Every task on the executor asked for (ehs_tools.workers: this process, a local pool of
+    ``workers`` CPython or PyPy processes, a Ray cluster): (results in task order, the executor's name)."""
+    from . import workers as W
+    ex = W.make(workers, interpreter, ray)
+    try:
+        return ex.map(run_point, task_list), ex.name
+    finally:
+        ex.close()
 
 
 def spearman(x, y) -> float:
@@ -273,18 +283,16 @@ def summarise(st: dict, rows: list) -> dict:
     return out
 
 
-def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, workers: int) -> None:
+def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, where: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    cols = ["case", "point"] + [v.path for v in st["vary"]] + ["M_e", "mu_e", "sigma_e", "rms", "max_abs_u",
-                                                                "saturated_pct", "safe_pct", "seconds",
-                                                                "digest", "error"]
+    cols = ["case", "point"] + [v.path for v in st["vary"]] + list(METRICS) + ["seconds", "digest", "error"]
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow(r)
     (out / "results.json").write_text(jsonio.dumps({"study": st["name"], "rows": rows, "summary": summary,
-                                                    "seconds": wall, "workers": workers}, indent=1))
+                                                    "seconds": wall, "executor": where}, indent=1))
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -303,7 +311,7 @@ def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, wo
     plt.close(fig)
     L = [f"# {st['title']}", "",
          f"{len(rows)} offline runs ({st['mode']}, {len(rows) // max(len(summary), 1)} points x {len(summary)} cases, "
-         f"seed {st['seed']}) in {wall:.1f} s with {workers} worker(s): {len(rows) / wall:.2f} runs/s.", "",
+         f"seed {st['seed']}) in {wall:.1f} s on {where}: {len(rows) / wall:.2f} runs/s.", "",
          "| case | runs | failed | M_e mean | median | p95 | max |", "|---|---:|---:|---:|---:|---:|---:|"]
     for label, s in summary.items():
         L.append(f"| {label} | {s['runs']} | {s['failed']} | {s['M_e_mean']:.4f} | {s['M_e_median']:.4f} | "
@@ -327,6 +335,9 @@ def main(argv=None) -> int:
     ap.add_argument("study", help="study file (config/studies/...)")
     ap.add_argument("--out", default="", help="report folder (default: runs/sweep_NAME)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes (default: all cores)")
+    ap.add_argument("--interpreter", default="auto", choices=("auto", "cpython", "pypy"),
+                    help="the local workers' Python (auto: PyPy where ./ehs setup made its venv; same results)")
+    ap.add_argument("--ray", default="", metavar="auto|HOST:PORT", help="run the points as Ray tasks on that cluster")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
     try:
@@ -337,14 +348,18 @@ def main(argv=None) -> int:
         return 2
     out = Path(a.out or f"runs/sweep_{st['name']}")
     t0 = time.perf_counter()
-    rows = execute(tl, a.workers)
+    try:
+        rows, where = execute(tl, a.workers, a.interpreter, a.ray)
+    except RuntimeError as e:
+        print(f"ehs sweep: {e}", file=sys.stderr)
+        return 2
     wall = time.perf_counter() - t0
     summary = summarise(st, rows)
-    write_report(st, rows, summary, out, wall, a.workers)
+    write_report(st, rows, summary, out, wall, where)
     if a.json:
-        print(json.dumps(json.loads(jsonio.dumps(summary)), indent=1))
+        print(json.dumps(json.loads(jsonio.dumps({"executor": where, "seconds": wall, "cases": summary})), indent=1))
     else:
-        print(f"{len(rows)} runs in {wall:.1f} s ({len(rows) / wall:.2f} runs/s, {a.workers} workers): {out}/report.md")
+        print(f"{len(rows)} runs in {wall:.1f} s ({len(rows) / wall:.2f} runs/s, {where}): {out}/report.md")
         for label, s in summary.items():
             print(f"  {label:16s} M_e mean {s['M_e_mean']:.4f}  p95 {s['M_e_p95']:.4f}  max {s['M_e_max']:.4f} deg"
                   f"  failed {s['failed']}")
