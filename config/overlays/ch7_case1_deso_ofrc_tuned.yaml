@@ -1,10 +1,12 @@
 # TUNED gains - NOT the thesis's: ./ehs tune config/studies/ch7_deso_ofrc_tune.yaml, trial 22 of study 'ch7_deso_ofrc_tune'
-# (runs/tune_ch7_deso_ofrc_tune/study.db), 2026-12-18, commit be6ead16ed95c6d5c8ced088cfb8723b113978a1+dirty.
+# (runs/tune_ch7_deso_ofrc_tune/study.db), 2026-12-18, commit 6c9170a23f7166b1c500e216278bc663f508d3b6+dirty.
 # An overlay of tune_ch7_case1_deso_ofrc.yaml: apply it on top (./ehs experiment 'overlay:', or
 #   ros2 run ... --params-file SCENARIO --params-file THIS).
 # The set: 8 plants (the nominal + 7 draws of plant.params.m_load, plant.params.J_A, plant.params.B, plant.params.A_f, plant.params.beta_e, plant.params.C_t, seed 7).
-# Objectives over the set, tuned (thesis gains):
+# Objectives and constraints over the set, tuned (thesis gains):
 #   max(M_e) = 0.441462 (3.52085)
+#   max(saturated_pct) = 0 (0), required <= 5
+#   max(u_tv) = 3036.93 (1353.43), required <= 3200
 # On the nominal plant: M_e 0.336869 deg (thesis gains 0.875887), digest c410767901f82779.
 # The thesis's gains: k1 80, k2 15, k3 30, tau1 0.01, tau2 0.01, omega1 50, omega2 50
 /**:

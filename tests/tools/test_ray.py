@@ -94,7 +94,8 @@ def test_a_sweep_on_ray_computes_the_runs_this_process_computes(cluster, tmp_pat
     code, out, err = _cli(cluster, "sweep", f, "--ray", cluster.address, "--out", tmp_path / "ray", "--json")
     assert code == 0, err[-2000:]
     assert "Ray cluster at 127.0.0.1" in json.loads(out)["executor"] and "(2 CPUs)" in json.loads(out)["executor"]
-    key = ("case", "point", "M_e", "sigma_e", "u_tv", "digest")
+    from ehs_tools.sweep import METRICS
+    key = ("case", "point", *METRICS, "digest")         # every metric, to the last bit
     here = [tuple(r[k] for k in key) for r in json.loads((tmp_path / "here" / "results.json").read_text())["rows"]]
     ray = [tuple(r[k] for k in key) for r in json.loads((tmp_path / "ray" / "results.json").read_text())["rows"]]
     assert len(here) == 8 and here == ray

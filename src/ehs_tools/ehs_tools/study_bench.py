@@ -65,27 +65,18 @@ def main(argv=None) -> int:
         res.append(measure(name, make, tl))
     ray_note = ""
     if not a.no_ray:
-        try:
-            import ray  # noqa: F401
-        except ImportError:
+        import importlib.util
+        if importlib.util.find_spec("ray") is None:     # not imported here: Ray reads its environment once
             ray_note = "Ray is not installed: skipped"
-        if not ray_note:
+        else:
             cl = W.LocalRayCluster(cpus=2)
             say("  Ray, a local cluster of 2 CPUs (ray start --head on 127.0.0.1) ...")
             t0 = time.perf_counter()
             try:
                 addr = cl.start()
                 t_up = time.perf_counter() - t0
-                saved = {k: os.environ.get(k) for k in cl.env}
-                os.environ.update(cl.env)
-                try:
-                    r = measure("Ray, local cluster of 2 CPUs", lambda: W.RayPool(addr), tl)
-                finally:
-                    for k, v in saved.items():
-                        if v is None:
-                            os.environ.pop(k, None)
-                        else:
-                            os.environ[k] = v
+                os.environ.update(cl.env)       # before the driver imports Ray: loopback addresses, the token
+                r = measure("Ray, local cluster of 2 CPUs", lambda: W.RayPool(addr), tl)
                 r["cluster_start_s"] = t_up
                 res.append(r)
             finally:

@@ -210,11 +210,13 @@ def run_point(task: dict) -> dict:
         met = {"M_e": m.M_e, "mu_e": m.mu_e, "sigma_e": m.sigma_e, "rms": m.rms}
     except (WindowError, ValueError):
         met = {"M_e": math.inf, "mu_e": math.inf, "sigma_e": math.inf, "rms": math.inf}
-    u = np.array(log.u, float)
+    # sums by math.fsum (correctly rounded): the same bits under CPython and PyPy, whatever numpy's
+    # summation order (numpy's pairwise/SIMD sums differed in the last bit between the two)
+    u = [float(x) for x in log.u]
     dur = float(log.t[-1] - log.t[0]) if len(log.t) > 1 else 1.0
-    out = {**task["row"], **met, "max_abs_u": float(np.abs(u).max()),
-           "u_rms": float(np.sqrt(np.mean(u * u))),                     # control effort
-           "u_tv": float(np.sum(np.abs(np.diff(u))) / dur),             # chattering: total variation per second
+    out = {**task["row"], **met, "max_abs_u": max(abs(x) for x in u),
+           "u_rms": math.sqrt(math.fsum(x * x for x in u) / len(u)),                  # control effort
+           "u_tv": math.fsum(abs(b - a) for a, b in zip(u, u[1:])) / dur,             # chattering per second
            "saturated_pct": 100.0 * float(np.mean(np.array(log.saturated, dtype=bool))),
            "safe_pct": 100.0 * float(np.mean(np.array(log.safe, dtype=bool))),
            "seconds": time.perf_counter() - t0, "digest": digest(log), "error": ""}

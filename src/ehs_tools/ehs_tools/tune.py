@@ -251,8 +251,10 @@ def _make_sampler(t: dict, seed: int):
     return optuna.samplers.TPESampler(seed=seed, n_startup_trials=t["startup"], multivariate=True)
 
 
-def evaluate(problem: Problem, gains: dict, ex, best: float | None, log=print) -> dict:
-    """Run ``gains`` on the set chunk by chunk: {rows, objectives, constraints, pruned, why}."""
+def evaluate(problem: Problem, gains: dict, ex, best: float | None, log=print, report=None) -> dict:
+    """Run ``gains`` on the set chunk by chunk: {rows, objectives, constraints, pruned, why}.  ``report``
+    (one objective): called with (worst so far, runs so far) after each chunk (Optuna's intermediate
+    values, which TPE reads for pruned trials)."""
     t = problem.st["tune"]
     objs, cons, n = t["objectives"], t["constraints"], len(problem.draws)
     rows = []
@@ -262,6 +264,8 @@ def evaluate(problem: Problem, gains: dict, ex, best: float | None, log=print) -
         bad = [r for r in rows if _failed(r)]
         if bad and len(rows) < n:
             return {"rows": rows, "pruned": True, "why": f"draw {bad[0]['point']} failed ({_why_failed(bad[0])})"}
+        if report is not None and single_max:
+            report(aggregate(_metric_values(rows, objs[0]["metric"]), "max"), len(rows))
         if single_max and best is not None and len(rows) < n:
             worst = aggregate(_metric_values(rows, objs[0]["metric"]), "max")
             if worst > best:
@@ -307,6 +311,10 @@ def run_study(st: dict, out: Path, trials: int | None, ex, fresh: bool = False, 
         raise ConfigError("study", f"{db} holds a study made from another specification (scenario, set, space, "
                                    "objectives or seed changed): --fresh to start it again, or another --out")
     study.set_user_attr("spec", h)
+    if "created" not in study.user_attrs:           # the overlay's provenance: where the trials came from
+        from ehs_record.bagio import git_commit
+        study.set_user_attr("created", {"date": datetime.now(timezone.utc).strftime("%Y-%m-%d"),
+                                        "commit": git_commit(mark_dirty=True) or "unknown"})
     for fr in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         study.tell(fr.number, state=TrialState.FAIL)        # cut by an interruption: run again
         log(f"ehs tune: trial {fr.number} was interrupted: run again")
@@ -328,7 +336,8 @@ def run_study(st: dict, out: Path, trials: int | None, ex, fresh: bool = False, 
             fin = [fr.values[0] for fr in done if fr.state == TrialState.COMPLETE and _feasible(fr)]
             best = min(fin) if fin else None
         t0 = time.perf_counter()
-        r = evaluate(problem, gains, ex, best, log)
+        r = evaluate(problem, gains, ex, best, log,
+                     (lambda v, k: trial.report(v, k)) if len(t["objectives"]) == 1 else None)
         trial.set_user_attr("runs", _slim(r["rows"]))
         trial.set_user_attr("seconds", time.perf_counter() - t0)
         if r["pruned"]:
@@ -384,9 +393,9 @@ def nominal_metrics(fr) -> dict | None:
     return next((r for r in runs if r["point"] == "nominal"), None)
 
 
-def write_overlay(path: Path, st: dict, problem: Problem, fr, study_db: Path, baseline) -> None:
-    """The tuned gains as a partial parameters file labelled TUNED (with the study's provenance)."""
-    from ehs_record.bagio import git_commit
+def write_overlay(path: Path, st: dict, problem: Problem, fr, study_db: Path, baseline, created: dict) -> None:
+    """The tuned gains as a partial parameters file labelled TUNED (with the study's provenance: the date
+    and commit the study was started at)."""
     doc: dict = {"/**": {"ros__parameters": {"run": {}}}}
     for p, v in fr.params.items():
         sweep.set_field(doc, p, v)
@@ -396,10 +405,9 @@ def write_overlay(path: Path, st: dict, problem: Problem, fr, study_db: Path, ba
     t = st["tune"]
     nom = nominal_metrics(fr)
     bnom = nominal_metrics(baseline) if baseline is not None else None
-    commit = git_commit(mark_dirty=True) or "unknown"
     lines = [f"# TUNED gains - NOT the thesis's: ./ehs tune {st.get('file', st['name'])}, trial {fr.number} of study "
              f"'{st['name']}'",
-             f"# ({study_db}), {datetime.now(timezone.utc).strftime('%Y-%m-%d')}, commit {commit}.",
+             f"# ({study_db}), started {created.get('date', '?')} at commit {created.get('commit', '?')}.",
              f"# An overlay of {Path(problem.scenario_file).name}: apply it on top (./ehs experiment 'overlay:', or",
              "#   ros2 run ... --params-file SCENARIO --params-file THIS).",
              f"# The set: {len(problem.draws)} plants ({'the nominal + ' if t['nominal'] else ''}{st['samples']} draws "
@@ -558,6 +566,10 @@ def main(argv=None) -> int:
     except ConfigError as e:
         print(f"ehs tune: {e}", file=sys.stderr)
         return 2
+    except Exception as e:                  # noqa: BLE001 - a lost worker or cluster: the study is kept
+        print(f"ehs tune: a run failed ({type(e).__name__}: {str(e)[-1500:]}); the finished trials are kept in "
+              f"{out / 'study.db'}: the same command resumes the study", file=sys.stderr)
+        return 1
     finally:
         ex.close()
     wall = time.perf_counter() - t0
@@ -565,7 +577,7 @@ def main(argv=None) -> int:
     summary = write_report(st, study, problem, out, chosen, base, wall, ex.name)
     if chosen is not None:
         ov = Path(a.overlay or out / "overlay.yaml")
-        write_overlay(ov, st, problem, chosen, out / "study.db", base)
+        write_overlay(ov, st, problem, chosen, out / "study.db", base, study.user_attrs.get("created", {}))
         summary["overlay"] = str(ov)
     if a.json:
         print(json.dumps(json.loads(jsonio.dumps(summary)), indent=1))

@@ -163,7 +163,11 @@ class RayPool:
         host = address.rsplit(":", 1)[0].strip("[]")
         if host in ("127.0.0.1", "localhost", "::1"):
             # a cluster on this machine's loopback (ray start ... with the same variable): Ray would
-            # otherwise resolve the node's address to the machine's outward IP
+            # otherwise resolve the node's address to the machine's outward IP.  Ray reads it when it
+            # is first imported: nothing of the project imports Ray before this
+            if "ray" in sys.modules and os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER") != "0":
+                raise RuntimeError(f"--ray {address}: Ray was imported before RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 "
+                                   "was set; it would reach the cluster at this machine's outward address")
             os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
         if address != "auto":
             import socket
