@@ -1,5 +1,5 @@
 # TUNED gains - NOT the thesis's: ./ehs tune config/studies/ch7_deso_ofrc_tune.yaml, trial 22 of study 'ch7_deso_ofrc_tune'
-# (runs/tune_ch7_deso_ofrc_tune/study.db), 2026-12-18, commit 6c9170a23f7166b1c500e216278bc663f508d3b6+dirty.
+# (runs/tune_ch7_deso_ofrc_tune/study.db), started 2026-12-18 at commit 07777b55235c7f9f66b6997a024b7b4f0d868c1e.
 # An overlay of tune_ch7_case1_deso_ofrc.yaml: apply it on top (./ehs experiment 'overlay:', or
 #   ros2 run ... --params-file SCENARIO --params-file THIS).
 # The set: 8 plants (the nominal + 7 draws of plant.params.m_load, plant.params.J_A, plant.params.B, plant.params.A_f, plant.params.beta_e, plant.params.C_t, seed 7).
