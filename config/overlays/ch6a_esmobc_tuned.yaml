@@ -1,5 +1,5 @@
 # TUNED gains - NOT the thesis's: ./ehs tune config/studies/ch6a_esmobc_tune.yaml, trial 42 of study 'ch6a_esmobc_tune'
-# (runs/tune_ch6a_esmobc_tune/study.db), 2026-12-18, commit 6c9170a23f7166b1c500e216278bc663f508d3b6+dirty.
+# (runs/tune_ch6a_esmobc_tune/study.db), started 2026-12-18 at commit ed2621136595e9e884297a3926ac29a956a1a4db.
 # An overlay of tune_ch6a_esmobc.yaml: apply it on top (./ehs experiment 'overlay:', or
 #   ros2 run ... --params-file SCENARIO --params-file THIS).
 # The set: 8 plants (the nominal + 7 draws of plant.params.m_load, plant.params.J_A, plant.params.B, plant.params.A_f, plant.params.beta_e, plant.params.C_t, seed 6).
