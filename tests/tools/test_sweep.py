@@ -88,3 +88,32 @@ def test_every_shipped_study_validates(name):
     st = sweep.load_study(f"studies/{name}")
     tl = sweep.tasks(st)
     assert tl and len(tl) == len(st["cases"]) * len(sweep.points(st))
+
+
+def test_pypy_workers_compute_every_metric_to_the_bit(tmp_path):
+    """--interpreter pypy: the same rows as this process, every metric bit for bit (the sums are fsum:
+    numpy's differed in the last bit between the two venvs)."""
+    from ehs_tools import pypy
+    if pypy.interpreter() is None:
+        pytest.skip("no PyPy environment (EHS_PYPY): ./ehs setup makes one where pypy3 is installed")
+    st = sweep.load_study(str(_study(tmp_path, samples=3)))
+    tl = sweep.tasks(st)
+    here, _ = sweep.execute(tl, 1, "cpython")
+    there, where = sweep.execute(tl, 2, "pypy")
+    assert "PyPy" in where
+    key = ("case", "point", *sweep.METRICS, "digest")
+    assert [tuple(r[k] for k in key) for r in here] == [tuple(r[k] for k in key) for r in there]
+    assert all(r["u_tv"] > 0 and r["u_rms"] > 0 for r in here)
+
+
+def test_a_task_that_fails_in_a_pypy_worker_is_reported_not_hung(tmp_path):
+    from ehs_tools import pypy, workers
+    if pypy.interpreter() is None:
+        pytest.skip("no PyPy environment (EHS_PYPY): ./ehs setup makes one where pypy3 is installed")
+    ex = workers.PyPyPool(1)
+    try:
+        assert ex.map(math.sqrt, [4.0, 9.0]) == [2.0, 3.0]
+        with pytest.raises(RuntimeError, match="math domain error"):
+            ex.map(math.sqrt, [4.0, -1.0])
+    finally:
+        ex.close()

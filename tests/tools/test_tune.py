@@ -137,7 +137,10 @@ def test_tune_and_sweep_do_not_load_ray_or_optuna_into_the_nodes():
     assert json.loads(r.stdout) == []
 
 
-@pytest.mark.parametrize("name", ["ch7_deso_ofrc_tune.yaml", "ch6a_esmobc_tune.yaml"])
+_STUDIES = __import__("pathlib").Path(__file__).resolve().parents[2] / "config" / "studies"
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in _STUDIES.glob("*.yaml") if "tune:" in p.read_text()))
 def test_every_shipped_tuning_study_validates_and_holds_the_thesis_gains(name):
     st = tune.load_tune(f"studies/{name}")
     p = tune.Problem(st)
@@ -145,6 +148,21 @@ def test_every_shipped_tuning_study_validates_and_holds_the_thesis_gains(name):
     for s in st["tune"]["params"]:
         assert s.contains(p.base_gains[s.path]), s.path
     assert math.isfinite(sum(p.base_gains.values()))
+
+
+def test_the_shipped_overlays_are_labelled_tuned_and_load_on_their_scenarios():
+    """Every overlay in config/overlays says TUNED and loads on the scenario it names."""
+    from ehs_runtime.scenario import scenario_from_doc
+    d = _STUDIES.parent / "overlays"
+    files = sorted(d.glob("*.yaml"))
+    assert files
+    for f in files:
+        text = f.read_text()
+        assert text.startswith("# TUNED gains - NOT the thesis's"), f.name
+        scen = text.split("An overlay of ", 1)[1].split(":", 1)[0].strip()
+        doc = with_overlays(load_yaml(find_config(f"scenarios/{scen}")), [yaml.safe_load(text)])
+        scn = scenario_from_doc(doc, f.name)
+        assert scn.controller.run.name.endswith("_tuned")
 
 
 @pytest.mark.ros

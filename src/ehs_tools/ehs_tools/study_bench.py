@@ -95,7 +95,7 @@ def main(argv=None) -> int:
         print(jsonio.dumps(out, indent=1))
         return 0
     print(f"\n{len(tl)} runs of {st['name']} ({st['samples']} draws x {len(st['cases'])} cases), {os.cpu_count()} CPUs:")
-    print(f"| executor | start [s] | runs/s | speed-up | same runs as one process |\n|---|---:|---:|---:|---|")
+    print("| executor | start [s] | runs/s | speed-up | same runs as one process |\n|---|---:|---:|---:|---|")
     for r in res:
         start = r["start_s"] + r.get("cluster_start_s", 0.0)
         print(f"| {r['executor']} | {start:.1f} | {r['runs_per_s']:.2f} | {r['speedup']:.2f}x | "

@@ -40,7 +40,6 @@ import csv
 import itertools
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -333,13 +332,11 @@ def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, wh
 
 
 def main(argv=None) -> int:
+    from . import workers as W
     ap = argparse.ArgumentParser(prog="ehs sweep", description=__doc__.split("\n\n")[0])
     ap.add_argument("study", help="study file (config/studies/...)")
     ap.add_argument("--out", default="", help="report folder (default: runs/sweep_NAME)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes (default: all cores)")
-    ap.add_argument("--interpreter", default="auto", choices=("auto", "cpython", "pypy"),
-                    help="the local workers' Python (auto: PyPy where ./ehs setup made its venv; same results)")
-    ap.add_argument("--ray", default="", metavar="auto|HOST:PORT", help="run the points as Ray tasks on that cluster")
+    W.add_options(ap, "points")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
     try:

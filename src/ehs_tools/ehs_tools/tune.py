@@ -39,7 +39,6 @@ scenario (``overlay:`` in a run) and ``ros2 run ... --params-file SCENARIO --par
 from __future__ import annotations
 
 import argparse
-import copy
 import csv
 import hashlib
 import json
@@ -524,16 +523,14 @@ def write_report(st: dict, study, problem: Problem, out: Path, chosen, baseline,
 
 
 def main(argv=None) -> int:
+    from . import workers as W
     ap = argparse.ArgumentParser(prog="ehs tune", description=__doc__.split("\n\n")[0])
     ap.add_argument("study", help="tuning study file (config/studies/...)")
     ap.add_argument("--trials", type=int, default=None, help="finished trials in all (default: the study's)")
     ap.add_argument("--out", default="", help="study folder (default: runs/tune_NAME); its study.db resumes")
     ap.add_argument("--overlay", default="", help="where the tuned overlay goes (default: OUT/overlay.yaml)")
     ap.add_argument("--pick", type=int, default=None, help="write this trial's gains instead of the best")
-    ap.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
-    ap.add_argument("--interpreter", default="auto", choices=("auto", "cpython", "pypy"),
-                    help="the local workers' Python (auto: PyPy where ./ehs setup made its venv; same results)")
-    ap.add_argument("--ray", default="", metavar="auto|HOST:PORT", help="run the trials' runs as Ray tasks there")
+    W.add_options(ap, "trials' runs")
     ap.add_argument("--fresh", action="store_true", help="start the study again (deletes OUT/study.db)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
@@ -543,8 +540,6 @@ def main(argv=None) -> int:
         print("ehs tune: needs Optuna: pip install 'optuna==5.1.0' (scripts/requirements-wheels.lock has it; "
               "./ehs setup installs it)", file=sys.stderr)
         return 2
-    import os
-    from . import workers as W
     try:
         st = load_tune(a.study)
         st["file"] = a.study
@@ -554,7 +549,7 @@ def main(argv=None) -> int:
     out = Path(a.out or f"runs/tune_{st['name']}")
     t0 = time.perf_counter()
     try:
-        ex = W.make(a.workers or os.cpu_count() or 1, a.interpreter, a.ray)
+        ex = W.make(a.workers, a.interpreter, a.ray)
     except RuntimeError as e:
         print(f"ehs tune: {e}", file=sys.stderr)
         return 2
