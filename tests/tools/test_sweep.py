@@ -117,3 +117,21 @@ def test_a_task_that_fails_in_a_pypy_worker_is_reported_not_hung(tmp_path):
             ex.map(math.sqrt, [4.0, -1.0])
     finally:
         ex.close()
+
+
+def test_a_case_with_an_overlay_runs_the_overlaid_gains(tmp_path):
+    """A study case's overlay: (e.g. TUNED gains) is applied to every point of that case only."""
+    ov = tmp_path / "ov.yaml"
+    ov.write_text(yaml.safe_dump({"ehs_controller": {"ros__parameters": {"controller": {"params": {"k1": 300.0}}}}}))
+    f = _study(tmp_path, samples=2, cases=[{"label": "base", "scenario": "scenarios/ch4_slow_desmo_bc.yaml"},
+                                           {"label": "over", "scenario": "scenarios/ch4_slow_desmo_bc.yaml",
+                                            "overlay": str(ov)}], vary={"plant.params.J": {"uniform": [-0.2, 0.2],
+                                                                                           "relative": True}})
+    tl = sweep.tasks(sweep.load_study(str(f)))
+    rows, _ = sweep.execute(tl, 1)
+    assert [t["doc"]["ehs_controller"]["ros__parameters"]["controller"]["params"]["k1"] for t in tl] == \
+        [450.0, 450.0, 300.0, 300.0]
+    assert rows[0]["digest"] != rows[2]["digest"] and rows[0]["plant.params.J"] == rows[2]["plant.params.J"]
+    ov.write_text(yaml.safe_dump({"ehs_controller": {"controller": {}}}))
+    with pytest.raises(ConfigError, match=r"cases\[1\].overlay"):
+        sweep.tasks(sweep.load_study(str(f)))

@@ -88,6 +88,19 @@ def with_overlays(doc: Mapping, overlays: list, sources: list | None = None) -> 
     return out
 
 
+def apply_overlay_files(doc: Mapping, ov, where: str) -> dict:
+    """``doc`` with the overlay file(s) ``ov`` (a config-relative name or a list of them) on top; a bad
+    name or file is a ConfigError at ``where`` (an experiment's run, a study's case)."""
+    files = ov if isinstance(ov, list) else [ov]
+    if not files or not all(isinstance(f, str) and f for f in files):
+        raise ConfigError(where, f"an overlay file name or a list of them; got {ov!r}")
+    try:
+        paths = [find_config(f) for f in files]
+        return with_overlays(doc, [load_yaml(p) for p in paths], [str(p) for p in paths])
+    except ConfigError as e:
+        raise ConfigError(where, e.message) from None
+
+
 def strip_ros_builtins(params: dict) -> dict:
     """A flat parameter dict without rclpy's own parameters (use_sim_time, qos_overrides, ...)."""
     return {k: v for k, v in params.items() if not k.startswith(ROS_BUILTIN_PREFIXES)}

@@ -49,7 +49,7 @@ import yaml
 from ehs_core import jsonio
 from ehs_core.files import find_config, load_top_mapping, load_yaml
 from ehs_core.params import ConfigError, ParamSet, from_mapping, pfield
-from ehs_runtime.scenario import load_scenario, with_overlays
+from ehs_runtime.scenario import apply_overlay_files, load_scenario
 
 from ehs_record import bagio
 
@@ -126,25 +126,6 @@ def _scenario_doc(src, where: str) -> tuple[Path, dict]:
     return sp, copy.deepcopy(sdoc)
 
 
-def _apply_overlays(sdoc: dict, ov, where: str) -> dict:
-    """The run's scenario with its overlay file(s) on top (a tuned overlay of ./ehs tune)."""
-    files = ov if isinstance(ov, list) else [ov]
-    if not files or not all(isinstance(f, str) and f for f in files):
-        raise ConfigError(f"{where}.overlay", f"an overlay file name or a list of them; got {ov!r}")
-    docs, names = [], []
-    for f in files:
-        try:
-            fp = find_config(f)
-            docs.append(load_yaml(fp))
-        except ConfigError as e:
-            raise ConfigError(f"{where}.overlay", e.message) from None
-        names.append(str(fp))
-    try:
-        return with_overlays(sdoc, docs, names)
-    except ConfigError as e:
-        raise ConfigError(f"{where}.overlay", e.message) from None
-
-
 def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
     """Parse and validate an experiment file (every run's scenario included): any fault is a
     ConfigError naming the key."""
@@ -176,7 +157,7 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
             raise ConfigError(f"{where}.plant", f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
         sp, sdoc = _scenario_doc(r.get("scenario", e.scenario) or None, where)
         if "overlay" in r:
-            sdoc = _apply_overlays(sdoc, r["overlay"], where)
+            sdoc = apply_overlay_files(sdoc, r["overlay"], f"{where}.overlay")
         ctrl = sdoc.setdefault("ehs_controller", {}).setdefault("ros__parameters", {}) or {}
         sdoc["ehs_controller"]["ros__parameters"] = ctrl
         for key in ("controller", "observer"):

@@ -155,8 +155,8 @@ def load_study(path: str) -> dict:
     if not isinstance(cases, list) or not cases:
         raise ConfigError("study.cases", "a non-empty list of {label, scenario}")
     for i, c in enumerate(cases):
-        if not isinstance(c, dict) or set(c) - {"label", "scenario"} or "scenario" not in c:
-            raise ConfigError(f"study.cases[{i}]", "expected {label, scenario}")
+        if not isinstance(c, dict) or set(c) - {"label", "scenario", "overlay"} or "scenario" not in c:
+            raise ConfigError(f"study.cases[{i}]", "expected {label, scenario[, overlay]}")
     labels = [c.get("label", c["scenario"]) for c in cases]
     if len(set(labels)) != len(labels):
         raise ConfigError("study.cases", "labels must be unique")
@@ -222,21 +222,27 @@ def run_point(task: dict) -> dict:
     return out
 
 
+def case_doc(c: dict, where: str) -> dict:
+    """A case's scenario document, with its overlay file(s) on top (``overlay:``, e.g. TUNED gains)."""
+    from ehs_runtime.scenario import apply_overlay_files
+    doc = load_yaml(find_config(c["scenario"]))
+    return doc if c.get("overlay") is None else apply_overlay_files(doc, c["overlay"], f"{where}.overlay")
+
+
 def tasks(st: dict) -> list:
-    from ehs_runtime.scenario import load_scenario
+    from ehs_runtime.scenario import scenario_from_doc
     out = []
     pts = points(st)
-    for c in st["cases"]:
+    for i, c in enumerate(st["cases"]):
         label = c.get("label", c["scenario"])
-        src = find_config(c["scenario"])
-        doc = load_yaml(src)
-        base = load_scenario(str(src))
+        doc = case_doc(c, f"study.cases[{i}]")
+        base = scenario_from_doc(doc, f"{c['scenario']} (case {label})")
         bases = {v.path: base_value(base, v.path) if v.relative else None for v in st["vary"]}
-        for i, raw in pts:
+        for k, raw in pts:
             vals = {}
             for v in st["vary"]:
                 vals[v.path] = v.value(raw[v.path], bases[v.path]) if v.relative else raw[v.path]
-            row = {"case": label, "point": i, **{p: x for p, x in vals.items()}}
+            row = {"case": label, "point": k, **{p: x for p, x in vals.items()}}
             out.append({"doc": doc, "values": vals, "duration": st.get("duration"), "row": row})
     return out
 
