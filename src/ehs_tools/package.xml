@@ -24,6 +24,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip: rosbags (not in rosdep; scripts/requirements-bench.txt) -->
+  <!-- pip: optuna (optional, ./ehs tune only; scripts/requirements-studies.txt) -->
+  <!-- pip: ray (optional, the sweep and tune option ray only; scripts/requirements-studies.txt) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

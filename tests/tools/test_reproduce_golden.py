@@ -8,7 +8,16 @@ CPython.  Ch. 5 in the continuous semantics takes ~17 minutes here: it is marked
 
 The sampled goldens pin the explicit sampled-data forms (``--variant explicit``: every observer's
 ``discretization`` at rk4), the implementation they were written with; the implicit-explicit forms
-of issue 15 are the defaults now and are checked in tests/runtime/test_sampled.py."""
+of issue 15 are the defaults now and are checked in tests/runtime/test_sampled.py.
+
+Ch. 5 is compared to 3 % (structure, names and integers exactly): its RBF networks (51 nodes) go
+through numpy's exp and OpenBLAS's dot, whose kernels are chosen per CPU (numpy's AVX-512 exp is not
+libm's; OpenBLAS's Haswell, SkylakeX and Zen ddot kernels sum in different orders), and the adaptive
+loop carries those last-bit differences to up to 1.2 % (sigma_e, M_e): on an AMD EPYC without AVX-512
+the Ch. 5 fast M_e of NN-DOB SMC was 0.79943 deg, on the machine that wrote the golden 0.79019.  The
+other chapters compute no reduction or transcendental through numpy and match byte for byte."""
+import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -32,4 +41,34 @@ def test_reproduce_json_is_unchanged(chapter, semantics):
         args.append("--pypy")
     r = subprocess.run(args, capture_output=True, text=True, timeout=3600)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert r.stdout == (GOLDEN / f"{chapter}_{semantics}.json").read_text()
+    golden = (GOLDEN / f"{chapter}_{semantics}.json").read_text()
+    if chapter != "ch5":
+        assert r.stdout == golden
+        return
+    bad = _differences(json.loads(r.stdout), json.loads(golden), "", rel=0.03)
+    assert not bad, "\n".join(bad[:20])
+
+
+def _differences(a, b, where: str, rel: float) -> list:
+    """Where ``a`` and ``b`` differ: structure, strings, ints and bools exactly; floats beyond ``rel``."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            return [f"{where}: keys {sorted(set(a) ^ set(b))}"]
+        return [d for k in a for d in _differences(a[k], b[k], f"{where}.{k}", rel)]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{where}: {len(a)} items vs {len(b)}"]
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{where}[{i}]", rel)]
+    if isinstance(a, float) and isinstance(b, float):
+        if a == b or (math.isfinite(a) and math.isfinite(b) and abs(a - b) <= rel * max(abs(a), abs(b), 1e-12)):
+            return []
+        return [f"{where}: {a!r} vs golden {b!r}"]
+    return [] if (type(a) is type(b) and a == b) else [f"{where}: {a!r} vs golden {b!r}"]
+
+
+def test_the_tolerant_comparison_can_fail():
+    g = {"a": [1, {"m": 0.7947, "n": "x"}]}
+    assert not _differences({"a": [1, {"m": 0.7921, "n": "x"}]}, g, "", 0.02)
+    assert _differences({"a": [1, {"m": 0.70, "n": "x"}]}, g, "", 0.02)
+    assert _differences({"a": [1, {"m": 0.7947, "n": "y"}]}, g, "", 0.02)
+    assert _differences({"a": [2, {"m": 0.7947, "n": "x"}]}, g, "", 0.02)

@@ -34,7 +34,7 @@ OWN_PREFIX = "ehs_"
 # Python imports that are not project packages, and the rosdep key (or pip name) that provides them
 EXTERNAL_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "can": "python3-can",
                  "matplotlib": "python3-matplotlib", "scipy": "python3-scipy", "cantools": "pip:cantools",
-                 "rosbags": "pip:rosbags"}
+                 "rosbags": "pip:rosbags", "optuna": "pip:optuna", "ray": "pip:ray"}
 
 
 # ----------------------------------------------------------------------------- the import scan
