@@ -205,3 +205,15 @@ def test_a_bad_overlay_in_an_experiment_is_refused_with_the_run_named(tmp_path):
     bad.write_text(yaml.safe_dump({"ehs_controller": {"ros__parameters": {"controller": {"params": {"k1": "high"}}}}}))
     with pytest.raises(ConfigError, match="k1"):
         load_experiment(str(exp))
+
+
+def test_a_tuning_case_overlay_reaches_the_trials(tmp_path):
+    """The case's overlay: is in the document every trial runs, as in the draws' (it was read for the
+    draws only)."""
+    ov = tmp_path / "ov.yaml"
+    ov.write_text(yaml.safe_dump({"ehs_controller": {"ros__parameters": {"controller": {"params": {"k3": 123.0}}}}}))
+    f = _study(tmp_path, cases=[{"label": "DESO-BC", "scenario": "scenarios/ch4_slow_deso_bc.yaml",
+                                 "overlay": str(ov)}])
+    p = tune.Problem(tune.load_tune(str(f)))
+    assert p.doc["ehs_controller"]["ros__parameters"]["controller"]["params"]["k3"] == 123.0
+    assert all(t["doc"] is p.doc for t in p.tasks({}, 0, 3))

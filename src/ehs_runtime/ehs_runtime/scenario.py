@@ -75,7 +75,7 @@ def with_overlays(doc: Mapping, overlays: list, sources: list | None = None) -> 
     file's parameter wins, parameter by parameter): a tuned overlay (./ehs tune) on its scenario."""
     out = copy.deepcopy(dict(doc))
     for i, ov in enumerate(overlays):
-        src = (sources or [])[i] if sources and i < len(sources) else f"overlay {i}"
+        src = sources[i] if sources else f"overlay {i}"
         if not isinstance(ov, Mapping) or not ov:
             raise ConfigError("overlay", f"{src}: an overlay is a parameters file (a mapping of node sections)")
         for key, sec in ov.items():

@@ -53,7 +53,7 @@ import numpy as np
 import yaml
 
 from ehs_core import jsonio
-from ehs_core.files import find_config, load_yaml
+from ehs_core.files import find_config
 from ehs_core.params import ConfigError
 
 from . import sweep
@@ -195,14 +195,13 @@ class Problem:
     """The study's fixed part: the scenario document, the set of plants and the base (thesis) gains."""
 
     def __init__(self, st: dict):
-        from ehs_runtime.scenario import load_scenario
+        from ehs_runtime.scenario import scenario_from_doc
         self.st = st
         case = st["cases"][0]
         self.case = case.get("label", case["scenario"])
-        src = find_config(case["scenario"])
-        self.scenario_file = str(src)
-        self.doc = load_yaml(src)
-        base = load_scenario(str(src))
+        self.scenario_file = str(find_config(case["scenario"]))
+        self.doc = sweep.case_doc(case, "study.cases[0]")      # the draws' document: its overlay included
+        base = scenario_from_doc(self.doc, self.scenario_file)
         self.base_gains = {s.path: sweep.base_value(base, s.path) for s in st["tune"]["params"]}
         draws = sweep.tasks(st)                       # the Monte-Carlo draws (values per point)
         self.draws = ([{"point": "nominal", "values": {}}] if st["tune"]["nominal"] else []) + \

@@ -315,8 +315,7 @@ INTERPRETERS = ("auto", "cpython", "pypy")
 
 def add_options(ap, what: str = "runs") -> None:
     """--workers, --interpreter and --ray of a command whose ``what`` run on an executor (sweep, tune)."""
-    import os as _os
-    ap.add_argument("--workers", type=int, default=_os.cpu_count() or 1, help="local processes (default: all cores)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes (default: all cores)")
     ap.add_argument("--interpreter", default="auto", choices=INTERPRETERS,
                     help="the local workers' Python (auto: PyPy where ./ehs setup made its venv; the same results)")
     ap.add_argument("--ray", default="", metavar="auto|HOST:PORT", help=f"run the {what} as Ray tasks on that cluster")
