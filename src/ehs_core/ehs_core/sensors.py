@@ -20,6 +20,12 @@ from .params import ConfigError, ParamSet, pfield
 from .signals import Measurement
 
 
+#: how far beyond its 4-20 mA range a transmitter's loop current goes when the pressure is beyond the
+#: measuring range (NAMUR NE 43: it saturates at 4 - 0.2 = 3.8 mA and 20 + 0.5 = 20.5 mA; a current
+#: below 3.6 or above 21 mA is a fault).  The simulated transmitters here and the bench emulator's
+#: (ehs_hw_bridge.calibration.current_from_pressure) use this one band.
+NE43_SATURATION_MARGIN_MA = (0.2, 0.5)
+
 @dataclass(frozen=True)
 class EncoderParams(ParamSet):
     enabled: bool = pfield(False, doc="quantize the angle like the incremental encoder", runtime=False)
@@ -83,7 +89,8 @@ class SensorModel:
         # below 3.6 or above 21 mA, which a healthy transmitter never sends): the return chamber of a
         # pump-driven EHA sits at tank pressure, the range's bottom, noise on both sides of it
         span = ps.range_max - ps.range_min
-        v = min(max(v, ps.range_min - span * 0.2 / 16.0), ps.range_max + span * 0.5 / 16.0)
+        below, above = NE43_SATURATION_MARGIN_MA
+        v = min(max(v, ps.range_min - span * below / 16.0), ps.range_max + span * above / 16.0)
         valid = True
         if ps.bits > 0:
             lsb = (ps.range_max - ps.range_min) / (2 ** ps.bits - 1)

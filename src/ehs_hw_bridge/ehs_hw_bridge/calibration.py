@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 from ehs_core.params import ConfigError, ParamSet, pfield
+from ehs_core.sensors import NE43_SATURATION_MARGIN_MA
 
 STOP, FORWARD, REVERSE = 0, 1, 2
 
@@ -90,6 +91,7 @@ def pressure_from_current(mA: float, p: TransmitterParams) -> tuple[float, bool]
 
 
 def current_from_pressure(pa: float, p: TransmitterParams) -> float:
-    """Pa -> mA (the emulator's transmitter), clipped to the 3.8-20.5 mA saturation band."""
+    """Pa -> mA (the emulator's transmitter), clipped to NE 43's 3.8-20.5 mA saturation band."""
     mA = 4.0 + 16.0 * (pa - p.range_min) / (p.range_max - p.range_min)
-    return min(max(mA, 3.8), 20.5)
+    below, above = NE43_SATURATION_MARGIN_MA
+    return min(max(mA, 4.0 - below), 20.0 + above)
