@@ -135,3 +135,22 @@ def test_a_case_with_an_overlay_runs_the_overlaid_gains(tmp_path):
     ov.write_text(yaml.safe_dump({"ehs_controller": {"controller": {}}}))
     with pytest.raises(ConfigError, match=r"cases\[1\].overlay"):
         sweep.tasks(sweep.load_study(str(f)))
+
+
+def test_a_grid_over_a_choice_reports_every_point(tmp_path):
+    """A grid may vary a string field (output.dead_zone: none | fixed): the summary and the report
+    take it (the rank correlation is NaN for it; the old code raised ValueError after all the runs
+    and wrote nothing), and a grid's report lists every point with each case's M_e."""
+    f = _study(tmp_path, mode="grid", duration=0.4,
+               cases=[{"label": "PID", "scenario": "scenarios/ch6a_pid.yaml"}],
+               vary={"output.dead_zone": {"values": ["none", "fixed"]}, "output.dead_band": {"values": [20.0]},
+                     "plant.dead_band": {"values": [0.0, 20.0]}})
+    out = tmp_path / "out"
+    assert sweep.main([str(f), "--out", str(out), "--workers", "1"]) == 0
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert [r["output.dead_zone"] for r in rows] == ["none", "none", "fixed", "fixed"]
+    md = (out / "report.md").read_text()
+    table = md.split("## Every point")[1]
+    assert "| 2 | 20 | fixed | 0 |" in table and len([ln for ln in table.splitlines() if ln.startswith("| ")]) == 5
+    assert len({r["digest"] for r in rows}) == 4            # every point reached the plant or the compensation
+    assert math.isnan(sweep.spearman(["none", "fixed", "none"], [1.0, 2.0, 3.0]))

@@ -258,7 +258,20 @@ def execute(task_list: list, workers: int = 1, interpreter: str = "cpython", ray
         ex.close()
 
 
+def is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def fmt(x) -> str:
+    """A varied value in a table: a number to 4 digits, a choice (e.g. ``output.dead_zone``) as it is."""
+    return f"{x:.4g}" if is_number(x) else str(x)
+
+
 def spearman(x, y) -> float:
+    """Spearman's rank correlation; NaN for fewer than 3 finite pairs, a constant, or a non-numeric
+    variation (a choice between strings has no order to correlate)."""
+    if not all(is_number(v) for v in x):
+        return math.nan
     x, y = np.asarray(x, float), np.asarray(y, float)
     ok = np.isfinite(x) & np.isfinite(y)
     if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
@@ -290,7 +303,9 @@ def summarise(st: dict, rows: list) -> dict:
     return out
 
 
-def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, where: str) -> None:
+def write_rows(st: dict, rows: list, out: Path, wall: float, where: str, summary: dict | None = None) -> None:
+    """results.csv and results.json; written as soon as the runs are in, before anything summarises them
+    (a report that fails loses no run)."""
     out.mkdir(parents=True, exist_ok=True)
     cols = ["case", "point"] + [v.path for v in st["vary"]] + list(METRICS) + ["seconds", "digest", "error"]
     with open(out / "results.csv", "w", newline="") as f:
@@ -300,6 +315,10 @@ def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, wh
             w.writerow(r)
     (out / "results.json").write_text(jsonio.dumps({"study": st["name"], "rows": rows, "summary": summary,
                                                     "seconds": wall, "executor": where}, indent=1))
+
+
+def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, where: str) -> None:
+    write_rows(st, rows, out, wall, where, summary)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -332,7 +351,21 @@ def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, wh
         L += [f"**{label}**", "", "| point | M_e | " + " | ".join(v.path for v in st["vary"]) + " |",
               "|---:|---:|" + "---:|" * len(st["vary"])]
         for w in s["worst"]:
-            L.append(f"| {w['point']} | {w['M_e']:.4f} | " + " | ".join(f"{w[v.path]:.4g}" for v in st["vary"]) + " |")
+            L.append(f"| {w['point']} | {w['M_e']:.4f} | " + " | ".join(fmt(w[v.path]) for v in st["vary"]) + " |")
+        L.append("")
+    if st["mode"] == "grid":
+        # a grid is read point by point: every case's M_e side by side
+        L += ["## Every point (M_e [deg])", "",
+              "| point | " + " | ".join(v.path for v in st["vary"]) + " | " + " | ".join(summary) + " |",
+              "|---:|" + "---:|" * (len(st["vary"]) + len(summary))]
+        by = {(r["case"], r["point"]): r for r in rows}
+        for k, raw in points(st):
+            cells = []
+            for label in summary:
+                r = by.get((label, k), {})
+                cells.append(r["error"] if r.get("error") else f"{r.get('M_e', math.nan):.4f}")
+            L.append(f"| {k} | " + " | ".join((f"x(1{raw[v.path]:+.4g})" if v.relative else fmt(raw[v.path]))
+                                         for v in st["vary"]) + " | " + " | ".join(cells) + " |")
         L.append("")
     (out / "report.md").write_text("\n".join(L) + "\n")
 
@@ -359,6 +392,7 @@ def main(argv=None) -> int:
         print(f"ehs sweep: {e}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
+    write_rows(st, rows, out, wall, where)
     summary = summarise(st, rows)
     write_report(st, rows, summary, out, wall, where)
     if a.json:
