@@ -73,15 +73,18 @@ def _me(tmp_path, name, plant=None, output=None, tag=""):
     if output:
         d["ehs_controller"]["ros__parameters"]["output"] = output
     f = write_doc(d, tmp_path / f"dz_{tag}_{name}")
-    log = run_offline(load_scenario(f))
-    return tracking_metrics(log.t, log.e, 20.0, 40.0).scaled(RAD2DEG).M_e
+    scn = load_scenario(f)
+    log = run_offline(scn)
+    return tracking_metrics(log.t, log.e, scn.plant.run.window_t0, scn.plant.run.window_t1).scaled(RAD2DEG).M_e
 
 
-@pytest.mark.parametrize("name", ["ch6a_esmobc.yaml", "ch6a_pid.yaml"])
+@pytest.mark.parametrize("name", ["ch6a_esmobc.yaml", "ch6a_pid.yaml", "ch6b_esmobc.yaml", "ch6b_pid.yaml",
+                                  "ch6c_pid.yaml"])
 def test_compensation_brings_the_ch6_cases_back_to_their_no_dead_band_accuracy(tmp_path, name):
     """Issue 19's Done-when: a dead band of 10 % of full speed (31.4 rad/s) compensated with the
     inverse brings M_e within 20 % of the no-dead-band value; with the dead band drifting to twice
-    that over the run, the adaptive inverse does; the fixed one alone does not for ESMOBC."""
+    that over the run, the adaptive inverse does; the fixed one alone does not for ESMOBC.
+    (Ch. 6 c) ESMOBC: the next test.)"""
     base = _me(tmp_path, name, tag="base")
     db = {"dead_band": 31.4}
     drift = {"dead_band": 31.4, "dead_band_end": 62.8}
@@ -94,8 +97,28 @@ def test_compensation_brings_the_ch6_cases_back_to_their_no_dead_band_accuracy(t
     assert raw > 1.1 * base                                   # the dead band costs accuracy
     assert abs(fixed - base) <= 0.2 * base
     assert abs(adaptive - base) <= 0.2 * base
-    if name == "ch6a_esmobc.yaml":
+    if "esmobc" in name:
         assert abs(drift_fixed - base) > 0.2 * base           # why the adaptive form is there
+
+
+def test_the_fast_case_esmobc_gets_back_all_a_compensation_can_the_drives_lost_top_speed_it_cannot(tmp_path):
+    """Ch. 6 c) ESMOBC asks for up to 304 of the pump's 314 rad/s.  A drive whose dead band is 31.4 rad/s
+    (a DC motor's friction) also delivers at most 314 - 31.4 = 282.6 rad/s, and no command can give that
+    back: compensated (fixed or adaptive), M_e equals the run without a dead band on a drive limited to
+    282.6 rad/s, within 5 %.  (Here the uncompensated run is no worse: the lost top speed is all the dead
+    band costs this case, the ESMO takes the rest as a lumped disturbance.)  docs/deadzone.md."""
+    name = "ch6c_esmobc.yaml"
+    base = _me(tmp_path, name, tag="base")
+    top = _me(tmp_path, name, {"input_limit": 282.6}, tag="top")
+    db = {"dead_band": 31.4}
+    raw = _me(tmp_path, name, db, tag="raw")
+    fixed = _me(tmp_path, name, db, {"dead_zone": "fixed", "dead_band": 31.4}, tag="fixed")
+    adaptive = _me(tmp_path, name, db, {"dead_zone": "adaptive", "dead_band": 31.4, "adapt_time": 1.0}, tag="ad")
+    print(f"\n{name}: M_e no dead band {base:.4f}, top speed 282.6 {top:.4f}, dead band {raw:.4f}, fixed "
+          f"{fixed:.4f}, adaptive {adaptive:.4f} deg")
+    assert top > 1.2 * base                                    # the lost top speed costs this trajectory
+    assert abs(fixed - top) <= 0.05 * top and abs(adaptive - top) <= 0.05 * top
+    assert raw >= 0.95 * top                                   # nothing does better than the drive's range
 
 
 def test_the_shipped_drift_scenarios_run_as_documented():
