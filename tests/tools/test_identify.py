@@ -103,6 +103,95 @@ def test_identify_recovers_a_non_nominal_plant_through_quantisation_and_noise(tm
     assert all(j[k]["identified"] for k in TOL), j
 
 
+def test_the_lag_model_is_the_plant_model_with_a_motor_lag(tmp_path):
+    """--motor-lag: EHALagFixed's 5-state simulation (the pump speed lagging the dead-zoned command)
+    reproduces PlantSimulator with motor_tc > 0 sample for sample."""
+    from conftest import short_scenario
+    from ehs_runtime.runners import run
+    from ehs_runtime.scenario import load_scenario
+
+    def lag(d):
+        d["ehs_plant"]["ros__parameters"]["plant"]["params"]["motor_tc"] = 0.005
+    scn = load_scenario(short_scenario(tmp_path, 0.5, "ident_eha_prbs.yaml", edit=lag))
+    log = run(scn)
+    p = scn.plant.true.params
+    assert p.motor_tc == 0.005
+    x0 = [np.array([v]) for v in EHAModel(p).initial_state(scn.plant.plant.initial_angle, 4.5e6)]
+    assert len(x0) == 5
+    th = dict(_truth_theta(p, 31.4), motor_tc=0.005)
+    out, _ = ident.simulate(x0, np.array([log.u[:-1]]), scn.plant.run.dt, th, ident.EHALagFixed(p),
+                            scn.plant.plant.substeps)
+    assert np.max(np.abs(out[0, 0] - (np.array(log.e) + np.array(log.r)))) < 1e-9
+    # and the lag matters: the no-lag model of the same run is off by far more
+    out0, _ = ident.simulate(x0[:4], np.array([log.u[:-1]]), scn.plant.run.dt, _truth_theta(p, 31.4),
+                             ident.EHAFixed(load_param_set("eha_ident_truth", "eha")), scn.plant.plant.substeps)
+    assert np.max(np.abs(out0[0, 0] - (np.array(log.e) + np.array(log.r)))) > 1e-6
+
+
+def _lag(tc):
+    def edit(d):
+        d["ehs_plant"]["ros__parameters"]["plant"]["params"]["motor_tc"] = tc
+    return edit
+
+
+def test_identify_with_motor_lag_recovers_the_drives_lag(tmp_path):
+    """The issue's "the motor's lag" (--motor-lag): the test plant with a 5-ms drive lag (corner 32 Hz,
+    inside the multisine's 1-60 Hz), a 9-s multisine and 12 s of the slow ramps: the lag within 15 %,
+    the Done-when's parameters within their tolerances, every one judged identified."""
+    from ehs_tools.identify import judge
+    ms, scn = _records(tmp_path, "ident_eha_multisine.yaml", 9.0, edit=_lag(0.005), tag="lag")
+    rp, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0, edit=_lag(0.005), tag="lagr")
+    prior = load_param_set("eha_bench_derived", "eha")
+    res = ident.identify([ms, rp], ident.EHALagFixed(prior), stages=(10, 50), max_nfev=20, budget=16000)
+    truth = dict(_truth_theta(scn.plant.true.params, scn.plant.plant.dead_band), motor_tc=0.005)
+    tol = dict(TOL, motor_tc=0.15)
+    err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in tol}
+    print("\nlag fit: " + ", ".join(f"{k} {100 * e:+.1f} %" for k, e in err.items()))
+    assert all(err[k] <= tol[k] for k in tol), err
+    j = judge(res)
+    assert all(j[k]["identified"] for k in tol), {k: j[k]["why_not"] for k in tol}
+
+
+def test_motor_lag_on_a_drive_without_lag_says_so_and_still_identifies_the_rest(tmp_path):
+    """--motor-lag on records of a drive without dynamics: the lag is reported as not identified (no
+    number to trust), and the other parameters come out as without --motor-lag.  (Started from the
+    equation error's 1 ms - a sample's timing, not a lag - the fit traded the lag for a bulk modulus
+    x3.5 and stalled; a lag the equation error does not see beyond a sample is now not fitted.)"""
+    from ehs_tools.identify import judge
+    ms, scn = _records(tmp_path, "ident_eha_multisine.yaml", 9.0, tag="nolag")
+    rp, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0, tag="nolagr")
+    res = ident.identify([ms, rp], ident.EHALagFixed(load_param_set("eha_bench_derived", "eha")), stages=(10, 50),
+                         max_nfev=20, budget=16000)
+    truth = _truth_theta(scn.plant.true.params, scn.plant.plant.dead_band)
+    err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in TOL}
+    print(f"\nno-lag drive, lag model: motor_tc {res.theta['motor_tc']:.3g} s; "
+          + ", ".join(f"{k} {100 * e:+.1f} %" for k, e in err.items()))
+    assert all(err[k] <= TOL[k] for k in TOL), err
+    j = judge(res)
+    assert not j["motor_tc"]["identified"], j["motor_tc"]
+    assert all(j[k]["identified"] for k in TOL), {k: j[k]["why_not"] for k in TOL}
+    # and it is the fit without --motor-lag, number for number (a short one)
+    kw = dict(stages=(10,), max_nfev=4, budget=3000)
+    a = ident.identify([ms], ident.EHAFixed(load_param_set("eha_bench_derived", "eha")), **kw)
+    b = ident.identify([ms], ident.EHALagFixed(load_param_set("eha_bench_derived", "eha")), **kw)
+    assert b.theta["motor_tc"] == 0.0 and {k: b.theta[k] for k in a.theta} == a.theta
+
+
+def test_the_lag_is_seen_where_there_is_one_and_not_where_there_is_none(tmp_path):
+    """The lag's excitation figure (the share of the continuity's residual a lag explains): a record of
+    the lagged plant shows it, the same record of the plant without lag does not - --motor-lag on a
+    drive without dynamics reports the lag as not identified instead of a number."""
+    prior = load_param_set("eha_bench_derived", "eha")
+    with_lag, _ = _records(tmp_path, "ident_eha_multisine.yaml", 6.0, edit=_lag(0.005), tag="l5")
+    without, _ = _records(tmp_path, "ident_eha_multisine.yaml", 6.0, tag="l0")
+    ee1 = ident.equation_error([with_lag], ident.EHALagFixed(prior), 31)
+    ee0 = ident.equation_error([without], ident.EHALagFixed(prior), 31)
+    assert ee1.theta["motor_tc"] == pytest.approx(0.005, rel=0.3) and ee1.excitation["motor_tc"] > 1.0
+    print(f"\nlag excitation: 5-ms plant {ee1.excitation['motor_tc']:.2f} (tau {ee1.theta['motor_tc']:.4g} s), "
+          f"no lag {ee0.excitation['motor_tc']:.2f} (tau {ee0.theta['motor_tc']:.4g} s)")
+    assert ee0.excitation["motor_tc"] < 0.3, (ee0.theta["motor_tc"], ee0.excitation["motor_tc"])
+
+
 def test_identify_says_what_a_record_without_excitation_cannot_tell(tmp_path):
     """A record of the actuator held still (a set point, no excitation) carries no information on the
     inertia or the friction: the report must say so, not print a number for each as if it were known."""

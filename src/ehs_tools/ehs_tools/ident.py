@@ -23,7 +23,9 @@ method is docs/identification.md's:
    and both pressures minus the simulated ones, each divided by its noise level, and the mismatch
    of the state at the end of a segment and the start of the next.  All segments are integrated at
    once (numpy lanes), with RK4 at ``substeps`` per sample; scipy.optimize.least_squares (trust
-   region reflective, bounds) with a finite-difference Jacobian that knows its sparsity.
+   region reflective, bounds) with a finite-difference Jacobian that knows its sparsity.  With the
+   drive's lag (``--motor-lag``, :class:`EHALagFixed`) the pump speed is a fifth state whose value at
+   a segment's start follows from the record's commands (not a free initial state).
 3. **Uncertainty and identifiability**: the covariance s^2 (J^T J)^-1 of the output-error fit (the
    initial states included, so their uncertainty widens the parameters'), 95 % intervals, the
    condition of the parameters' normalised information matrix and the directions it cannot see.
@@ -96,16 +98,25 @@ DOCS = {"J": "inertia about the shaft (J_A + m r^2)", "B": "viscous friction B_f
 # physical bounds of the output-error search
 BOUNDS = {"J": (1e-5, 1e3), "B": (0.0, 1e5), "A_f": (0.0, 1e5), "tau1": (0.5, 5000.0), "tau2": (0.0, 500.0),
           "tau_g": (-1e4, 1e4), "D_P": (1e-10, 1e-3), "C_t": (0.0, 1e-8), "beta_e": (1e7, 1e11),
-          "dead_band": (0.0, 1e4)}
+          "dead_band": (0.0, 1e4), "motor_tc": (1e-5, 1.0)}
+# --motor-lag: the drive's first-order lag (EHAModel's motor_tc, the 5th state, integrated exactly:
+# _simulate_lag); its lower bound, 1 % of a sample, is no lag.  The equation error searches it on this
+# grid [s].
+LAG_GRID = (0.0002, 0.0005, 0.001, 0.002, 0.003, 0.005, 0.007, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1)
+UNITS["motor_tc"] = "s"
+DOCS["motor_tc"] = "the drive's first-order lag (pump speed behind the command)"
 
 
 class EHAFixed:
     """The EHA's identification model: what is estimated (EHA_PARAMS) and what is not - the geometry
     (D_A, V01, V02: drawings and data sheets), the valves V3-V6, the pilot-operated check valves, the
-    drive's limit and lag, at the prior parameter set's values."""
+    drive's limit and lag, at the prior parameter set's values.  :class:`EHALagFixed` estimates the
+    lag too."""
     kind = "eha"
+    lag = False
     params, bounds, units, docs = EHA_PARAMS, BOUNDS, UNITS, DOCS
     n_states = 4
+    n_free_states = 4       # the segments' initial states the search moves (the rest: derived_x0)
     substeps = 8            # RK4 steps per sample: A_f tau1 / J ~ 2e4 1/s is stable at h = 125 us
     state_scale = (1e-3, 1e-2, 1e5, 1e5)        # rad, rad/s, Pa, Pa: the initial states' units in the search
 
@@ -118,9 +129,9 @@ class EHAFixed:
         self.po_lock_speed, self.C_At_frac = p.po_lock_speed, p.C_At_frac
         self.omega_max = p.omega_max
         self.limit = p.omega_max
-        if p.motor_tc > 0.0:
-            raise ValueError("the prior set has a motor lag (motor_tc > 0): the identification models the drive "
-                             "as a dead zone without lag (docs/identification.md)")
+        if p.motor_tc > 0.0 and not self.lag:
+            raise ValueError("the prior set has a motor lag (motor_tc > 0): without --motor-lag the identification "
+                             "models the drive as a dead zone without lag (docs/identification.md)")
 
     def rhs(self, x, w, th):
         return eha_rhs(x, w, th, self)
@@ -130,6 +141,10 @@ class EHAFixed:
 
     def x0_from(self, s, a: int) -> tuple:
         return (s.phi[a], s.v[a], s.p1[a], s.p2[a])
+
+    def derived_x0(self, th: dict, recs: list, starts: list):
+        """The initial states that follow from the records and the parameters (none here)."""
+        return None
 
     def equation_error(self, recs, window):
         return equation_error(recs, self, window)
@@ -157,6 +172,47 @@ class EHAFixed:
 
     def plant_overrides(self, vals: dict, load: tuple) -> dict:
         return dict(vals, m_load=load[0], r_drum=load[1], load_sign=load[2])
+
+
+class EHALagFixed(EHAFixed):
+    """The EHA with the drive's first-order lag estimated too (``./ehs identify --motor-lag``): the pump
+    speed omega_m is the 5th state, omega_m' = (DZ(u; b) - omega_m) / motor_tc, as EHAModel's with
+    motor_tc > 0 (the simulated plant applies the dead zone to the command, the model lags it)."""
+    lag = True
+    params = EHA_PARAMS + ("motor_tc",)
+    n_states = 5
+    n_free_states = 4
+    state_scale = EHAFixed.state_scale + (10.0,)        # rad/s: the pump speed's unit
+
+    def x0_from(self, s, a: int) -> tuple:
+        # the pump speed: a placeholder (the command held before the segment); derived_x0 gives it
+        u = float(np.clip(s.u[a - 1] if a > 0 else s.u[0], -self.limit, self.limit))
+        return (s.phi[a], s.v[a], s.p1[a], s.p2[a], u)
+
+    def derived_x0(self, th: dict, recs: list, starts: list):
+        """The pump speed at each segment's start is not a free initial state: it is the drive's lag
+        run over the record's commands up to there (lagged(DZ(u; b)), from rest at the record's start),
+        a function of the parameters - so a segment cannot buy a better fit with a pump speed the
+        commands never made (with it free, the fit of the full records went to a wrong optimum)."""
+        ws = [lagged(drive(r.u, th, self), th["motor_tc"], r.dt) for r in recs]
+        return np.array([[ws[ri][a] for ri, a in starts]])
+
+    def prior_theta(self, load: tuple) -> dict:
+        return dict(super().prior_theta(load), motor_tc=self.prior.motor_tc)      # 0: the prior has no lag
+
+    def param_set_values(self, theta: dict, load: tuple) -> dict:
+        return dict(super().param_set_values(theta, load), motor_tc=float(theta["motor_tc"]))
+
+
+def lagged(w, tau: float, dt: float):
+    """A first-order lag of time constant ``tau`` on a signal held over each sample, sampled: exact for
+    the zero-order hold, y[k] = a y[k-1] + (1 - a) w[k-1] with a = exp(-dt / tau), at rest at the start."""
+    if tau <= 0.0:
+        return w
+    from scipy.signal import lfilter, lfilter_zi
+    a = math.exp(-dt / tau)
+    b_, a_ = [0.0, 1.0 - a], [1.0, -a]
+    return lfilter(b_, a_, w, zi=lfilter_zi(b_, a_) * w[0])[0]
 
 
 def dead_zone(u, b):
@@ -203,6 +259,8 @@ def simulate(x0, u, dt: float, th: dict, fx, substeps: int):
     x = tuple(np.array(c, dtype=float) for c in x0)
     out = np.empty((3, n, L + 1))
     rhs = fx.rhs
+    if fx.lag:
+        return _simulate_lag(x, u, h, th, fx, substeps, out)
     for j in range(L + 1):
         out[0, :, j], out[1, :, j], out[2, :, j] = fx.outputs(x, th)
         if j == L:
@@ -215,6 +273,34 @@ def simulate(x0, u, dt: float, th: dict, fx, substeps: int):
             k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)), w, th)
             x = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
     return out, np.array(x)
+
+
+def _simulate_lag(x, u, h: float, th: dict, fx, substeps: int, out):
+    """:func:`simulate` for the lag model: the pump speed omega_m (state 5) is integrated exactly - the
+    drive's output w is held over the sample, so omega_m(t + s) = w + (omega_m(t) - w) exp(-s / tau) -
+    and RK4 integrates the other four states with omega_m at its stage times.  Exact for any lag,
+    stable down to none (RK4 on the lag alone would need tau > h / 2.78 and be wrong well before)."""
+    L = u.shape[1]
+    tau = th["motor_tc"]
+    # motor_tc = 0: no lag (the pump speed is the drive's output at once: :func:`simulate`'s arithmetic)
+    e_half, e_full = (math.exp(-0.5 * h / tau), math.exp(-h / tau)) if tau > 0.0 else (0.0, 0.0)
+    xm, wm = x[:4], x[4]
+    for j in range(L + 1):
+        out[0, :, j], out[1, :, j], out[2, :, j] = fx.outputs(xm, th)
+        if j == L:
+            break
+        w = drive(u[:, j], th, fx)
+        if tau <= 0.0:
+            wm = w
+        for _ in range(substeps):
+            w_half, w_full = w + (wm - w) * e_half, w + (wm - w) * e_full
+            k1 = eha_rhs(xm, wm, th, fx)
+            k2 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(xm, k1)), w_half, th, fx)
+            k3 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(xm, k2)), w_half, th, fx)
+            k4 = eha_rhs(tuple(a + h * b for a, b in zip(xm, k3)), w_full, th, fx)
+            xm = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(xm, k1, k2, k3, k4))
+            wm = w_full
+    return out, np.array(xm + (wm,))
 
 
 # ----------------------------------------------------------------------------- equation error
@@ -233,6 +319,7 @@ class Smoothed:
     p2: np.ndarray
     dp1: np.ndarray
     dp2: np.ndarray
+    u: np.ndarray = None    # the command as recorded (not smoothed)
 
 
 def smooth(rec: Record, window: int, order: int = 3) -> Smoothed:
@@ -240,7 +327,7 @@ def smooth(rec: Record, window: int, order: int = 3) -> Smoothed:
     return Smoothed(savgol(rec.angle, window, order, 0, dt), savgol(rec.angle, window, order, 1, dt),
                     savgol(rec.angle, window, order, 2, dt), savgol(rec.p1, window, order, 0, dt),
                     savgol(rec.p2, window, order, 0, dt), savgol(rec.p1, window, order, 1, dt),
-                    savgol(rec.p2, window, order, 1, dt))
+                    savgol(rec.p2, window, order, 1, dt), rec.u)
 
 
 def noise_levels(recs: list, window: int = 7) -> tuple:
@@ -288,11 +375,11 @@ def _rel_se(A, y, sol) -> np.ndarray:
         return np.where(sol != 0, se / np.abs(sol), np.inf)
 
 
-def _smoothed_drive(recs: list, b: float, limit: float, window: int, cut: int) -> np.ndarray:
-    """What the drive delivers for each record's commands (saturation, dead band b), through the
-    regressions' Savitzky-Golay filter, ends cut."""
-    return np.concatenate([savgol(dead_zone(np.clip(r.u, -limit, limit), b), window, 3, 0, r.dt)[cut:-cut]
-                           for r in recs])
+def _smoothed_drive(recs: list, b: float, limit: float, window: int, cut: int, tau: float = 0.0) -> np.ndarray:
+    """What the drive delivers for each record's commands (saturation, dead band b, the lag tau), through
+    the regressions' Savitzky-Golay filter, ends cut."""
+    return np.concatenate([savgol(lagged(dead_zone(np.clip(r.u, -limit, limit), b), tau, r.dt), window, 3, 0,
+                                  r.dt)[cut:-cut] for r in recs])
 
 
 def _crossing(recs: list, b: float, limit: float, cut: int) -> float:
@@ -343,16 +430,25 @@ def equation_error(recs: list, fx, window: int, valve_margin: float = 2e5) -> Eq
     V1 = fx.V01 + fx.D_A * phi
     V2 = fx.V02 - fx.D_A * phi
     yy = np.concatenate([fx.D_A * v[ok], fx.D_A * v[ok]])
-    bbest = None
-    for b in np.linspace(0.0, 0.4 * fx.omega_max, 81):
-        w = _smoothed_drive(recs, b, fx.omega_max, window, cut)
+
+    def continuity(b, tau):
+        w = _smoothed_drive(recs, b, fx.omega_max, window, cut, tau)
         A = np.vstack([np.column_stack([w[ok], -dp[ok], -(V1 * dp1)[ok]]),
                        np.column_stack([w[ok], -dp[ok], (V2 * dp2)[ok]])])
         sol, *_ = np.linalg.lstsq(A, yy, rcond=None)
-        res = float(np.sqrt(np.mean((A @ sol - yy) ** 2)))
-        if bbest is None or res < bbest[0]:
-            bbest = (res, b, sol, A)
-    f_rms, b, sol_f, A_f = bbest
+        return float(np.sqrt(np.mean((A @ sol - yy) ** 2))), b, sol, A, tau
+    b_grid = np.linspace(0.0, 0.4 * fx.omega_max, 81)
+    bbest = min((continuity(b, 0.0) for b in b_grid), key=lambda t: t[0])
+    dt = recs[0].dt
+    lag_fit = None
+    if fx.lag:
+        # the lag on its grid at that dead band, then the dead band again at that lag (coordinate search);
+        # kept only for a lag beyond one sample (below)
+        lag_fit = min((continuity(bbest[1], tau) for tau in LAG_GRID), key=lambda t: t[0])
+        lag_fit = min((continuity(b, lag_fit[4]) for b in b_grid), key=lambda t: t[0])
+        if lag_fit[4] > dt + 1e-12:
+            bbest = lag_fit
+    f_rms, b, sol_f, A_f, _tau = bbest
     DP, Ct, inv_beta = sol_f
     rse_f = _rel_se(A_f, yy, sol_f)
     # the grid-searched ones: the Stribeck knee is seen where 0.2/tau1 < |phi'| < 2/tau1 (the steep tanh
@@ -369,13 +465,33 @@ def equation_error(recs: list, fx, window: int, valve_margin: float = 2e5) -> Eq
     pr = fx.prior
     theta = {"J": J, "B": B, "A_f": Af, "tau1": t1, "tau2": t2, "tau_g": tg, "D_P": DP, "C_t": Ct,
              "beta_e": 1.0 / inv_beta if inv_beta > 0 else pr.beta_e, "dead_band": b}
+    grids = {"tau1": tau1s, "tau2/tau1": ratios, "dead_band": (0.0, 0.4 * fx.omega_max, 81)}
+    if fx.lag:
+        # the lag is seen when it explains part of the continuity's residual that a lag of at most one
+        # sample does not (up to a sample, a lag cannot be told from the sampling's own timing: the
+        # command is held over the sample, the pressures' derivative is central - on a drive without
+        # lag this regression prefers ~1 ms): 10 x the share of that residual variance it removes, in
+        # the record where it removes most (a slow record says nothing of a lag and would dilute it;
+        # 1 = 10 %, judge's 0.3 = 3 %, far beyond chance with ~1e4 samples)
+        seen = lag_fit[4] > dt + 1e-12
+        # no lag beyond a sample seen: none (identify() then fits without one, the same as without
+        # --motor-lag; the regressions above are the no-lag ones)
+        theta["motor_tc"] = lag_fit[4] if seen else 0.0
+        share = 0.0
+        if seen:
+            sub = min((continuity(lag_fit[1], tau) for tau in LAG_GRID if tau <= dt + 1e-12), key=lambda t: t[0])
+            rec_id = np.tile(np.concatenate([np.full(r.n, i)[cut:-cut] for i, r in enumerate(recs)])[ok], 2)
+            r1, r0 = A_f @ sol_f - yy, sub[3] @ sub[2] - yy
+            share = max((1.0 - float(np.mean(r1[rec_id == i] ** 2)) / float(np.mean(r0[rec_id == i] ** 2))
+                         for i in range(len(recs)) if np.any(rec_id == i)), default=0.0)
+        exc["motor_tc"] = 10.0 * max(share, 0.0)
+        grids["motor_tc"] = LAG_GRID
     # a regression that came out unphysical starts the refinement from the prior set
     for k, fallback in (("J", pr.J_A), ("B", pr.B), ("A_f", pr.A_f), ("D_P", pr.D_P), ("C_t", pr.C_t)):
         lo, hi = BOUNDS[k]
         if not lo < theta[k] < hi:
             theta[k] = fallback
-    return EquationError({k: float(v) for k, v in theta.items()}, t_rms, f_rms,
-                         {"tau1": tau1s, "tau2/tau1": ratios, "dead_band": (0.0, 0.4 * fx.omega_max, 81)},
+    return EquationError({k: float(v) for k, v in theta.items()}, t_rms, f_rms, grids,
                          {k: float(min(v, 1e6)) for k, v in exc.items()})
 
 
@@ -433,6 +549,9 @@ class OutputError:
     x0: dict = None          # (record, first sample) -> the segment's fitted initial state
 
 
+RES_CAP = 1e6                          # the largest residual (in noise units) an evaluation returns
+
+
 def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int, window: int,
                  substeps: int, max_nfev: int = 60, defect_weight: float = 3.0, x0_init: dict | None = None,
                  budget: int = 0, log=None) -> OutputError:
@@ -452,14 +571,15 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
     # each parameter in units of its start (a zero start: the prior's value, else a typical size - a
     # unit step of 1 m^3/(s Pa) in C_t would make every finite difference diverge)
     prior_th = fx.prior_theta((0.0, 0.05, 1.0))
-    typical = {"dead_band": 0.01 * fx.limit, "C_t": 1e-12, "tau_c": 1.0, "tau_s": 1.0, "tau_g": 1.0}
+    typical = {"dead_band": 0.01 * fx.limit, "C_t": 1e-12, "tau_c": 1.0, "tau_s": 1.0, "tau_g": 1.0,
+               "motor_tc": LAG_GRID[3]}
     scale = np.array([abs(theta0[k]) or abs(prior_th.get(k, 0.0)) or typical.get(k, 1.0) for k in free])
-    ns = fx.n_states
-    ss = np.array(fx.state_scale)
+    ns = fx.n_free_states                 # the free initial states per segment; the rest are derived
+    ss = np.array(fx.state_scale)[:ns]
     bounds = fx.bounds
     lo = np.concatenate([[bounds[k][0] / s for k, s in zip(free, scale)], np.full(ns * nl, -np.inf)])
     hi = np.concatenate([[bounds[k][1] / s for k, s in zip(free, scale)], np.full(ns * nl, np.inf)])
-    z0 = np.concatenate([[theta0[k] / s for k, s in zip(free, scale)], (seg.x0 / ss[:, None]).T.ravel()])
+    z0 = np.concatenate([[theta0[k] / s for k, s in zip(free, scale)], (seg.x0[:ns] / ss[:, None]).T.ravel()])
     z0 = np.clip(z0, lo, hi)
     sig = np.array([sigma[0], sigma[1], sigma[1]])
     chain = np.nonzero(seg.follows >= 0)[0]
@@ -470,7 +590,8 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
         for k, s, v in zip(free, scale, z[:nf]):
             th[k] = v * s
         x0 = z[nf:].reshape(nl, ns).T * ss[:, None]
-        return th, x0
+        extra = fx.derived_x0(th, recs, seg.start)
+        return th, (x0 if extra is None else np.vstack([x0, extra]))
 
     def lane_major(d):
         """3 x lanes x (L + 1) outputs -> lanes x 3 L residual rows (the last sample is the next segment's)."""
@@ -479,9 +600,11 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
     def residuals(z):
         th, x0 = unpack(z)
         out, end = simulate(x0, seg.u, dt, th, fx, substeps)
-        d = (end[:, chain] - x0[:, nxt]) / ss[:, None] * defect_weight
+        d = (end[:ns, chain] - x0[:ns, nxt]) / ss[:, None] * defect_weight
         res = np.concatenate([lane_major(out - seg.y).ravel(), d.T.ravel()])
-        return np.where(np.isfinite(res), res, 1e6)
+        # a simulation that diverged (a trial step into a stiff corner) is a large, finite residual: not
+        # inf/NaN, and not so large that the cost overflows
+        return np.clip(np.where(np.isfinite(res), res, RES_CAP), -RES_CAP, RES_CAP)
 
     m_data = nl * 3 * L
     m = m_data + ns * len(chain)
@@ -497,7 +620,7 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
 
         def diffs(out, end, hstep):
             blk = lane_major(out - base_out) / hstep
-            de = (end - base_end)[:, chain] / ss[:, None] * defect_weight / hstep        # states x chain
+            de = (end - base_end)[:ns, chain] / ss[:, None] * defect_weight / hstep      # states x chain
             return blk, de
         R, C, V = [], [], []
         all_rows = np.arange(m)
@@ -507,8 +630,8 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
             if zz[i] + hstep > hi[i]:
                 hstep = -hstep
             zz[i] += hstep
-            th2, _ = unpack(zz)
-            out, end = simulate(x0, seg.u, dt, th2, fx, substeps)
+            th2, x02 = unpack(zz)          # a derived initial state moves with the parameters
+            out, end = simulate(x02, seg.u, dt, th2, fx, substeps)
             blk, de = diffs(out, end, hstep)
             R.append(all_rows)
             C.append(np.full(m, i))
@@ -642,8 +765,22 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
             f"{sig[0]:.3g} rad, pressure {sig[1]:.3g} Pa")
     out, x0 = [], None
     noise = sig
-    for L in stages:
-        oe = output_error(recs, fx, theta, free, sig, L, window, substeps, max_nfev=max_nfev, x0_init=x0,
+    # a lag the equation error does not see beyond one sample is not fitted: the output error runs
+    # without it (motor_tc = 0, the same arithmetic as without --motor-lag) and the lag is reported as
+    # not identified.  (Fitted from there on
+    # the full records of a drive without lag, the lag's column vanishes at zero and the search stalled
+    # at a 0.2 ms lag with the inertia 13 % off.)
+    held = tuple(k for k in free if k == "motor_tc" and ee.excitation.get(k, math.inf) <= 0.0)
+    if held:
+        theta["motor_tc"] = 0.0                 # none: the fit is the one without --motor-lag
+        if log:
+            log("the records show no drive lag beyond one sample (equation error): fitted without one")
+    for si, L in enumerate(stages):
+        # the first of several stages holds the drive's lag at the equation error's: a 10-sample segment
+        # cannot tell a lag from the chambers' stiffness (free there, the lag and beta_e x30 fitted the
+        # records of a drive without lag, and the next stage's simulation diverged)
+        f = tuple(k for k in free if k not in held and not (k == "motor_tc" and si == 0 and len(stages) > 1))
+        oe = output_error(recs, fx, theta, f, sig, L, window, substeps, max_nfev=max_nfev, x0_init=x0,
                           budget=budget, log=log)
         theta, x0 = dict(oe.theta), oe.x0
         out.append(oe)
@@ -655,7 +792,8 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
     last = out[-1]
     fixed = fx.fixed_values()
     fixed.update({k: theta[k] for k in fx.params if k not in free})
-    return Result(theta, last.se, ee, out, noise, tuple(free), fixed, sig, dict(fx.units), dict(fx.docs))
+    se = dict(last.se, **{k: math.inf for k in held})           # not fitted: no interval
+    return Result(theta, se, ee, out, noise, tuple(free), fixed, sig, dict(fx.units), dict(fx.docs))
 
 
 # ----------------------------------------------------------------------------- the valve system
@@ -679,6 +817,8 @@ class ValveFixed:
     kind = "valve"
     params, bounds, units, docs = VALVE_PARAMS, VALVE_BOUNDS, VALVE_UNITS, VALVE_DOCS
     n_states = 3
+    n_free_states = 3
+    lag = False
     substeps = 20           # (tau_c + tau_s) c_f / J ~ 3-4e4 1/s (Table 5-1): RK4 needs h < ~80 us
     state_scale = (1e-3, 1e-2, 1e5)
 
@@ -706,6 +846,9 @@ class ValveFixed:
 
     def x0_from(self, s, a: int) -> tuple:
         return (s.phi[a], s.v[a], s.p1[a] - s.p2[a])
+
+    def derived_x0(self, th: dict, recs: list, starts: list):
+        return None
 
     def fixed_values(self) -> dict:
         p = self.prior
@@ -781,3 +924,4 @@ class ValveFixed:
 
 
 MODELS = {"eha": EHAFixed, "valve": ValveFixed}
+LAG_MODELS = {"eha": EHALagFixed}           # --motor-lag

@@ -239,7 +239,8 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
     identified = {
         "tool": "ehs identify (docs/identification.md)", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "git_commit": bagio.git_commit(mark_dirty=True), "prior": prior_name,
-        "model": {"eha": "eha (2.9)-(2.14) + drive dead band", "valve": "valve (2.1)-(2.6) + valve dead band"}[fx.kind],
+        "model": {"eha": "eha (2.9)-(2.14) + drive dead band", "valve": "valve (2.1)-(2.6) + valve dead band"}[fx.kind]
+        + (" and lag (--motor-lag)" if fx.lag else ""),
         "bags": list(bags.values()),
         "declared_load": ({"m_load": m, "r_drum": r, "load_sign": sign, "J_A": "J_total - m_load r_drum^2",
                            "m_load_from_tau_gravity": (res.theta["tau_g"] / (sign * GRAVITY * r)) if r > 0 else None}
@@ -358,6 +359,8 @@ def main(argv=None) -> int:
                                                                   "what the bag declares, else 0)")
     ap.add_argument("--drum-radius", type=float, default=None, help="the drum's radius [m]")
     ap.add_argument("--load-sign", type=float, default=None, choices=(1.0, -1.0))
+    ap.add_argument("--motor-lag", action="store_true", help="eha: estimate the drive's first-order lag motor_tc "
+                    "too (the pump speed a 5th state); without it the drive is a dead zone without dynamics")
     ap.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
@@ -375,7 +378,9 @@ def main(argv=None) -> int:
     try:
         prior_name = a.prior or {"eha": "eha_bench_derived", "valve": "table_3_1"}[a.model]
         prior = load_param_set(prior_name, a.model)
-        fx = ident.MODELS[a.model](prior)
+        if a.motor_lag and a.model not in ident.LAG_MODELS:
+            raise IdentifyError(f"--motor-lag: the {a.model} model has no drive lag to estimate")
+        fx = (ident.LAG_MODELS if a.motor_lag else ident.MODELS)[a.model](prior)
         fix = tuple(x for x in a.fix.split(",") if x)
         bad = [x for x in fix if x not in fx.params]
         if bad:
