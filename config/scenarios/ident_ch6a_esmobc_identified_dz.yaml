@@ -19,7 +19,7 @@ ehs_controller:
     controller:
       type: dsc
       params: {k1: 80.0, k2: 505.0, k3: 30.0, tau1: 0.01, tau2: 0.01}
-    output: {dead_zone: fixed, dead_band: 31.401}   # the identified dead band (eha_identified: identified.drive)
+    output: {dead_zone: fixed, dead_band: 31.247}   # the identified dead band (eha_identified: identified.drive)
     observer:
       type: esmo
       params: {omega: 120.0}
