@@ -16,8 +16,8 @@ study:
     - {label: b PID, scenario: scenarios/ch6b_pid.yaml}
     - {label: c ESMOBC, scenario: scenarios/ch6c_esmobc.yaml}
     - {label: c PID, scenario: scenarios/ch6c_pid.yaml}
-    - {label: c ESMOBC top speed, scenario: scenarios/ch6c_esmobc.yaml, overlay: overlays/drive_top_speed_282.yaml}
-    - {label: c PID top speed, scenario: scenarios/ch6c_pid.yaml, overlay: overlays/drive_top_speed_282.yaml}
+    - {label: c ESMOBC top speed, scenario: scenarios/ch6c_esmobc.yaml, overlay: overlays/plant/drive_top_speed_282.yaml}
+    - {label: c PID top speed, scenario: scenarios/ch6c_pid.yaml, overlay: overlays/plant/drive_top_speed_282.yaml}
   mode: grid
   vary:
     plant.dead_band: {values: [0.0, 31.4]}

@@ -165,6 +165,24 @@ def test_the_shipped_overlays_are_labelled_tuned_and_load_on_their_scenarios():
         assert scn.controller.run.name.endswith("_tuned")
 
 
+def test_the_shipped_plant_overlays_change_only_the_plant_and_say_so():
+    """config/overlays/plant holds variants of the simulated plant (e.g. a drive's top speed): labelled
+    NOT in the thesis, no controller or observer section (gains are TUNED overlays, above), and each
+    loads on the scenario it names and changes its plant."""
+    from ehs_runtime.scenario import scenario_from_doc
+    files = sorted((_STUDIES.parent / "overlays" / "plant").glob("*.yaml"))
+    assert files
+    for f in files:
+        text = f.read_text()
+        assert text.startswith("# NOT in the thesis - a PLANT variant"), f.name
+        over = yaml.safe_load(text)
+        assert set(over) == {"ehs_plant"}, f.name
+        scen = text.split("An overlay of ", 1)[1].split(":", 1)[0].strip()
+        base = load_yaml(find_config(f"scenarios/{scen}"))
+        scn = scenario_from_doc(with_overlays(base, [over]), f.name)
+        assert scn.plant.plant != scenario_from_doc(base, scen).plant.plant, f.name
+
+
 @pytest.mark.ros
 def test_the_tuned_overlay_reproduces_its_number_through_ehs_experiment(tmp_path):
     """The overlay ./ehs tune writes, applied by an experiment's run (``overlay:``) over the ROS graph in
