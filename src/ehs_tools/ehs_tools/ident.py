@@ -100,7 +100,7 @@ BOUNDS = {"J": (1e-5, 1e3), "B": (0.0, 1e5), "A_f": (0.0, 1e5), "tau1": (0.5, 50
           "tau_g": (-1e4, 1e4), "D_P": (1e-10, 1e-3), "C_t": (0.0, 1e-8), "beta_e": (1e7, 1e11),
           "dead_band": (0.0, 1e4), "motor_tc": (1e-5, 1.0)}
 # --motor-lag: the drive's first-order lag (EHAModel's motor_tc, the 5th state, integrated exactly:
-# _simulate_lag); its lower bound, 1 % of a sample, is no lag.  The equation error searches it on this
+# simulate); its lower bound, 1 % of a sample, is no lag.  The equation error searches it on this
 # grid [s].
 LAG_GRID = (0.0002, 0.0005, 0.001, 0.002, 0.003, 0.005, 0.007, 0.01, 0.015, 0.02, 0.03, 0.05, 0.1)
 UNITS["motor_tc"] = "s"
@@ -185,9 +185,7 @@ class EHALagFixed(EHAFixed):
     state_scale = EHAFixed.state_scale + (10.0,)        # rad/s: the pump speed's unit
 
     def x0_from(self, s, a: int) -> tuple:
-        # the pump speed: a placeholder (the command held before the segment); derived_x0 gives it
-        u = float(np.clip(s.u[a - 1] if a > 0 else s.u[0], -self.limit, self.limit))
-        return (s.phi[a], s.v[a], s.p1[a], s.p2[a], u)
+        return (s.phi[a], s.v[a], s.p1[a], s.p2[a], 0.0)        # the pump speed: derived_x0 gives it
 
     def derived_x0(self, th: dict, recs: list, starts: list):
         """The pump speed at each segment's start is not a free initial state: it is the drive's lag
@@ -253,54 +251,39 @@ def eha_rhs(x, w, th: dict, fx):
 def simulate(x0, u, dt: float, th: dict, fx, substeps: int):
     """Integrate every lane from x0 (fx.n_states arrays of n lanes) under the commands u (n lanes x L
     samples, each held over its sample) with RK4; returns the outputs (angle, P1, P2: 3 x n x (L + 1),
-    at every sample and after the last) as the sensors see them, and the state at the end."""
+    at every sample and after the last) as the sensors see them, and the state at the end.
+
+    The lag model (``fx.lag``): the pump speed omega_m, the last state, is integrated exactly - the
+    drive's output w is held over the sample, so omega_m(t + s) = w + (omega_m(t) - w) exp(-s / tau) -
+    and RK4 integrates the other states with omega_m at its stage times.  Exact for any lag, stable
+    down to none (RK4 on the lag alone would need tau > h / 2.78 and be wrong well before); with
+    motor_tc = 0 the pump speed is the drive's output at once, the arithmetic of the model without lag."""
     n, L = u.shape
     h = dt / substeps
     x = tuple(np.array(c, dtype=float) for c in x0)
     out = np.empty((3, n, L + 1))
     rhs = fx.rhs
-    if fx.lag:
-        return _simulate_lag(x, u, h, th, fx, substeps, out)
+    lag = fx.lag
+    tau = th["motor_tc"] if lag else 0.0
+    e_half, e_full = (math.exp(-0.5 * h / tau), math.exp(-h / tau)) if tau > 0.0 else (0.0, 0.0)
+    if lag:
+        x, wm = x[:-1], x[-1]
     for j in range(L + 1):
         out[0, :, j], out[1, :, j], out[2, :, j] = fx.outputs(x, th)
-        if j == L:
-            break
-        w = drive(u[:, j], th, fx)
-        for _ in range(substeps):
-            k1 = rhs(x, w, th)
-            k2 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), w, th)
-            k3 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), w, th)
-            k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)), w, th)
-            x = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
-    return out, np.array(x)
-
-
-def _simulate_lag(x, u, h: float, th: dict, fx, substeps: int, out):
-    """:func:`simulate` for the lag model: the pump speed omega_m (state 5) is integrated exactly - the
-    drive's output w is held over the sample, so omega_m(t + s) = w + (omega_m(t) - w) exp(-s / tau) -
-    and RK4 integrates the other four states with omega_m at its stage times.  Exact for any lag,
-    stable down to none (RK4 on the lag alone would need tau > h / 2.78 and be wrong well before)."""
-    L = u.shape[1]
-    tau = th["motor_tc"]
-    # motor_tc = 0: no lag (the pump speed is the drive's output at once: :func:`simulate`'s arithmetic)
-    e_half, e_full = (math.exp(-0.5 * h / tau), math.exp(-h / tau)) if tau > 0.0 else (0.0, 0.0)
-    xm, wm = x[:4], x[4]
-    for j in range(L + 1):
-        out[0, :, j], out[1, :, j], out[2, :, j] = fx.outputs(xm, th)
         if j == L:
             break
         w = drive(u[:, j], th, fx)
         if tau <= 0.0:
             wm = w
         for _ in range(substeps):
-            w_half, w_full = w + (wm - w) * e_half, w + (wm - w) * e_full
-            k1 = eha_rhs(xm, wm, th, fx)
-            k2 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(xm, k1)), w_half, th, fx)
-            k3 = eha_rhs(tuple(a + 0.5 * h * b for a, b in zip(xm, k2)), w_half, th, fx)
-            k4 = eha_rhs(tuple(a + h * b for a, b in zip(xm, k3)), w_full, th, fx)
-            xm = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(xm, k1, k2, k3, k4))
+            w_half, w_full = (w + (wm - w) * e_half, w + (wm - w) * e_full) if lag else (w, w)
+            k1 = rhs(x, wm, th)
+            k2 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), w_half, th)
+            k3 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), w_half, th)
+            k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)), w_full, th)
+            x = tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
             wm = w_full
-    return out, np.array(xm + (wm,))
+    return out, np.array(x + (wm,) if lag else x)
 
 
 # ----------------------------------------------------------------------------- equation error
@@ -319,7 +302,6 @@ class Smoothed:
     p2: np.ndarray
     dp1: np.ndarray
     dp2: np.ndarray
-    u: np.ndarray = None    # the command as recorded (not smoothed)
 
 
 def smooth(rec: Record, window: int, order: int = 3) -> Smoothed:
@@ -327,7 +309,7 @@ def smooth(rec: Record, window: int, order: int = 3) -> Smoothed:
     return Smoothed(savgol(rec.angle, window, order, 0, dt), savgol(rec.angle, window, order, 1, dt),
                     savgol(rec.angle, window, order, 2, dt), savgol(rec.p1, window, order, 0, dt),
                     savgol(rec.p2, window, order, 0, dt), savgol(rec.p1, window, order, 1, dt),
-                    savgol(rec.p2, window, order, 1, dt), rec.u)
+                    savgol(rec.p2, window, order, 1, dt))
 
 
 def noise_levels(recs: list, window: int = 7) -> tuple:
@@ -571,8 +553,7 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
     # each parameter in units of its start (a zero start: the prior's value, else a typical size - a
     # unit step of 1 m^3/(s Pa) in C_t would make every finite difference diverge)
     prior_th = fx.prior_theta((0.0, 0.05, 1.0))
-    typical = {"dead_band": 0.01 * fx.limit, "C_t": 1e-12, "tau_c": 1.0, "tau_s": 1.0, "tau_g": 1.0,
-               "motor_tc": LAG_GRID[3]}
+    typical = {"dead_band": 0.01 * fx.limit, "C_t": 1e-12, "tau_c": 1.0, "tau_s": 1.0, "tau_g": 1.0}
     scale = np.array([abs(theta0[k]) or abs(prior_th.get(k, 0.0)) or typical.get(k, 1.0) for k in free])
     ns = fx.n_free_states                 # the free initial states per segment; the rest are derived
     ss = np.array(fx.state_scale)[:ns]

@@ -303,7 +303,7 @@ def summarise(st: dict, rows: list) -> dict:
     return out
 
 
-def write_rows(st: dict, rows: list, out: Path, wall: float, where: str, summary: dict | None = None) -> None:
+def write_rows(st: dict, rows: list, out: Path, wall: float, where: str) -> None:
     """results.csv and results.json; written as soon as the runs are in, before anything summarises them
     (a report that fails loses no run)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -313,12 +313,14 @@ def write_rows(st: dict, rows: list, out: Path, wall: float, where: str, summary
         w.writeheader()
         for r in rows:
             w.writerow(r)
-    (out / "results.json").write_text(jsonio.dumps({"study": st["name"], "rows": rows, "summary": summary,
+    (out / "results.json").write_text(jsonio.dumps({"study": st["name"], "rows": rows, "summary": None,
                                                     "seconds": wall, "executor": where}, indent=1))
 
 
 def write_report(st: dict, rows: list, summary: dict, out: Path, wall: float, where: str) -> None:
-    write_rows(st, rows, out, wall, where, summary)
+    """report.md and the histogram, after write_rows; results.json gets the summary."""
+    (out / "results.json").write_text(jsonio.dumps({"study": st["name"], "rows": rows, "summary": summary,
+                                                    "seconds": wall, "executor": where}, indent=1))
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
