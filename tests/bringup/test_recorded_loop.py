@@ -18,7 +18,10 @@ pytestmark = pytest.mark.ros
 
 
 def _rt(scn, *args):
-    return [executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file", str(scn), *args]
+    # these tests are about the recording: a stall of this VM of 10 ms or more (the bare loop sees them too)
+    # would latch the loop and end it with exit 4, a safe end with every sample still recorded
+    return [executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file", str(scn),
+            "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000", *args]
 
 
 def _bag_samples(bag):

@@ -165,6 +165,67 @@ def test_the_sim_rt_loop_has_an_estop_and_a_reset(ros, tmp_path):
     assert "loop latched: e-stop service" in out and "reset: cleared: e-stop service" in out
 
 
+@pytest.mark.ros
+def test_a_parameter_storm_on_the_rt_loop_is_answered_and_leaves_the_executor_free(ros, tmp_path):
+    """Issue 31: 1000 ``param set`` requests in about a second on a running rt_loop.  Every request is
+    answered - applied, or refused with the reason -, the last accepted value is in effect, and the
+    executor is free again at once (a request after the storm is answered in a slot or two).
+
+    Found writing it: with a default service client (KEEP_LAST 10) 131 of the 1000 answers were lost -
+    the server sent them, the client's reader history overwrote them unread.  A storm client needs the
+    parameter services' QoS (depth 1000, as rclpy's own parameter client uses).  This test passes on the
+    code before the relay's one-pending-task rule too: it guards the property, not that change."""
+    import subprocess
+
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from rclpy.qos import qos_profile_parameters
+
+    from conftest import call_service, executable, wait_for
+    from ehs_core.files import find_config
+    log = tmp_path / "rt.log"
+    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
+                          str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
+                          "-p", "ehs_rt:seconds:=20.0", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000"],
+                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    n = ros.node("rt_storm_client")
+    name = "telemetry_budget_us"
+
+    def value(x):
+        return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=x))
+    try:
+        # one answered call first: the client's reader is matched (a request before that can be lost)
+        got = call_service(n, GetParameters, "/ehs_rt/get_parameters", GetParameters.Request(names=[name]))
+        assert got.values[0].double_value == 500.0
+        # the client's QoS is the parameter services' own (rclpy's parameter client: depth 1000); a default
+        # service client keeps the last 10 responses, and a burst of answers overwrites the rest unread
+        cli = n.create_client(SetParameters, "/ehs_rt/set_parameters", qos_profile=qos_profile_parameters)
+        futures = []
+        for i in range(1000):           # every 10th out of range (lo 0): refused
+            x = -1.0 - i if i % 10 == 3 else float(i)
+            futures.append((x, cli.call_async(SetParameters.Request(parameters=[value(x)]))))
+            time.sleep(0.001)           # the storm's pace: about 1000 a second
+        assert wait_for(lambda: all(f.done() for _x, f in futures), timeout=60), \
+            (sum(f.done() for _x, f in futures), log.read_text()[-2000:])
+        for x, f in futures:
+            r = f.result().results[0]
+            assert r.successful == (x >= 0.0), (x, r.reason)
+            if x < 0.0:
+                assert name in r.reason or "0" in r.reason, r.reason
+        # the executor is free: a request after the storm is answered in a slot or two, not behind a queue
+        # of handed-over tasks (before: ~20 s; call_service would have given up on it)
+        t0 = time.monotonic()
+        got = call_service(n, GetParameters, "/ehs_rt/get_parameters", GetParameters.Request(names=[name]),
+                           timeout=5.0)
+        print(f"storm answered; a request after it took {1e3 * (time.monotonic() - t0):.0f} ms")
+        assert got.values[0].double_value == 999.0              # the last accepted value
+        assert p.wait(timeout=60) == 0, log.read_text()[-2000:]
+    finally:
+        ros.drop(n)
+        if p.poll() is None:
+            p.kill()
+
+
 def test_an_exception_in_the_composed_run_still_destroys_the_nodes_and_the_ring():
     """Issue 31: compose_and_run had no try/finally - an exception left the tap process, the ring
     and the nodes alive.  Here the loop's run raises; destroy must still run (in a child process)."""

@@ -49,10 +49,13 @@ def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_pa
     res = loop.run()
     assert res["ticks"] == 301 and loop.io.plant.k == 300        # samples 0..300, as run_offline
     # at the period: tick k sleeps to the absolute deadline start + k dt (no drift, however late a tick
-    # was) and never reads before it (how late it woke is the VM's, and ./ehs bench's business)
+    # was) and never reads before it (how late it woke is the VM's, and ./ehs bench's business); a stall
+    # of this VM skips deadlines (overrun: skip), whose samples are read without a sleep of their own
     period = int(round(scn.plant.run.dt * 1e9))
-    assert [d - deadlines[0] for d in deadlines] == [k * period for k in range(301)]
-    assert len(wakes) == 301 and all(w >= d * 1e-9 - 1e-6 for w, d in zip(wakes, deadlines))
+    offsets = [d - deadlines[0] for d in deadlines]
+    assert all(o % period == 0 for o in offsets) and offsets == sorted(set(offsets))
+    assert len(deadlines) + res["overrun_skipped"] == 301 and res["samples"] == len(deadlines)
+    assert len(wakes) == 301 and all(w >= deadlines[0] * 1e-9 - 1e-6 for w in wakes)
     # a latch here must be the trip, explained by the misses it counted (every latch text says
     # "consecutive", so checking the text proved nothing; issue 31)
     assert not res["latched"] or res["max_consecutive_missed"] >= RtParams().thresholds.max_consecutive_misses
@@ -68,9 +71,89 @@ def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_pa
     real_advance = slow.io.plant.advance
     slow.io.plant.advance = lambda u: (sent.append(u), real_advance(u))
     slow.n = 40
+    tripped_at = []
+    slow.on_trip = lambda reason: tripped_at.append(len(sent))       # samples integrated before the latch
     res = slow.run()
     assert "consecutive missed ticks" in res["latched"] and res["max_consecutive_missed"] >= 5
-    assert sent[-1] == 0.0 and all(u == 0.0 for u in sent[6:])
+    # from the tripping miss on, only the safe value (a skipped sample's too: the sample whose passing
+    # made the count is written safe); how many computed commands came before depends on this VM's timing
+    assert len(tripped_at) == 1 and tripped_at[0] <= 6, (tripped_at, sent)
+    assert all(u == 0.0 for u in sent[tripped_at[0]:]), sent
+
+
+class _VirtualTime:
+    """A monotonic clock that only the test moves: the sleeper sets it to the deadline, the work adds its
+    cost.  The loop's overrun handling on it is exact, whatever this VM's own stalls."""
+
+    def __init__(self, monkeypatch):
+        import types
+
+        from ehs_runtime import rt
+        self.ns = 10 ** 12
+        clock = self
+
+        class Sleeper:
+            def until(self, deadline_ns):
+                clock.ns = max(clock.ns, deadline_ns)
+        monkeypatch.setattr(rt, "Sleeper", Sleeper)
+        monkeypatch.setattr(rt, "time", types.SimpleNamespace(
+            monotonic=lambda: self.ns * 1e-9, monotonic_ns=lambda: self.ns, thread_time=time.thread_time,
+            time=time.time, sleep=lambda s: None))
+
+    def spend(self, seconds: float) -> None:
+        self.ns += int(round(seconds * 1e9))
+
+
+@pytest.mark.parametrize("overrun,costly_skip", [("skip", False), ("skip", True), ("replay", False)])
+def test_a_stall_skips_to_the_current_deadline_holding_the_command(tmp_path, monkeypatch, overrun, costly_skip):
+    """Issue 36 item 5: a 6-ms stall with 0.6-ms ticks.  Replayed, every passed tick runs back to back at
+    its full cost, the backlog drains at 0.4 ms a tick and the 6 ms become 15 missed ticks in a row: the
+    loop latches where the bare loop (cheap ticks) counts 6.  Skipped, the samples that passed go by with
+    the command held - read, integrated, recorded as held - and the loop counts what the stall was."""
+    from conftest import short_scenario
+    from ehs_runtime.rt import RtLoop, RtParams
+    from ehs_runtime.scenario import load_scenario
+    from ehs_runtime.stack import ControlStack
+    clock = _VirtualTime(monkeypatch)
+    scn = load_scenario(short_scenario(tmp_path, duration=0.3, name="ch6a_esmobc.yaml"))
+    loop = RtLoop.offline(scn.plant, scn.controller, RtParams(overrun=overrun, telemetry="ring"))
+    step, records, sent, held_now = loop.control, [], [], [False]
+
+    def costly(m):
+        clock.spend(0.6e-3 + (6e-3 if m.k == 100 else 0.0))
+        return step(m)
+    loop.control = costly
+    loop.publish = lambda m, out, u: records.append((m.k, m.t, out.command.reason, u))
+    advance = loop.io.plant.advance
+    loop.io.plant.advance = lambda u: (sent.append(u), advance(u))
+    if overrun == "skip" and costly_skip:
+        # a skipped sample costs work too (read, integrate, record): 0.3 ms here.  Timed from the wake, that
+        # work made the tick after a skip overrun - a miss of its own - and the next wake skip again
+        read = loop.io.read
+        loop.io.read = lambda t: (clock.spend(0.3e-3) if held_now[0] else None, read(t))[1]
+        skip_ = loop._skip
+        loop._skip = lambda *a: (held_now.__setitem__(0, True), skip_(*a), held_now.__setitem__(0, False))
+    res = loop.run()
+    assert loop.io.plant.k == loop.n == 300 and len(sent) == 300
+    assert [r[0] for r in records] == list(range(301))           # every sample recorded, skipped or not
+    if overrun == "replay":
+        assert res["max_consecutive_missed"] >= 10 and "consecutive missed ticks" in res["latched"]
+        assert res["overrun_skipped"] == 0
+        return
+    if costly_skip:
+        # tick 100 ends at 106.6 ms; 101-105 skipped by 108.1 ms, when 106 and 107 have passed too: skipped
+        # (by 108.7); tick 108 wakes 0.7 ms late and is on time.  1 + 5 + 2 in a row, as a bare loop counts
+        assert not res["latched"] and res["max_consecutive_missed"] == 8 and res["overrun_skipped"] == 7
+        assert res["overrun_skips"] == 2 and [r[0] for r in records if r[2] == ControlStack.HELD] == list(range(101, 108))
+        return
+    assert not res["latched"] and res["max_consecutive_missed"] == 6      # tick 100's overrun + 5 skipped
+    assert res["overrun_skipped"] == 5 and res["overrun_skips"] == 1 and res["samples"] == 296
+    assert res["jitter_max_us"] == pytest.approx(5600.0, rel=0.02)       # the stall, as the bare loop sees it
+    held = [r for r in records if r[2] == ControlStack.HELD]
+    assert [r[0] for r in held] == [101, 102, 103, 104, 105]
+    assert all(r[3] == records[100][3] for r in held) and sent[101:106] == [records[100][3]] * 5
+    # the controller's next sample is 106, with the 6-ms interval its observers integrate over
+    assert records[106][2] != ControlStack.HELD and records[106][1] - records[100][1] == pytest.approx(6e-3)
 
 
 # ------------------------------------------------------------------ the composed loop on the bridge

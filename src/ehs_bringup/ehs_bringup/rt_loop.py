@@ -186,6 +186,14 @@ class Composed:
         self.ctrl.flush_log()              # the controller's log lines, after the command went out
 
     def spin(self) -> None:
+        """The executor's slot: the nodes' periodic checks, called here rather than by timers (each timer
+        firing would take the slot's one event: 150 a second wanted, 50 served, the services' requests
+        queued behind them - issue 31), then one event: a service request batch, a subscription, a 1-Hz
+        diagnostics timer."""
+        if self.rt.source == "bridge":
+            self.io.supervise()
+        if not self.ctrl.lockstep:
+            self.ctrl.check_sensor_stream()
         self.ex.spin_once(timeout_sec=0.0)
         pending = self.rt_binder.take_pending()
         if pending is not None and self.loop is not None:
@@ -289,7 +297,8 @@ class Composed:
                     io.trigger_activate()
             publish = self.publish_ring if self.ring is not None else self.publish
             self.loop = loop = RtLoop(io, self.ctrl.step, self.rt, self.dt, self.n, self.ctrl.stack.safe_value,
-                                      publish, self.spin, self.publish_diag, self.on_trip)
+                                      publish, self.spin, self.publish_diag, self.on_trip,
+                                      held=self.ctrl.stack.held_output)
             if self.rt.source == "bridge":
                 io.reset_hooks.append(self.clear_trip)
                 io.state_hooks.append(self.ctrl.set_actuator_state)     # the controller holds while it is stopped

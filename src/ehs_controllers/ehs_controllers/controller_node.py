@@ -78,8 +78,8 @@ class ControllerNode(EhsNode, Node):
             self.create_subscription(ActuatorStatus, topics.ACTUATOR_STATUS, self.on_actuator_status, topics.LATCHED)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
-        if not self.lockstep:
-            self.create_timer(0.01, self.check_sensor_stream)
+        if not self.lockstep and not composed:
+            self.create_timer(0.01, self.check_sensor_stream)      # composed: the loop calls it at each spin
         self.get_logger().info(f"{cfg.controller_type} on {cfg.nominal.type} ({cfg.nominal.param_set}), "
                                f"observer {cfg.observer_type}, output {self.mode} |u| <= {cfg.output_limit:g}")
 

@@ -97,7 +97,11 @@ class BridgeNode(EhsNode, LifecycleNode):
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.create_service(Trigger, "~/home", self.on_home)
         self.create_timer(1.0, self.publish_diagnostics)
-        self.create_timer(0.02, self.supervise)
+        if not composed:
+            # composed, the loop calls supervise() at every spin of its executor (50 Hz at spin_every 20): a
+            # timer would take one of the executor's events per slot itself, and the services' requests
+            # queued behind it (issue 31: ~150 timer firings a second wanted, 50 events served)
+            self.create_timer(0.02, self.supervise)
         self.active = False
 
     # --- lifecycle ----------------------------------------------------------------------------

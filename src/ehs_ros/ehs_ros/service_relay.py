@@ -64,6 +64,7 @@ class ServiceRelay:
         self.errors: list[str] = []
         self._inbox: deque = deque()
         self._outbox: deque = deque()
+        self._task_pending = False          # one executor task drains the inbox: a storm queues no more
         self._stop = threading.Event()
         ctx = nodes[0].context
         self._wake = guard_condition(ctx)                        # wakes the relay thread (responses, stop)
@@ -134,6 +135,12 @@ class ServiceRelay:
         ex = self.nodes[0].executor
         if ex is None:
             return                                           # not spun yet: the next take hands them over
+        if self._task_pending:
+            # the task handed over already has not started: it drains what arrived since (it clears the flag
+            # before draining).  A storm of requests makes one task per executor slot, not one per request -
+            # a composed loop runs one event per slot, and 1000 queued no-op tasks were 20 s of slots
+            return
+        self._task_pending = True
         ex.create_task(self._run_callbacks)
 
     # --- the executor's thread ---------------------------------------------------------------------
@@ -144,6 +151,7 @@ class ServiceRelay:
         ``message`` the error, where the response has them): an exception may not escape an executor
         task (rclpy's EventsExecutor crashed the process on one), and a client's bad request - rclpy's
         lifecycle raises on a transition the current state does not have - may not end the node."""
+        self._task_pending = False
         try:
             while self._inbox:
                 s, request, info = self._inbox.popleft()

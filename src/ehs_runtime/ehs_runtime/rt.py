@@ -126,8 +126,8 @@ class CpuLatencyRequest:
 
 @dataclass(frozen=True)
 class RtParams(ParamSet):
-    seconds: float = pfield(0.0, doc="run length [s]; 0 = the scenario's run.duration", unit="s", lo=0.0,
-                            runtime=False)
+    seconds: float = pfield(0.0, doc="run length [s]; 0 = the scenario's run.duration (at most a day)", unit="s",
+                            lo=0.0, hi=86400.0, runtime=False)
     fifo_priority: int = pfield(0, doc="SCHED_FIFO priority of the loop (0 = normal scheduling)", lo=0, hi=99,
                                 runtime=False)
     cpu: int = pfield(-1, doc="pin the process to this CPU (-1 = no pinning)", lo=-1, hi=1023, runtime=False)
@@ -135,13 +135,20 @@ class RtParams(ParamSet):
                                      "runs (/dev/cpu_dma_latency; 0 = CPUs never enter an idle state; -1 = leave "
                                      "the system's setting)", unit="us", lo=-1, hi=2000000000, runtime=False)
     telemetry_budget_us: float = pfield(500.0, doc="direct telemetry: publish only if the tick has used less "
-                                        "than this (the ring's record is always written)", unit="us", lo=0.0)
-    spin_every: int = pfield(20, doc="service the executor (parameters, services) every N ticks", lo=1)
+                                        "than this (the ring's record is always written)", unit="us", lo=0.0,
+                                        hi=1.0e6)
+    spin_every: int = pfield(20, doc="service the executor (parameters, services) every N ticks", lo=1,
+                             hi=10000)
+    overrun: str = pfield("skip", doc="a clocked tick that wakes one period or more late: 'skip' = go on at the "
+                          "current deadline, the command held over the samples that passed (what a real actuator "
+                          "gets; each is a missed tick, ring telemetry records it as held); 'replay' = run every "
+                          "passed tick back to back (each costs a tick's work, so a stall grows: the behaviour "
+                          "before issue 36)", choices=("skip", "replay"), runtime=False)
     source: str = pfield("sim", doc="sim: the sim plant, clocked by this loop; bridge: the CAN bridge "
                          "(the scenario's ehs_bridge section), clocked by the board's samples",
                          choices=("sim", "bridge"), runtime=False)
     start_timeout: float = pfield(2.0, doc="bridge: wait this long for the board's first sample", unit="s",
-                                  lo=0.0, lo_open=True, runtime=False)
+                                  lo=0.0, lo_open=True, hi=60.0, runtime=False)
     telemetry: str = pfield("direct", doc="the per-sample topics: 'direct' = published by the loop thread "
                             "(synchronous DDS, ~50 us per topic with a reader); 'ring' = one record per tick "
                             "into a shared-memory ring (~8 us) that a telemetry tap process records and/or "
@@ -153,7 +160,7 @@ class RtParams(ParamSet):
     tap_publish: bool = pfield(True, doc="telemetry ring: the tap publishes the per-sample topics (live tools, "
                                "ros2 bag record)", runtime=False)
     tap_publish_every: int = pfield(1, doc="telemetry ring: the tap publishes every N-th sample (its bag holds "
-                                    "all)", lo=1, runtime=False)
+                                    "all)", lo=1, hi=100000, runtime=False)
     tap_batch: int = pfield(20, doc="telemetry ring: the tap also publishes ehs/loop_batch, every sample in messages "
                             "of this many (what ros2 bag record -a keeps complete; 0 = none)", lo=0, hi=1000,
                             runtime=False)
@@ -207,6 +214,9 @@ class LoopIO(Protocol):
     def flush(self) -> int:
         """Drop what arrived before the loop started (a board streams all the time); returns how much."""
 
+    # clocked I/O, overrun: skip - a sample that passed during a stall is read and written like any
+    # other (read(), then write() with the held command): the plant moves on under the held command
+
 
 class SimIO:
     """The sim plant as the loop's I/O: read = measure, write = advance (clocked by the loop)."""
@@ -238,8 +248,9 @@ class RtLoop:
 
     def __init__(self, io: LoopIO, control: Callable, rt: RtParams, dt: float, n_samples: int, safe_value: float,
                  publish: Callable | None = None, spin: Callable | None = None, diag: Callable | None = None,
-                 on_trip: Callable | None = None):
+                 on_trip: Callable | None = None, held: Callable | None = None):
         self.io = io
+        self.held = held                   # held(m, u) -> StackOutput of a sample skipped in an overrun
         self.control = control
         self.rt = rt
         self.dt = dt
@@ -259,6 +270,9 @@ class RtLoop:
         self.error = ""
         self.last_k = None
         self.samples = 0                     # ticks that had a sample (the bridge's can have none)
+        self.skipped = 0                     # overrun: skip - samples that passed with the command held
+        self.skip_runs = 0                   # ... in how many overruns
+        self.u_out = safe_value              # the last value written (what a skipped sample holds)
         self._last_spin = 0
 
     @classmethod
@@ -269,7 +283,8 @@ class RtLoop:
         stack = ControlStack(ctrl_cfg)
         dt = ctrl_cfg.run.dt
         n = int(round((rt.seconds or ctrl_cfg.run.duration) / dt))
-        loop = cls(SimIO(PlantSimulator(plant_cfg), n), stack.step, rt, dt, n, ctrl_cfg.output.safe_value)
+        loop = cls(SimIO(PlantSimulator(plant_cfg), n), stack.step, rt, dt, n, ctrl_cfg.output.safe_value,
+                   held=stack.held_output)
         loop.stack = stack
         return loop
 
@@ -302,7 +317,7 @@ class RtLoop:
         tot.update(seconds=wall, rate_hz=tot["ticks"] / wall if wall else math.nan, cpu_pct=100.0 * cpu / wall,
                    loop_thread_cpu_pct=100.0 * thread_cpu / wall,
                    telemetry_skipped=self.telemetry_skipped, latched=self.latched, error=self.error,
-                   samples=self.samples)
+                   samples=self.samples, overrun_skipped=self.skipped, overrun_skips=self.skip_runs)
         return tot
 
     def apply(self, rt: RtParams) -> None:
@@ -339,6 +354,7 @@ class RtLoop:
             u = self.safe_value
         t2 = mono()
         self.io.write(u, m)                                      # write
+        self.u_out = u
         t3 = mono()
         if request is not None:
             self.latch_latency_s = t3 - request[1]
@@ -360,21 +376,51 @@ class RtLoop:
     def _maybe_spin(self, k: int, busy: float) -> None:
         """Serve the executor (parameters, services: the e-stop among them) every ``spin_every`` ticks
         when the tick has time left in its period, and at the latest every 10 x ``spin_every`` ticks
-        whatever the load, so that no setting (a zero telemetry budget) can starve the services."""
-        if self.spin is None or k % self.rt.spin_every:
+        whatever the load, so that no setting (a zero telemetry budget) can starve the services.
+        Counted in samples since the last spin, not by k's multiples: an overrun's skip may jump them."""
+        if self.spin is None:
             return
-        if busy < self.dt or k - self._last_spin >= 10 * self.rt.spin_every:
+        since = k - self._last_spin
+        if since >= self.rt.spin_every and (busy < self.dt or since >= 10 * self.rt.spin_every):
             self._last_spin = k
             self.spin()
 
-    def _account(self, k: int, lateness: float, stages: dict, busy: float) -> None:
-        missed = self.stats.tick(lateness, stages, busy)
-        if missed and self.stats.tripped and not self.latched:
+    def _check_trip(self, k: int) -> None:
+        if self.stats.tripped and not self.latched:
             self.latched = (f"{self.stats.consecutive} consecutive missed ticks at sample {k}: "
                             f"output at its safe value")
             self.io.write(self.safe_value, None)
+            self.u_out = self.safe_value
             if self.on_trip is not None:
                 self.on_trip(self.latched)
+
+    def _skip(self, k: int, n: int, lateness: float, mono) -> None:
+        """overrun: skip - samples k .. k+n-1 passed while the loop stalled: each is a missed tick, read and
+        written with the command held (the last value written: what a real actuator holds over a stall, and
+        what the sim plant integrates) - or the safe value from the sample whose miss trips the latch on -,
+        and goes to ring telemetry as held (its estimates NaN: the observers never saw it; they see the next
+        sample with the true interval)."""
+        io, stats = self.io, self.stats
+        ring = self.publish is not None and self.held is not None and self.rt.telemetry == "ring"
+        stats.skip(1, lateness)                   # the stall's lateness, once
+        for j in range(k, k + n):
+            if j > k:
+                stats.skip(1, None)
+            self._check_trip(j)                   # the latch writes the safe value and sets u_out to it
+            u = self.u_out
+            m = io.read(mono())
+            io.write(u, m)
+            if ring:
+                self.publish(m, self.held(m, u), u)
+            elif self.publish is not None:
+                self.telemetry_skipped += 1
+        self.skipped += n
+        self.skip_runs += 1
+
+    def _account(self, k: int, lateness: float, stages: dict, busy: float) -> None:
+        missed = self.stats.tick(lateness, stages, busy)
+        if missed:
+            self._check_trip(k)
         if k * self.dt >= self._next_diag:
             self._next_diag += 1.0
             w = self.stats.window()
@@ -393,15 +439,26 @@ class RtLoop:
         self._next_diag = 1.0
         mono = time.monotonic
         read = self.io.read
-        for k in range(self.n + 1):
-            if self.stop:
-                break
+        skip = self.rt.overrun == "skip"
+        k = 0
+        while k <= self.n and not self.stop:
             deadline = start + k * period
             sleeper.until(deadline)
             t_wake = mono()
             lateness = t_wake - deadline * 1e-9
+            while skip and k and lateness >= self.dt and k < self.n:
+                # the deadlines k .. k+behind-1 have passed: those samples go by with the command held and
+                # this tick serves the current one, as late as the stall's remainder (sample 0 is always
+                # controlled: the command a skip holds is the controller's).  The tick is timed from the
+                # skip's end: its work is not the tick's, and a skip that took a period itself skips again
+                behind = min(int(lateness / self.dt), self.n - k)
+                self._skip(k, behind, lateness, mono)
+                k += behind
+                t_wake = mono()
+                lateness = t_wake - (start + k * period) * 1e-9
             m = read(t_wake)                                     # read
             self._tick(k, m, t_wake, mono(), lateness, mono)
+            k += 1
 
     def _run_sampled(self) -> None:
         io, dt = self.io, self.dt

@@ -112,6 +112,18 @@ class ControlStack:
         active.model = model
         active.set_params(cfg.observer_params)
 
+    HELD = "held over a loop overrun: not computed"
+
+    def held_output(self, m: Measurement, u: float) -> StackOutput:
+        """The record of a sample that passed while the real-time loop stalled (RtParams.overrun: skip):
+        ``u``, the command held over it, with the reference at its time and no estimates.  Nothing is
+        stepped: the observers and the controller see the next sample, with the true interval (``dt`` is
+        the time since the last sample they saw), and ``u`` is the input they assume was held over it."""
+        ref = self.trajectory(m.t) if math.isfinite(m.t) and m.t >= 0.0 else Reference(m.t, math.nan)
+        e1 = (m.angle - ref.r) if math.isfinite(m.angle) else math.nan
+        cmd = Command(u, u, False, e1, reason=self.HELD)
+        return StackOutput(cmd, ref, tuple(NO_ESTIMATE for _ in self.observers))
+
     def step(self, m: Measurement, age: float | None = None) -> StackOutput:
         """One sample.  ``m.t`` is the run time (0 at the first sample); ``age`` the sample's
         age on arrival, for the real-time staleness check."""

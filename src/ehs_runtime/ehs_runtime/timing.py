@@ -18,15 +18,17 @@ from ehs_core.params import ParamSet, pfield
 @dataclass(frozen=True)
 class TimingThresholds(ParamSet):
     jitter_warn_us: float = pfield(200.0, doc="p99 wake-up lateness above which /diagnostics warns", unit="us",
-                                   lo=0.0)
+                                   lo=0.0, hi=1.0e6)
     jitter_error_us: float = pfield(1000.0, doc="p99 wake-up lateness above which /diagnostics is an error",
-                                    unit="us", lo=0.0)
-    miss_warn_pct: float = pfield(1.0, doc="missed deadlines [% of ticks in the last second] to warn", lo=0.0)
-    miss_error_pct: float = pfield(5.0, doc="missed deadlines [%] for an error", lo=0.0)
+                                    unit="us", lo=0.0, hi=1.0e6)
+    miss_warn_pct: float = pfield(1.0, doc="missed deadlines [% of ticks in the last second] to warn", lo=0.0,
+                                  hi=100.0)
+    miss_error_pct: float = pfield(5.0, doc="missed deadlines [%] for an error", lo=0.0, hi=100.0)
     exec_warn_us: float = pfield(500.0, doc="p99 sensor-to-command latency above which /diagnostics warns",
-                                 unit="us", lo=0.0)
+                                 unit="us", lo=0.0, hi=1.0e6)
     max_consecutive_misses: int = pfield(10, doc="after this many missed ticks in a row the output goes to its "
-                                         "safe value and the fault latches", lo=1)
+                                         "safe value and the fault latches (at most 10 M: ~3 h at 1 kHz)", lo=1,
+                                         hi=10_000_000)
 
 
 def percentile(values, q: float) -> float:
@@ -155,6 +157,21 @@ class LoopStats:
                 q = self.all_stage[k] = StreamingQuantiles()
             q.add(v)
         return missed
+
+    def skip(self, n: int, lateness: float | None) -> None:
+        """``n`` ticks that never ran (a clocked loop's overrun, skipped to the current deadline): each is
+        a missed tick in a row.  ``lateness`` [s], the wake-up's against the first of them, stands for the
+        stall in the lateness figures (as the first late tick of a loop that replays them would; None: the
+        stall's further ticks); the tick that follows records its own lateness, the stall's remainder."""
+        if lateness is not None:
+            self.w_late.append(lateness)
+            self.all_late.add(lateness)
+        self.ticks += n
+        self.w_ticks += n
+        self.missed += n
+        self.w_missed += n
+        self.consecutive += n
+        self.max_consecutive = max(self.max_consecutive, self.consecutive)
 
     @property
     def tripped(self) -> bool:

@@ -185,8 +185,10 @@ def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
             run = bagio.read_run(bag)
             ks = run.k
             gaps = bagio.gaps(ks, first=ks[0] if ks else 0)   # a board's counter need not start at 0
-            loop["bag"] = {"samples": len(ks), "expected": loop["samples"], "missing": sum(b - a + 1 for a, b in gaps),
-                           "gaps": bagio.gaps_text(gaps), "complete": len(ks) == loop["samples"] and not gaps,
+            # every sample the loop passed: the ones it computed and the ones an overrun skipped, held
+            expected = loop["samples"] + loop.get("overrun_skipped", 0)
+            loop["bag"] = {"samples": len(ks), "expected": expected, "missing": sum(b - a + 1 for a, b in gaps),
+                           "gaps": bagio.gaps_text(gaps), "complete": len(ks) == expected and not gaps,
                            "topics": run.topics}
         except bagio.BagError as e:
             loop["bag"] = {"error": str(e), "complete": False}
