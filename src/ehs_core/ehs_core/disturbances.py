@@ -21,9 +21,11 @@ from .params import ParamSet, pfield
 @dataclass(frozen=True)
 class SineParams(ParamSet):
     amplitude: float = pfield(0.0, doc="amplitude A (0 disables)", unit="channel unit")
-    omega: float = pfield(0.0, doc="angular frequency w", unit="rad/s", lo=0.0)
+    omega: float = pfield(0.0, doc="angular frequency w (at most 1e6 rad/s, far past any sampled loop's Nyquist "
+                          "rate)", unit="rad/s", lo=0.0, hi=1.0e6)
     phase: float = pfield(0.0, doc="phase", unit="rad")
-    t_start: float = pfield(0.0, doc="switch-on time; the sine's argument starts there (3.45)", unit="s", lo=0.0)
+    t_start: float = pfield(0.0, doc="switch-on time; the sine's argument starts there (3.45)", unit="s", lo=0.0,
+                            hi=86400.0)
 
 
 @dataclass(frozen=True)

@@ -40,20 +40,25 @@ class RunParams(ParamSet):
     name: str = pfield("run", doc="scenario name (appears in bags and reports)", runtime=False)
     dt: float = pfield(0.001, doc="sample period of the loop (thesis: 1 ms)", unit="s", lo=1e-6, hi=0.1,
                        runtime=False)
-    duration: float = pfield(10.0, doc="length of the run", unit="s", lo=0.0, lo_open=True, runtime=False)
+    duration: float = pfield(10.0, doc="length of the run (at most a day: a rig's endurance run; 86.4 M samples at "
+                             "1 kHz)", unit="s", lo=0.0, lo_open=True, hi=86400.0, runtime=False)
     mode: str = pfield("lockstep", doc="lockstep (deterministic, /clock) or realtime (wall clock)",
                        choices=("lockstep", "realtime"), runtime=False)
     semantics: str = pfield("sampled", doc="offline runs: sampled (ZOH controller at dt, as the ROS graph) or "
                             "continuous (plant, observer and controller as one ODE, as the thesis's Simulink)",
                             choices=("sampled", "continuous"), runtime=False)
-    window_t0: float = pfield(0.0, doc="start of the steady-state metrics window", unit="s", lo=0.0, runtime=False)
-    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run", unit="s", lo=0.0, runtime=False)
+    window_t0: float = pfield(0.0, doc="start of the steady-state metrics window (inside the run)", unit="s", lo=0.0,
+                              hi=86400.0, runtime=False)
+    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run (at most the run's end)", unit="s",
+                              lo=0.0, hi=86400.0, runtime=False)
 
     def validate(self):
         if self.window_t1 and self.window_t1 <= self.window_t0:
             raise ConfigError("window_t1", f"must exceed window_t0 ({self.window_t0}) or be 0")
         if self.window_t0 >= self.duration:
             raise ConfigError("window_t0", f"must be inside the run (duration {self.duration} s)")
+        if self.window_t1 > self.duration + 0.5 * self.dt:
+            raise ConfigError("window_t1", f"{self.window_t1} s is past the run's end (duration {self.duration} s)")
 
     @property
     def n_samples(self) -> int:

@@ -29,7 +29,7 @@ NE43_SATURATION_MARGIN_MA = (0.2, 0.5)
 @dataclass(frozen=True)
 class EncoderParams(ParamSet):
     enabled: bool = pfield(False, doc="quantize the angle like the incremental encoder", runtime=False)
-    ppr: int = pfield(5000, doc="pulses per revolution", lo=1, runtime=False)
+    ppr: int = pfield(5000, doc="pulses per revolution", lo=1, hi=1 << 24, runtime=False)
     quadrature: int = pfield(4, doc="decoding factor", choices=(1, 2, 4), runtime=False)
     zero_offset: float = pfield(0.0, doc="angle at which the count is zero (a calibration)", unit="rad",
                                 lo=-100.0, hi=100.0, runtime=False)

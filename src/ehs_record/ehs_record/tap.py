@@ -44,21 +44,21 @@ class TapParams(ParamSet):
     publish: bool = pfield(False, doc="also publish the per-sample topics (live tools, ros2 bag record)",
                            runtime=False)
     publish_every: int = pfield(1, doc="publish every N-th sample (the bag always gets every sample)", lo=1,
-                                runtime=False)
+                                hi=100000, runtime=False)
     joint_state_every: int = pfield(1, doc="JointState every N samples in the bag and on the topic (0 = never)",
-                                    lo=0, runtime=False)
+                                    lo=0, hi=100000, runtime=False)
     scenario: str = pfield("", doc="scenario file stored in the bag's custom_data", runtime=False)
     label: str = pfield("", doc="label of the run in reports (default: the bag's folder name)", runtime=False)
     wait_for_readers: float = pfield(0.0, doc="publish: hold the stream (the ring buffers it) until every published "
                                      "topic has a reader, at most this long (for ros2 bag record -a, which "
                                      "subscribes only once it has discovered the topics)", unit="s", lo=0.0,
-                                     runtime=False)
+                                     hi=60.0, runtime=False)
     batch: int = pfield(20, doc="publish: also ehs/loop_batch (ehs_msgs/LoopBatch) with this many samples per "
                         "message, every sample (20: 50 messages/s, what a recorder with a short history keeps "
                         "complete; 0 = none)", lo=0, hi=1000, runtime=False)
     pace: int = pfield(8, doc="publish: at most this many records per 2-ms drain (4 kHz: a backlog is caught up "
-                       "at 4x real time, never in one burst; 0 = no limit)", lo=0, runtime=False)
-    attach_timeout: float = pfield(10.0, doc="wait this long for the ring to appear", unit="s", lo=0.0,
+                       "at 4x real time, never in one burst; 0 = no limit)", lo=0, hi=1 << 22, runtime=False)
+    attach_timeout: float = pfield(10.0, doc="wait this long for the ring to appear", unit="s", lo=0.0, hi=600.0,
                                    runtime=False)
 
     def validate(self):

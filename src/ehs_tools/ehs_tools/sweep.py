@@ -129,13 +129,33 @@ class Variation:
         if len(kinds) != 1:
             raise ConfigError(f"vary.{path}", "give exactly one of values, uniform, normal")
         self.path, self.kind, self.arg = path, kinds[0], spec[kinds[0]]
-        self.relative = bool(spec.get("relative", False))
+        rel = spec.get("relative", False)
+        if not isinstance(rel, bool):
+            raise ConfigError(f"vary.{path}.relative", f"true or false, not {rel!r}")
+        self.relative = rel
+        where = f"vary.{path}.{self.kind}"
         if self.kind == "values":
             if not isinstance(self.arg, list) or not self.arg:
-                raise ConfigError(f"vary.{path}.values", "a non-empty list")
-        elif not (isinstance(self.arg, list) and len(self.arg) == 2 and all(isinstance(x, (int, float))
-                                                                             for x in self.arg)):
-            raise ConfigError(f"vary.{path}.{self.kind}", "two numbers")
+                raise ConfigError(where, "a non-empty list")
+            if len(self.arg) > MAX_POINTS:
+                raise ConfigError(where, f"{len(self.arg)} values; at most {MAX_POINTS}")
+            for i, x in enumerate(self.arg):
+                # a number (finite), or a word for a choice field (a grid over output.dead_zone)
+                if isinstance(x, bool) or not (isinstance(x, str) or _finite(x)):
+                    raise ConfigError(f"{where}[{i}]", f"a finite number or a choice's name, not {x!r}")
+                if isinstance(x, str) and self.relative:
+                    raise ConfigError(f"{where}[{i}]", f"relative: true needs numbers, not {x!r}")
+        else:
+            if not (isinstance(self.arg, list) and len(self.arg) == 2 and all(_is_real(x) for x in self.arg)):
+                raise ConfigError(where, "two numbers")
+            if not all(_finite(x) for x in self.arg) or not math.isfinite(float(self.arg[1]) - float(self.arg[0])):
+                raise ConfigError(where, f"finite numbers whose difference is finite, not {self.arg!r}")
+            a, b = self.arg
+            if self.kind == "uniform" and b < a:
+                raise ConfigError(where, f"[lo, hi] with lo <= hi, not {self.arg!r}")
+            if self.kind == "normal" and b < 0.0:
+                raise ConfigError(where, f"[mean, std] with std >= 0, not {self.arg!r}")
+            self.arg = [float(x) for x in self.arg]
         section_of(path)
 
     def draw(self, rng):
@@ -147,6 +167,33 @@ class Variation:
 
     def value(self, raw, base: float):
         return base * (1.0 + raw) if self.relative else raw
+
+
+MAX_POINTS = 10_000          # points of a study (samples, or a grid's combinations): ~1 h per case here
+MAX_DURATION = 86_400.0      # s: a study's run length, as run.duration's
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _finite(x) -> bool:
+    """A real number that is finite as a float (an integer too large for one is not)."""
+    if not _is_real(x):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
+
+def _count(st: dict, key: str, default: int, lo: int, hi: int) -> int:
+    v = st.get(key, default)
+    if isinstance(v, float) and v.is_integer():
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ConfigError(f"study.{key}", f"an integer in [{lo}, {hi}], not {v!r}")
+    return v
 
 
 def load_study(path: str) -> dict:
@@ -166,8 +213,15 @@ def load_study(path: str) -> dict:
     st["vary"] = [Variation(p, s) for p, s in (st.get("vary") or {}).items()]
     if st["mode"] == "grid" and any(v.kind != "values" for v in st["vary"]):
         raise ConfigError("study.vary", "a grid study varies by value lists only")
-    st["samples"] = int(st.get("samples", 1))
-    st["seed"] = int(st.get("seed", 0))
+    st["samples"] = _count(st, "samples", 1, 1, MAX_POINTS)
+    st["seed"] = _count(st, "seed", 0, 0, 2 ** 63 - 1)
+    if st["mode"] == "grid":
+        combos = math.prod(len(v.arg) for v in st["vary"])
+        if combos > MAX_POINTS:
+            raise ConfigError("study.vary", f"the grid has {combos} points; at most {MAX_POINTS}")
+    d = st.get("duration")
+    if d is not None and (isinstance(d, bool) or not _is_real(d) or not 0.0 < d <= MAX_DURATION):
+        raise ConfigError("study.duration", f"a run length in (0, {MAX_DURATION:g}] s, not {d!r}")
     st["name"] = st.get("name") or Path(path).stem
     st["title"] = st.get("title") or st["name"]
     return st

@@ -97,10 +97,13 @@ class Space:
         if self.choices is not None:
             if not isinstance(self.choices, list) or not self.choices:
                 raise ConfigError(f"{where}.choices", "a non-empty list")
+            for i, x in enumerate(self.choices):
+                if isinstance(x, bool) or not (isinstance(x, str) or sweep._finite(x)):
+                    raise ConfigError(f"{where}.choices[{i}]", f"a finite number or a choice's name, not {x!r}")
             return
         lo, hi = spec.get("low"), spec.get("high")
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (lo, hi)) or not lo < hi:
-            raise ConfigError(where, f"needs numbers low < high; got {lo!r}, {hi!r}")
+        if not all(sweep._finite(x) for x in (lo, hi)) or not lo < hi or not math.isfinite(float(hi) - float(lo)):
+            raise ConfigError(where, f"needs finite numbers low < high; got {lo!r}, {hi!r}")
         self.low, self.high = float(lo), float(hi)
         self.log, self.int = bool(spec.get("log", False)), bool(spec.get("int", False))
         if self.log and self.low <= 0:
@@ -133,12 +136,12 @@ def _aggregate_spec(d, where: str, need_le: bool = False) -> dict:
     if over not in OVER:
         raise ConfigError(f"{where}.over", f"{over!r}; valid: {', '.join(OVER)}")
     q = d.get("q", 0.9)
-    if not isinstance(q, (int, float)) or not 0.0 < q < 1.0:
+    if not sweep._is_real(q) or not 0.0 < q < 1.0:
         raise ConfigError(f"{where}.q", f"a quantile in (0, 1); got {q!r}")
     out = {"metric": d["metric"], "over": over, "q": float(q)}
     if need_le:
-        if not isinstance(d.get("le"), (int, float)):
-            raise ConfigError(f"{where}.le", "the limit, a number")
+        if not sweep._finite(d.get("le")):
+            raise ConfigError(f"{where}.le", f"the limit, a finite number; got {d.get('le')!r}")
         out["le"] = float(d["le"])
     return out
 
@@ -146,6 +149,9 @@ def _aggregate_spec(d, where: str, need_le: bool = False) -> dict:
 def label(a: dict) -> str:
     over = f"q{a['q']:g}" if a["over"] == "quantile" else a["over"]
     return f"{over}({a['metric']})"
+
+
+MAX_TRIALS = 10_000
 
 
 def load_tune(path: str) -> dict:
@@ -180,10 +186,12 @@ def load_tune(path: str) -> dict:
     if sampler not in ("tpe", "nsga2", "random"):
         raise ConfigError("study.tune.sampler", f"{sampler!r}; valid: tpe, nsga2, random")
     ints = {}
-    for k, default, lo in (("trials", 40, 1), ("seed", 0, 0), ("startup", 10, 0), ("prune_every", 4, 1)):
+    # upper bounds a run here can reach: 10,000 trials of the shipped studies' size are days of CPU already
+    for k, default, lo, hi in (("trials", 40, 1, MAX_TRIALS), ("seed", 0, 0, 2 ** 63 - 1),
+                               ("startup", 10, 0, MAX_TRIALS), ("prune_every", 4, 1, sweep.MAX_POINTS)):
         v = t.get(k, default)
-        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-            raise ConfigError(f"study.tune.{k}", f"an integer >= {lo}; got {v!r}")
+        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+            raise ConfigError(f"study.tune.{k}", f"an integer in [{lo}, {hi}]; got {v!r}")
         ints[k] = v
     st["tune"] = {**ints, "sampler": sampler, "nominal": bool(t.get("nominal", True)),
                   "baseline": bool(t.get("baseline", True)), "params": spaces, "objectives": objs,
