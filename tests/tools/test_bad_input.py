@@ -75,7 +75,6 @@ def test_a_bad_tuning_section_exits_2_naming_the_field(tmp_path, tune, field):
 @pytest.mark.parametrize("run, field", [
     ("{duration: 1.0e+308}", "run.duration"),                    # OverflowError in ./ehs experiment
     ("{duration: 100000.0}", "run.duration"),                    # past a day: the stated bound
-    ("{duration: 2.0, window_t0: 0.5, window_t1: 5.0}", "window_t1"),
 ])
 def test_a_scenario_with_an_unbounded_run_is_refused_by_the_experiment(tmp_path, run, field):
     from ehs_core.files import find_config

@@ -49,7 +49,8 @@ class RunParams(ParamSet):
                             choices=("sampled", "continuous"), runtime=False)
     window_t0: float = pfield(0.0, doc="start of the steady-state metrics window (inside the run)", unit="s", lo=0.0,
                               hi=86400.0, runtime=False)
-    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run (at most the run's end)", unit="s",
+    window_t1: float = pfield(0.0, doc="end of the metrics window; 0 = end of run (a window past the run's end "
+                              "ends with the run: a shortened run keeps its scenario's window)", unit="s",
                               lo=0.0, hi=86400.0, runtime=False)
 
     def validate(self):
@@ -57,8 +58,6 @@ class RunParams(ParamSet):
             raise ConfigError("window_t1", f"must exceed window_t0 ({self.window_t0}) or be 0")
         if self.window_t0 >= self.duration:
             raise ConfigError("window_t0", f"must be inside the run (duration {self.duration} s)")
-        if self.window_t1 > self.duration + 0.5 * self.dt:
-            raise ConfigError("window_t1", f"{self.window_t1} s is past the run's end (duration {self.duration} s)")
 
     @property
     def n_samples(self) -> int:
