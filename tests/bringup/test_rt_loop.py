@@ -93,7 +93,7 @@ def test_rt_loop_on_the_bridge_has_estop_and_reset_services(ros, tmp_path):
         assert wait_for(lambda: "loop done" not in log.read_text() and "bench emulator" in log.read_text())
         r = call_service(n, Trigger, "/ehs_bridge/estop", Trigger.Request())
         assert r.success and "latched" in r.message
-        time.sleep(0.3)
+        assert wait_for(lambda: "e-stop service: motor stopped" in log.read_text()), log.read_text()[-2000:]
         r = call_service(n, Trigger, "/ehs_bridge/reset", Trigger.Request())
         assert r.message.startswith("cleared: e-stop service"), r.message
         rc = p.wait(timeout=30)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -282,9 +281,6 @@ def test_a_board_side_fault_mid_run_stops_the_pump_on_the_board(ros, tmp_path, m
             r = replies[-1]
             assert not r.success and "cleared: board rebooted" in r.message, r.message
             assert "the output stays disabled: encoder not homed since board rebooted" in r.message, r.message
-            time.sleep(1.0)
-            assert "motor driven" not in log.read_text()[log.read_text().index("boot 2 ("):], \
-                "the bridge drove the rebooted board before homing"
         else:
             assert wait_for(lambda: _board_line(log, "motor power open", mark) is not None, timeout=10), \
                 log.read_text()[-2000:]
@@ -299,3 +295,8 @@ def test_a_board_side_fault_mid_run_stops_the_pump_on_the_board(ros, tmp_path, m
     finally:
         ros.drop(n)
         stop_all(*procs.values())
+    if fault in ("reset", "hang"):
+        # nothing homes the rebooted board in this trial: the bridge may not drive it to the end of the run (a
+        # window that ends with the processes, not a fixed 1-s sleep after the reset reply)
+        text = log.read_text()
+        assert "motor driven" not in text[text.index("boot 2 ("):], "the bridge drove the rebooted board before homing"

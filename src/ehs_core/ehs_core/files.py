@@ -27,14 +27,23 @@ def config_dirs() -> list[Path]:
     return dirs
 
 
+def _exists(p: Path) -> bool:
+    try:
+        return p.exists()
+    except (OSError, ValueError):          # a name with a NUL byte, one too long for the file system
+        return False
+
+
 def find_config(rel: str) -> Path:
+    if not isinstance(rel, (str, os.PathLike)) or not str(rel):
+        raise ConfigError("", f"a file name; got {rel!r}")
     p = Path(rel)
-    if p.is_absolute() or p.exists():
-        if p.exists():
+    if p.is_absolute() or _exists(p):
+        if _exists(p):
             return p
         raise ConfigError("", f"file not found: {rel}")
     for d in config_dirs():
-        if (d / rel).exists():
+        if _exists(d / rel):
             return d / rel
     raise ConfigError("", f"'{rel}' not found under any of: {', '.join(map(str, config_dirs()))}")
 
@@ -63,12 +72,14 @@ def load_top_mapping(path, key: str, allowed) -> tuple[Path, dict]:
     sec = dict(doc[key])
     unknown = set(sec) - set(allowed)
     if unknown:
-        raise ConfigError(f"{key}.{sorted(unknown)[0]}", f"unknown key; valid: {', '.join(sorted(allowed))}")
+        raise ConfigError(f"{key}.{sorted(map(str, unknown))[0]}", f"unknown key; valid: {', '.join(sorted(allowed))}")
     return p, sec
 
 
 def load_param_set(name: str, model: str):
     """A named, validated parameter set (config/plants/<name>.yaml) of the plant model ``model``."""
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ConfigError("param_set", f"a parameter set's name (config/plants/NAME.yaml); got {name!r}")
     path = find_config(f"plants/{name}.yaml")
     doc = load_yaml(path)
     if not isinstance(doc, Mapping) or "params" not in doc or "model" not in doc:

@@ -80,7 +80,7 @@ class Registry:
         return sorted(self._entries())
 
     def __contains__(self, name: str) -> bool:
-        return name in self._entries()
+        return isinstance(name, str) and name in self._entries()
 
     def origin(self, name: str) -> str:
         """Where the plug-in ``name`` comes from: ``module:attr (package dist)``."""
@@ -88,7 +88,7 @@ class Registry:
         return _origin(self._entries()[name])
 
     def check(self, name: str) -> None:
-        if name not in self._entries():
+        if name not in self:                     # also a name that is no string (a list, a number)
             names = self.names()
             close = difflib.get_close_matches(str(name), names, n=3)
             hint = f" (did you mean {', '.join(close)}?)" if close else ""

@@ -845,6 +845,25 @@ def _operator(yes: bool, emulator):
     return ask
 
 
+def bench_from_doc(doc, src: str = "<document>"):
+    """The bench file's bridge configuration, its model choice and the commissioning settings (its ``ehs_commission``
+    section; '/**' is not its: run and model are not commissioning's); any fault a ConfigError."""
+    from ehs_core.schema import model_choice
+    from ehs_runtime.scenario import node_parameters
+
+    from .bridge_config import bridge_config
+    sec = node_parameters(doc, "ehs_bridge", src)
+    cfg = bridge_config(sec)
+    choice = model_choice(sec)
+    if choice.type != "eha":
+        raise ConfigError("model.type", f"commissioning is for the pump bench (eha); got '{choice.type}'")
+    own = doc.get(COMMISSION_NODE)
+    if own is not None and not (isinstance(own, dict) and isinstance(own.get("ros__parameters"), (dict, type(None)))):
+        raise ConfigError(COMMISSION_NODE, f"{src}: section '{COMMISSION_NODE}' needs a 'ros__parameters' mapping")
+    settings = from_mapping(CommissionParams, (own or {}).get("ros__parameters") or None, COMMISSION_NODE)
+    return cfg, choice, settings
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="commission", description=__doc__.split("\n\n")[0])
     ap.add_argument("bench", help="the bench's parameters file (ehs_bridge and ehs_commission sections)")
@@ -855,21 +874,12 @@ def main(argv=None) -> int:
     import yaml
 
     from ehs_core.files import find_config
-    from ehs_core.schema import model_choice
-    from ehs_runtime.scenario import load_yaml, node_parameters
+    from ehs_runtime.scenario import load_yaml
 
-    from .bridge_config import bridge_config
     from .protocol import Codec, open_bus
     try:
         path = find_config(a.bench)
-        doc = load_yaml(path)
-        sec = node_parameters(doc, "ehs_bridge", str(path))
-        cfg = bridge_config(sec)
-        choice = model_choice(sec)
-        if choice.type != "eha":
-            raise ConfigError("model.type", f"commissioning is for the pump bench (eha); got '{choice.type}'")
-        own = (doc.get(COMMISSION_NODE) or {}).get("ros__parameters") or None    # not '/**': run, model are not its
-        settings = from_mapping(CommissionParams, own, COMMISSION_NODE)
+        cfg, choice, settings = bench_from_doc(load_yaml(path), str(path))
     except ConfigError as e:
         print(f"commission: {e}", file=sys.stderr)
         return 2

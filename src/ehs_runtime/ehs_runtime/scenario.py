@@ -53,7 +53,8 @@ def node_parameters(doc: Any, node: str, source: str = "") -> dict:
         sec = doc.get(key)
         if sec is None:
             continue
-        if not isinstance(sec, Mapping) or "ros__parameters" not in sec:
+        if not isinstance(sec, Mapping) or "ros__parameters" not in sec or \
+                not isinstance(sec["ros__parameters"], (Mapping, type(None))):
             raise ConfigError(key, f"{source}: section '{key}' needs a 'ros__parameters' mapping")
         _deep_merge(out, sec["ros__parameters"] or {})
     return out

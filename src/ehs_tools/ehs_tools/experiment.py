@@ -144,7 +144,7 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
             raise ConfigError(where, "each run needs a 'label'")
         bad = set(r) - RUN_KEYS
         if bad:
-            raise ConfigError(f"{where}.{sorted(bad)[0]}", f"unknown key; valid: {', '.join(sorted(RUN_KEYS))}")
+            raise ConfigError(f"{where}.{sorted(map(str, bad))[0]}", f"unknown key; valid: {', '.join(sorted(RUN_KEYS))}")
         label = r["label"]
         if not isinstance(label, (str, int, float)) or isinstance(label, bool) or not str(label).strip():
             raise ConfigError(f"{where}.label", f"a name for the run; got {label!r}")

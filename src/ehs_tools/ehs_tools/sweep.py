@@ -123,7 +123,7 @@ class Variation:
                                               "{normal: [mean, std]}, with relative: true|false")
         unknown = set(spec) - {"values", "uniform", "normal", "relative"}
         if unknown:
-            raise ConfigError(f"vary.{path}.{sorted(unknown)[0]}", "unknown key; valid: values, uniform, normal, "
+            raise ConfigError(f"vary.{path}.{sorted(map(str, unknown))[0]}", "unknown key; valid: values, uniform, normal, "
                                                                    "relative")
         kinds = [k for k in ("values", "uniform", "normal") if k in spec]
         if len(kinds) != 1:
@@ -204,13 +204,22 @@ def load_study(path: str) -> dict:
     for i, c in enumerate(cases):
         if not isinstance(c, dict) or set(c) - {"label", "scenario", "overlay"} or "scenario" not in c:
             raise ConfigError(f"study.cases[{i}]", "expected {label, scenario[, overlay]}")
-    labels = [c.get("label", c["scenario"]) for c in cases]
+        if not isinstance(c["scenario"], str) or not c["scenario"].strip():
+            raise ConfigError(f"study.cases[{i}].scenario", f"a scenario file name; got {c['scenario']!r}")
+        lb = c.get("label", c["scenario"])
+        if isinstance(lb, bool) or not isinstance(lb, (str, int, float)) or not str(lb).strip():
+            raise ConfigError(f"study.cases[{i}].label", f"a name for the case; got {lb!r}")
+        c["label"] = str(lb)
+    labels = [c["label"] for c in cases]
     if len(set(labels)) != len(labels):
         raise ConfigError("study.cases", "labels must be unique")
     st["mode"] = st.get("mode", "monte_carlo")
     if st["mode"] not in ("monte_carlo", "grid"):
         raise ConfigError("study.mode", "monte_carlo or grid")
-    st["vary"] = [Variation(p, s) for p, s in (st.get("vary") or {}).items()]
+    vary = st.get("vary") or {}
+    if not isinstance(vary, dict) or not all(isinstance(p, str) for p in vary):
+        raise ConfigError("study.vary", f"a mapping of dotted scenario fields to variations; got {vary!r}")
+    st["vary"] = [Variation(p, s) for p, s in vary.items()]
     if st["mode"] == "grid" and any(v.kind != "values" for v in st["vary"]):
         raise ConfigError("study.vary", "a grid study varies by value lists only")
     st["samples"] = _count(st, "samples", 1, 1, MAX_POINTS)
@@ -222,8 +231,11 @@ def load_study(path: str) -> dict:
     d = st.get("duration")
     if d is not None and (isinstance(d, bool) or not _is_real(d) or not 0.0 < d <= MAX_DURATION):
         raise ConfigError("study.duration", f"a run length in (0, {MAX_DURATION:g}] s, not {d!r}")
-    st["name"] = st.get("name") or Path(path).stem
-    st["title"] = st.get("title") or st["name"]
+    for k in ("name", "title"):
+        if st.get(k) is not None and not isinstance(st[k], (str, int, float)) or isinstance(st.get(k), bool):
+            raise ConfigError(f"study.{k}", f"a text; got {st[k]!r}")
+    st["name"] = str(st.get("name") or Path(path).stem)
+    st["title"] = str(st.get("title") or st["name"])
     return st
 
 

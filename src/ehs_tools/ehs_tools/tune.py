@@ -91,7 +91,7 @@ class Space:
             raise ConfigError(where, "expected {low, high[, log: true][, int: true]} or {choices: [...]}")
         bad = set(spec) - {"low", "high", "log", "int", "choices"}
         if bad:
-            raise ConfigError(f"{where}.{sorted(bad)[0]}", "unknown key; valid: low, high, log, int, choices")
+            raise ConfigError(f"{where}.{sorted(map(str, bad))[0]}", "unknown key; valid: low, high, log, int, choices")
         self.path = path
         self.choices = spec.get("choices")
         if self.choices is not None:
@@ -105,7 +105,10 @@ class Space:
         if not all(sweep._finite(x) for x in (lo, hi)) or not lo < hi or not math.isfinite(float(hi) - float(lo)):
             raise ConfigError(where, f"needs finite numbers low < high; got {lo!r}, {hi!r}")
         self.low, self.high = float(lo), float(hi)
-        self.log, self.int = bool(spec.get("log", False)), bool(spec.get("int", False))
+        self.log, self.int = spec.get("log", False), spec.get("int", False)
+        for k, v in (("log", self.log), ("int", self.int)):
+            if not isinstance(v, bool):
+                raise ConfigError(f"{where}.{k}", f"true or false; got {v!r}")
         if self.log and self.low <= 0:
             raise ConfigError(f"{where}.low", "a log range needs low > 0")
 
@@ -129,11 +132,11 @@ def _aggregate_spec(d, where: str, need_le: bool = False) -> dict:
     keys = {"metric", "over", "q"} | ({"le"} if need_le else set())
     bad = set(d) - keys
     if bad:
-        raise ConfigError(f"{where}.{sorted(bad)[0]}", f"unknown key; valid: {', '.join(sorted(keys))}")
-    if d["metric"] not in sweep.METRICS:
+        raise ConfigError(f"{where}.{sorted(map(str, bad))[0]}", f"unknown key; valid: {', '.join(sorted(keys))}")
+    if not isinstance(d["metric"], str) or d["metric"] not in sweep.METRICS:
         raise ConfigError(f"{where}.metric", f"unknown metric {d['metric']!r}; valid: {', '.join(sweep.METRICS)}")
     over = d.get("over", "max")
-    if over not in OVER:
+    if not isinstance(over, str) or over not in OVER:
         raise ConfigError(f"{where}.over", f"{over!r}; valid: {', '.join(OVER)}")
     q = d.get("q", 0.9)
     if not sweep._is_real(q) or not 0.0 < q < 1.0:
@@ -166,8 +169,8 @@ def load_tune(path: str) -> dict:
         raise ConfigError("study.tune", "a tuning study needs a 'tune' section (docs/tuning.md)")
     bad = set(t) - TUNE_KEYS
     if bad:
-        raise ConfigError(f"study.tune.{sorted(bad)[0]}", f"unknown key; valid: {', '.join(sorted(TUNE_KEYS))}")
-    if not isinstance(t.get("params"), dict) or not t["params"]:
+        raise ConfigError(f"study.tune.{sorted(map(str, bad))[0]}", f"unknown key; valid: {', '.join(sorted(TUNE_KEYS))}")
+    if not isinstance(t.get("params"), dict) or not t["params"] or not all(isinstance(p, str) for p in t["params"]):
         raise ConfigError("study.tune.params", "the searched gains: {dotted.path: {low, high[, log]}}")
     spaces = [Space(p, s) for p, s in t["params"].items()]
     varied = {v.path for v in st["vary"]}
@@ -193,9 +196,13 @@ def load_tune(path: str) -> dict:
         if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
             raise ConfigError(f"study.tune.{k}", f"an integer in [{lo}, {hi}]; got {v!r}")
         ints[k] = v
-    st["tune"] = {**ints, "sampler": sampler, "nominal": bool(t.get("nominal", True)),
-                  "baseline": bool(t.get("baseline", True)), "params": spaces, "objectives": objs,
-                  "constraints": cons}
+    flags = {}
+    for k in ("nominal", "baseline"):
+        v = t.get(k, True)
+        if not isinstance(v, bool):
+            raise ConfigError(f"study.tune.{k}", f"true or false; got {v!r}")
+        flags[k] = v
+    st["tune"] = {**ints, "sampler": sampler, **flags, "params": spaces, "objectives": objs, "constraints": cons}
     return st
 
 
