@@ -214,9 +214,6 @@ class LoopIO(Protocol):
     def flush(self) -> int:
         """Drop what arrived before the loop started (a board streams all the time); returns how much."""
 
-    # clocked I/O, overrun: skip - a sample that passed during a stall is read and written like any
-    # other (read(), then write() with the held command): the plant moves on under the held command
-
 
 class SimIO:
     """The sim plant as the loop's I/O: read = measure, write = advance (clocked by the loop)."""
@@ -402,10 +399,8 @@ class RtLoop:
         sample with the true interval)."""
         io, stats = self.io, self.stats
         ring = self.publish is not None and self.held is not None and self.rt.telemetry == "ring"
-        stats.skip(1, lateness)                   # the stall's lateness, once
         for j in range(k, k + n):
-            if j > k:
-                stats.skip(1, None)
+            stats.skip(lateness if j == k else None)     # the stall's lateness, once
             self._check_trip(j)                   # the latch writes the safe value and sets u_out to it
             u = self.u_out
             m = io.read(mono())

@@ -114,13 +114,18 @@ class ControlStack:
 
     HELD = "held over a loop overrun: not computed"
 
+    def _reported_reference(self, m: Measurement) -> tuple:
+        """(reference, e1) of a sample that is not controlled, for reporting only: the reference only at a
+        plausible time (a stamp fault may be NaN or absurd: the trajectory is never evaluated there)."""
+        ref = self.trajectory(m.t) if math.isfinite(m.t) and m.t >= 0.0 else Reference(m.t, math.nan)
+        return ref, ((m.angle - ref.r) if math.isfinite(m.angle) else math.nan)
+
     def held_output(self, m: Measurement, u: float) -> StackOutput:
         """The record of a sample that passed while the real-time loop stalled (RtParams.overrun: skip):
         ``u``, the command held over it, with the reference at its time and no estimates.  Nothing is
         stepped: the observers and the controller see the next sample, with the true interval (``dt`` is
         the time since the last sample they saw), and ``u`` is the input they assume was held over it."""
-        ref = self.trajectory(m.t) if math.isfinite(m.t) and m.t >= 0.0 else Reference(m.t, math.nan)
-        e1 = (m.angle - ref.r) if math.isfinite(m.angle) else math.nan
+        ref, e1 = self._reported_reference(m)
         cmd = Command(u, u, False, e1, reason=self.HELD)
         return StackOutput(cmd, ref, tuple(NO_ESTIMATE for _ in self.observers))
 
@@ -129,10 +134,7 @@ class ControlStack:
         age on arrival, for the real-time staleness check."""
         reason = self.guard.check(m, age)
         if reason:
-            # the reference only for reporting, and only at a plausible time (a stamp fault may be
-            # NaN or absurd: the trajectory is never evaluated there)
-            ref = self.trajectory(m.t) if math.isfinite(m.t) and m.t >= 0.0 else Reference(m.t, math.nan)
-            e1 = (m.angle - ref.r) if math.isfinite(m.angle) else math.nan
+            ref, e1 = self._reported_reference(m)
             cmd = safe_command(self.safe_value, e1, reason)
             out = StackOutput(cmd, ref, tuple(NO_ESTIMATE for _ in self.observers))
             for o in self.adapted:

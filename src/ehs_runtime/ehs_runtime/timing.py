@@ -158,19 +158,19 @@ class LoopStats:
             q.add(v)
         return missed
 
-    def skip(self, n: int, lateness: float | None) -> None:
-        """``n`` ticks that never ran (a clocked loop's overrun, skipped to the current deadline): each is
-        a missed tick in a row.  ``lateness`` [s], the wake-up's against the first of them, stands for the
-        stall in the lateness figures (as the first late tick of a loop that replays them would; None: the
-        stall's further ticks); the tick that follows records its own lateness, the stall's remainder."""
+    def skip(self, lateness: float | None = None) -> None:
+        """A tick that never ran (a clocked loop's overrun, skipped to the current deadline): a missed tick
+        in a row.  ``lateness`` [s], given for the first of a stall's ticks (the wake-up's against its
+        deadline), stands for the stall in the lateness figures, as the first late tick of a loop that
+        replays them would; the tick that follows the stall records its own lateness, the remainder."""
         if lateness is not None:
             self.w_late.append(lateness)
             self.all_late.add(lateness)
-        self.ticks += n
-        self.w_ticks += n
-        self.missed += n
-        self.w_missed += n
-        self.consecutive += n
+        self.ticks += 1
+        self.w_ticks += 1
+        self.missed += 1
+        self.w_missed += 1
+        self.consecutive += 1
         self.max_consecutive = max(self.max_consecutive, self.consecutive)
 
     @property

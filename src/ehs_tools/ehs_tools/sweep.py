@@ -141,14 +141,14 @@ class Variation:
                 raise ConfigError(where, f"{len(self.arg)} values; at most {MAX_POINTS}")
             for i, x in enumerate(self.arg):
                 # a number (finite), or a word for a choice field (a grid over output.dead_zone)
-                if isinstance(x, bool) or not (isinstance(x, str) or _finite(x)):
+                if not (isinstance(x, str) or is_finite_number(x)):
                     raise ConfigError(f"{where}[{i}]", f"a finite number or a choice's name, not {x!r}")
                 if isinstance(x, str) and self.relative:
                     raise ConfigError(f"{where}[{i}]", f"relative: true needs numbers, not {x!r}")
         else:
-            if not (isinstance(self.arg, list) and len(self.arg) == 2 and all(_is_real(x) for x in self.arg)):
+            if not (isinstance(self.arg, list) and len(self.arg) == 2 and all(is_number(x) for x in self.arg)):
                 raise ConfigError(where, "two numbers")
-            if not all(_finite(x) for x in self.arg) or not math.isfinite(float(self.arg[1]) - float(self.arg[0])):
+            if not all(is_finite_number(x) for x in self.arg) or not math.isfinite(float(self.arg[1]) - float(self.arg[0])):
                 raise ConfigError(where, f"finite numbers whose difference is finite, not {self.arg!r}")
             a, b = self.arg
             if self.kind == "uniform" and b < a:
@@ -173,13 +173,9 @@ MAX_POINTS = 10_000          # points of a study (samples, or a grid's combinati
 MAX_DURATION = 86_400.0      # s: a study's run length, as run.duration's
 
 
-def _is_real(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _finite(x) -> bool:
-    """A real number that is finite as a float (an integer too large for one is not)."""
-    if not _is_real(x):
+def is_finite_number(x) -> bool:
+    """A number (not a bool) that is finite as a float (an integer too large for one is not)."""
+    if not is_number(x):
         return False
     try:
         return math.isfinite(float(x))
@@ -229,7 +225,7 @@ def load_study(path: str) -> dict:
         if combos > MAX_POINTS:
             raise ConfigError("study.vary", f"the grid has {combos} points; at most {MAX_POINTS}")
     d = st.get("duration")
-    if d is not None and (isinstance(d, bool) or not _is_real(d) or not 0.0 < d <= MAX_DURATION):
+    if d is not None and (not is_number(d) or not 0.0 < d <= MAX_DURATION):
         raise ConfigError("study.duration", f"a run length in (0, {MAX_DURATION:g}] s, not {d!r}")
     for k in ("name", "title"):
         if st.get(k) is not None and not isinstance(st[k], (str, int, float)) or isinstance(st.get(k), bool):

@@ -98,11 +98,11 @@ class Space:
             if not isinstance(self.choices, list) or not self.choices:
                 raise ConfigError(f"{where}.choices", "a non-empty list")
             for i, x in enumerate(self.choices):
-                if isinstance(x, bool) or not (isinstance(x, str) or sweep._finite(x)):
+                if not (isinstance(x, str) or sweep.is_finite_number(x)):
                     raise ConfigError(f"{where}.choices[{i}]", f"a finite number or a choice's name, not {x!r}")
             return
         lo, hi = spec.get("low"), spec.get("high")
-        if not all(sweep._finite(x) for x in (lo, hi)) or not lo < hi or not math.isfinite(float(hi) - float(lo)):
+        if not all(sweep.is_finite_number(x) for x in (lo, hi)) or not lo < hi or not math.isfinite(float(hi) - float(lo)):
             raise ConfigError(where, f"needs finite numbers low < high; got {lo!r}, {hi!r}")
         self.low, self.high = float(lo), float(hi)
         self.log, self.int = spec.get("log", False), spec.get("int", False)
@@ -139,11 +139,11 @@ def _aggregate_spec(d, where: str, need_le: bool = False) -> dict:
     if not isinstance(over, str) or over not in OVER:
         raise ConfigError(f"{where}.over", f"{over!r}; valid: {', '.join(OVER)}")
     q = d.get("q", 0.9)
-    if not sweep._is_real(q) or not 0.0 < q < 1.0:
+    if not sweep.is_number(q) or not 0.0 < q < 1.0:
         raise ConfigError(f"{where}.q", f"a quantile in (0, 1); got {q!r}")
     out = {"metric": d["metric"], "over": over, "q": float(q)}
     if need_le:
-        if not sweep._finite(d.get("le")):
+        if not sweep.is_finite_number(d.get("le")):
             raise ConfigError(f"{where}.le", f"the limit, a finite number; got {d.get('le')!r}")
         out["le"] = float(d["le"])
     return out
