@@ -67,13 +67,34 @@ def ros():
     rclpy.init(args=[])
     ex = EventsExecutor()
     stop = threading.Event()
+    # a node is added, removed and destroyed only between two spins, never while the executor's thread is
+    # inside spin_once (a 26-min hang of the one-loop-core test at 90 % CPU followed ros.drop on a spinning
+    # EventsExecutor once; rclpy does not promise that removal is safe mid-spin).  ``waiting`` keeps the
+    # spinner out of the lock while a test thread wants it (a released Lock is not handed over fairly)
+    lock = threading.Lock()
+    waiting = threading.Event()
 
     def spin():
         while not stop.is_set():
-            ex.spin_once(timeout_sec=0.02)
+            if waiting.is_set():
+                time.sleep(0.001)
+                continue
+            with lock:
+                ex.spin_once(timeout_sec=0.02)
 
     th = threading.Thread(target=spin, daemon=True)
     th.start()
+
+    import contextlib
+
+    @contextlib.contextmanager
+    def between_spins():
+        waiting.set()
+        try:
+            with lock:
+                yield
+        finally:
+            waiting.clear()
 
     class Ros:
         executor = ex
@@ -81,13 +102,15 @@ def ros():
         @staticmethod
         def node(name):
             n = rclpy.create_node(name)
-            ex.add_node(n)
+            with between_spins():
+                ex.add_node(n)
             return n
 
         @staticmethod
         def drop(n):
-            ex.remove_node(n)
-            n.destroy_node()
+            with between_spins():
+                ex.remove_node(n)
+                n.destroy_node()
 
     yield Ros
     stop.set()

@@ -14,8 +14,12 @@ def _rt_loop(*args, timeout=60):
 
 def test_rt_loop_on_the_bridge_and_emulator_runs_and_exits_cleanly():
     from ehs_core.files import find_config
+    # a stall of this VM must not trip the loop's latch or the bridge's 20-ms watchdogs: a clean run and
+    # exit is what is tested (the latch and the watchdogs have tests of their own)
     r = _rt_loop("--params-file", str(find_config("scenarios/hw_emulated_rt_ch6a_esmobc.yaml")),
-                 "-p", "ehs_rt:seconds:=0.5")
+                 "-p", "ehs_rt:seconds:=0.5", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000",
+                 "-p", "ehs_bridge:safety.command_timeout:=1.0", "-p", "ehs_bridge:safety.sensor_timeout:=1.0",
+                 "-p", "ehs_bridge:safety.board_timeout:=2.0")
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
     assert "bench emulator on the virtual bus" in out and "loop done: ticks 501" in out

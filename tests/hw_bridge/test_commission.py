@@ -225,3 +225,40 @@ def test_the_per_sample_guard_refuses_nan_invalid_high_and_fast_rising_pressures
         run([2e6] * 3, counts=[0, 50, 101])
     with pytest.raises(CommissionError, match="board: fault"):
         run([2e6], board="board: fault latched on the board (I2C error)")
+
+
+def test_a_staircase_hold_cut_short_by_a_stall_is_held_again_twice_at_most():
+    """A hold that got too few samples (a stall of the board or this PC, as CI's VM produced: 'only 113
+    samples in a 0.3-s step') is held again, and only a third short hold fails the step; the rig's
+    answers are untouched (the same bytes, the same points)."""
+    from ehs_hw_bridge.commission import CommissionError, CommissionParams, Commissioning, Sample
+
+    def procedure(short_holds):
+        c = Commissioning.__new__(Commissioning)
+        c.s = CommissionParams(byte_max=8, step=4)
+        c.dt, c.cpr, c.logs, c.holds = 1e-3, 20000, [], []
+        c.log = c.logs.append
+        c.stop_motor = lambda _s: None
+        c._pump = lambda xs, phi: (10.0 * xs[-1].k, 1e5)
+
+        def run(seconds, command, until=None, guard=None):
+            short = short_holds.pop(0) if short_holds else False
+            n = 100 if short else int(seconds / c.dt)
+            xs = []
+            for k in range(n):
+                xs.append(Sample(k, k * c.dt, 0, 8.0, 6.0, 2e6, 1e5))
+                c.holds.append(command(xs[-1]))
+            return xs
+        c.run = run
+        return c
+
+    full = procedure([])
+    points, moved = full._staircase(1, 0.0)
+    assert [b for b, _w, _dp in points] == [0, 4, 8] and moved is None and not full.logs
+    # the byte-4 hold stalls once, then twice: held again, the same points as the full run
+    for stalls in ([False, True], [False, True, True]):
+        c = procedure(list(stalls))
+        assert c._staircase(1, 0.0) == (points, None)
+        assert sum("held again" in m for m in c.logs) == stalls.count(True), c.logs
+    with pytest.raises(CommissionError, match="three times"):
+        procedure([False, True, True, True])._staircase(1, 0.0)

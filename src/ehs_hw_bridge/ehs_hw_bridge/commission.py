@@ -516,22 +516,30 @@ class Commissioning:
             # the step's own limit, sample by sample: the motor stops at once when the actuator has moved
             # move_counts since the step began (the small move: not the rest of a 0.3-s hold at the
             # breakaway speed); the guard stops the procedure on a pressure above the relief's margin
-            g = {"start": None, "stop": ""}
+            # a hold that got too few samples (a stall of the board or of this PC: not the rig's answer) is
+            # held again, twice at most, as the safety trials are; the actuator has not moved in it
+            for attempt in range(3):
+                g = {"start": None, "stop": ""}
 
-            def cmd(x, b=byte):
-                if g["start"] is None:
-                    g["start"] = x.counts
-                if not g["stop"] and abs(x.counts - g["start"]) >= s.move_counts:
-                    g["stop"] = "moved"
-                return (STOP, 0) if g["stop"] or not b else (direction, b)
-            xs = self.run(s.hold, cmd, until=lambda _xs: bool(g["stop"]), guard=win)
+                def cmd(x, b=byte, g=g):
+                    if g["start"] is None:
+                        g["start"] = x.counts
+                    if not g["stop"] and abs(x.counts - g["start"]) >= s.move_counts:
+                        g["stop"] = "moved"
+                    return (STOP, 0) if g["stop"] or not b else (direction, b)
+                xs = self.run(s.hold, cmd, until=lambda _xs, g=g: bool(g["stop"]), guard=win)
+                use = [x for x in xs if x.t >= xs[0].t + 0.05] if xs else []
+                if g["stop"] == "moved" or len(use) >= 0.5 * (s.hold - 0.05) / self.dt:
+                    break
+                if attempt == 2:
+                    raise CommissionError(f"only {len(use)} samples in a {s.hold:g}-s step, three times: the "
+                                          f"board or this PC stalls")
+                self.log(f"commission: md03 byte {byte}: only {len(use)} samples in the {s.hold:g}-s hold (a "
+                         f"stall); held again")
             if g["stop"] == "moved":
                 w, _dp = self._pump(xs, phi)
                 moved = (byte, xs[-1].counts - xs[0].counts, w)
                 break
-            use = [x for x in xs if x.t >= xs[0].t + 0.05] if xs else []
-            if len(use) < 0.5 * (s.hold - 0.05) / self.dt:
-                raise CommissionError(f"only {len(use)} samples in a {s.hold:g}-s step: the board or this PC stalls")
             w, dp = self._pump(use, phi)
             points.append((byte, w, dp))
             if math.isfinite(w) and dp * math.copysign(1.0, w) > s.dp_max:
