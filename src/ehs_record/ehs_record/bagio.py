@@ -330,13 +330,17 @@ def bag_messages(p: Path, select) -> tuple:
         raise BagError(f"{p}: cannot read: {why}; reading the storage file: {e}") from None
     keep = {c for c in raw.conns if select(c)}
     return list(keep), [m for m in raw.messages if m[0] in keep], {
-        "reader": "storage", "ended": raw.ended, "why": why, "topics": sorted({c.topic for c in raw.conns})}
+        "reader": "storage", "ended": raw.ended, "why": why, "topics": sorted({c.topic for c in raw.conns}),
+        "damage": raw.damage}
 
 
 def cut_note(conns, run_done_seen: bool, info) -> str:
     """Why the bag ends before its run did, or "": the storage file has no end (its recorder died), or
     the run's end (ehs/run_done, latched at the end of a lockstep run) has a topic in the bag and no
     message."""
+    if info.get("damage"):
+        return (f"the storage file is damaged ({info['damage']}): the messages before the damage are read "
+                f"(./ehs bag-repair cuts the rest)")
     if not info.get("ended", True):
         return ("the recording was cut: its storage file has no end (the recorder died; ./ehs bag-repair "
                 "rebuilds it)")

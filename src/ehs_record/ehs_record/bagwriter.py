@@ -27,8 +27,10 @@ as latched.
 """
 from __future__ import annotations
 
+import binascii
 import os
 import sqlite3
+import struct
 import time
 from io import BytesIO
 from pathlib import Path
@@ -86,7 +88,17 @@ class CheckpointMcap(McapWriter):
         good = self.tail_at
         self._cut_tail()
         try:
+            # rosbags writes the chunk's uncompressed_crc as 0 ("not computed"); the CRC-32 of its
+            # records goes in afterwards, as the mcap library of the stock recorder writes it, so that a
+            # reader (rosbags checks a non-zero one) and ./ehs bag-repair find a chunk that was damaged
+            start = self.bio.tell()
+            crc = binascii.crc32(self.chunk.bio.getvalue()) if self.compression in ("", "none") else 0
             super().close_chunk()
+            if crc:
+                end = self.bio.tell()
+                self.bio.seek(start + 9 + 24)            # opcode, length; start, end, uncompressed size
+                self.bio.write(struct.pack("<I", crc))
+                self.bio.seek(end)
         except OSError:
             self.rescue(good)
             raise

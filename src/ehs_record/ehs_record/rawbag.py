@@ -44,6 +44,7 @@ class RawBag:
     ended: bool                  # the storage file was closed by its writer (MCAP: DataEnd and magic)
     storage: str
     file: str
+    damage: str = ""             # MCAP: where and why the intact part ends (the messages after it are not read)
 
 
 def _u16(b, o):
@@ -83,44 +84,124 @@ def _decompress(comp: str, data: bytes, size: int, crc: int) -> bytes:
         raise RawBagError(f"a {comp}-compressed MCAP chunk cannot be read: {e}") from None
 
 
-def read_mcap(path: Path) -> RawBag:
-    b = path.read_bytes()
-    if not b.startswith(MAGIC):
-        raise RawBagError(f"{path}: not an MCAP file (bad magic)")
-    schemas: dict = {}
-    chans: dict = {}
-    msgs: list = []
-    ended = False
+# the opcodes a data section may hold (MCAP specification: Header 0x01 .. DataEnd 0x0F); anything else
+# where a record should start is damage (garbage over the file, a length field overwritten)
+OPCODES = frozenset(range(0x01, 0x10))
 
-    def record(buf, op, s, e):
+
+@dataclass
+class McapScan:
+    """What the records of an MCAP file hold, walked once from the start (:func:`scan_mcap`)."""
+    schemas: dict                # schema id -> message type name
+    channels: dict               # channel id -> (topic, schema id, metadata {key: value})
+    conns: dict                  # channel id -> Conn
+    counts: dict                 # channel id -> complete messages
+    messages: list               # (Conn, log time [ns], CDR bytes) in file order (keep_messages only)
+    t_min: int
+    t_max: int
+    good_end: int                # where the last complete, undamaged data record ends (before DataEnd)
+    ended: bool                  # DataEnd reached (the data section is complete)
+    damage: str                  # why the walk stopped at damage ("" if it did not), and at which byte
+    truncated: bool              # no damage, but the file ends inside a record (a writer killed mid-write)
+    size: int
+
+
+def scan_mcap(b, keep_messages: bool = True, name: str = "") -> McapScan:
+    """Walk the records of an MCAP file in file order - the specification's layout: opcode, u64 length,
+    content; Schema 0x03, Channel 0x04, Message 0x05, Chunk 0x06 holding records, DataEnd 0x0F - with no
+    index and no time order.  The walk stops at the first record that is incomplete (a truncated file),
+    at an opcode no data section holds, at a message of an undeclared channel, or at a chunk whose
+    records fail the chunk's CRC-32 (where its writer computed one: the stock recorder's mcap library
+    and ehs_record.bagwriter do); ``good_end`` is where the intact part ends, ``damage`` says why it
+    stopped short.  One walker for the readers (:func:`read_mcap`) and ``./ehs bag-repair``."""
+    import binascii
+    if not bytes(b[:len(MAGIC)]) == MAGIC:
+        raise RawBagError(f"{name or 'file'}: not an MCAP file (bad magic)")
+    schemas, chans, counts, msgs = {}, {}, {}, []
+    conns: dict = {}
+    t = [2 ** 63 - 1, 0]
+    good, ended, damage = len(MAGIC), False, ""
+
+    def record(buf, op, s, e) -> str:
+        if op not in OPCODES:
+            return f"opcode 0x{op:02x}"
         if op == 0x03:
             schemas[_u16(buf, s)] = _str(buf, s + 2)[0]
         elif op == 0x04:
             cid, sid = _u16(buf, s), _u16(buf, s + 2)
-            topic, _o = _str(buf, s + 4)
-            chans[cid] = Conn(topic, schemas.get(sid, ""))
+            topic, o = _str(buf, s + 4)
+            _enc, o = _str(buf, o)
+            md, n_end = {}, o + 4 + _u32(buf, o)
+            o += 4
+            while o < n_end:
+                k, o = _str(buf, o)
+                v, o = _str(buf, o)
+                md[k] = v
+            chans[cid] = (topic, sid, md)
+            conns[cid] = Conn(topic, schemas.get(sid, ""))
         elif op == 0x05:
-            cid = _u16(buf, s)
-            c = chans.get(cid)
-            if c is not None:                     # the spec puts a channel before its messages
-                msgs.append((c, _u64(buf, s + 6), bytes(buf[s + 22:e])))
+            cid, ts = _u16(buf, s), _u64(buf, s + 6)
+            if cid not in chans:                  # the spec puts a channel before its messages
+                return f"a message of channel {cid}, which no Channel record declared"
+            counts[cid] = counts.get(cid, 0) + 1
+            t[0], t[1] = min(t[0], ts), max(t[1], ts)
+            if keep_messages:
+                msgs.append((conns[cid], ts, bytes(buf[s + 22:e])))
+        return ""
 
     for op, s, e in _records(b, len(MAGIC), len(b)):
-        if op == 0x0F:                            # DataEnd: the data section is complete
-            ended = b.endswith(MAGIC)
+        try:
+            if op == 0x0F:                        # DataEnd: the data section is complete (good_end: before it)
+                ended = True
+                break
+            if op == 0x06:                        # Chunk: start, end, uncompressed size, crc, compression, records
+                size, crc = _u64(b, s + 16), _u32(b, s + 24)
+                comp, o = _str(b, s + 28)
+                n = _u64(b, o)
+                if o + 8 + n > e:
+                    damage = "a chunk longer than its record"
+                    break
+                data = b[o + 8:o + 8 + n]
+                if comp not in ("", "none"):
+                    data = _decompress(comp, bytes(data), size, crc)
+                elif crc and binascii.crc32(data) != crc:
+                    damage = "a chunk whose records fail its CRC-32"
+                    break
+                before = (dict(counts), len(msgs), list(t))
+                why = ""
+                for op2, s2, e2 in _records(data, 0, len(data)):
+                    why = record(data, op2, s2, e2)
+                    if why:
+                        break
+                if why:                           # a chunk's messages are taken whole or not at all
+                    counts = before[0]
+                    del msgs[before[1]:]
+                    t[:] = before[2]
+                    damage = f"{why} in a chunk"
+                    break
+            else:
+                why = record(b, op, s, e)
+                if why:
+                    damage = why
+                    break
+        except (struct.error, UnicodeDecodeError, IndexError) as ex:
+            damage = f"a record that does not parse ({ex})"
             break
-        if op == 0x06:                            # Chunk: start, end, uncompressed size, crc, compression, records
-            size, crc = _u64(b, s + 16), _u32(b, s + 24)
-            comp, o = _str(b, s + 28)
-            n = _u64(b, o)
-            data = b[o + 8:o + 8 + n]
-            if comp not in ("", "none"):
-                data = _decompress(comp, bytes(data), size, crc)
-            for op2, s2, e2 in _records(data, 0, len(data)):
-                record(data, op2, s2, e2)
-        else:
-            record(b, op, s, e)
-    return RawBag(list(chans.values()), msgs, ended, "mcap", path.name)
+        good = e
+    if damage:
+        damage = f"{damage} at byte {good}"
+    truncated = not ended and not damage and good < len(b)     # a record cut off where the file ends
+    return McapScan(schemas, chans, conns, counts, msgs, t[0], t[1], good, ended, damage, truncated, len(b))
+
+
+def read_mcap(path: Path) -> RawBag:
+    b = path.read_bytes()
+    sc = scan_mcap(b, name=path.name)
+    # a truncated file is what a killed recorder leaves: its complete records are read.  Damage (a zeroed
+    # tail, garbage, a chunk failing its CRC) ends the intact part: the messages before it are read, the
+    # file is not called ended, and ``damage`` says where and why
+    return RawBag(list(sc.conns.values()), sc.messages,
+                  sc.ended and not sc.damage and bytes(b[-len(MAGIC):]) == MAGIC, "mcap", path.name, sc.damage)
 
 
 def read_sqlite(path: Path) -> RawBag:

@@ -4,15 +4,20 @@ The recorder's checkpoints (ehs_record.bagwriter) keep a bag readable after ``ki
 rebuilds the bag's end when the writer died *during* a write, or when another writer left no
 end at all:
 
-* MCAP: the records are walked from the start; the file is cut after the last complete record
-  (a half-written chunk is dropped) and a provisional end (DataEnd, a footer without summary,
-  the magic) is appended, so the file is a complete unindexed MCAP again;
+* MCAP: the records are walked from the start (ehs_record.rawbag.scan_mcap); the file is cut after
+  the last complete, intact record (a half-written chunk is dropped; so is everything from the
+  first damage on: a zeroed tail, garbage where a record should start, a message of an undeclared
+  channel, a chunk that fails its CRC-32) and a provisional end (DataEnd, a footer without
+  summary, the magic) is appended, so the file is a complete unindexed MCAP again.  Damaged bytes
+  cut are kept beside it (``<file>.cut-at-<offset>``), so nothing is lost without a trace;
 * sqlite3: opening the database with write access rolls back an interrupted transaction;
 * metadata.yaml is rewritten from what the storage holds: every channel's message count and
   the time range (topic types, hashes and QoS are kept from the old metadata.yaml where there is
   one, else read from the MCAP channels or the sqlite topics table).
 
-The report says what was cut and how many messages the bag holds.
+The report says what was cut and how many messages the bag holds.  A bag from which nothing can be
+recovered (the magic alone, no complete message), or that the project's reader still cannot read
+whole afterwards, is exit 2 with the reason: never "repaired" while it stays unreadable.
 """
 from __future__ import annotations
 
@@ -22,63 +27,11 @@ import sys
 from pathlib import Path
 
 from .bagwriter import DISTRO, VERSION, mcap_provisional_end, write_metadata
-from .rawbag import MAGIC, _records, _str, _u16, _u32, _u64
+from .rawbag import MAGIC, RawBagError, scan_mcap
 
 
 class RepairError(Exception):
     pass
-
-
-def scan_mcap(b: bytes) -> dict:
-    """What a (possibly truncated) MCAP file holds: schemas, channels, message counts and times,
-    and where its last complete data record ends."""
-    if not b.startswith(MAGIC):
-        raise RepairError("not an MCAP file (bad magic)")
-    schemas, channels, counts = {}, {}, {}
-    t_min, t_max, good, ended = 2 ** 63 - 1, 0, len(MAGIC), False
-
-    def message(rec, s, e):
-        nonlocal t_min, t_max
-        cid, t = _u16(rec, s), _u64(rec, s + 6)
-        counts[cid] = counts.get(cid, 0) + 1
-        t_min, t_max = min(t_min, t), max(t_max, t)
-
-    def meta(rec, op, s, e):
-        if op == 0x03:
-            sid = _u16(rec, s)
-            name, o = _str(rec, s + 2)
-            schemas[sid] = name
-        elif op == 0x04:
-            cid, sid = _u16(rec, s), _u16(rec, s + 2)
-            topic, o = _str(rec, s + 4)
-            _enc, o = _str(rec, o)
-            md, n_end = {}, o + 4 + _u32(rec, o)
-            o += 4
-            while o < n_end:
-                k, o = _str(rec, o)
-                v, o = _str(rec, o)
-                md[k] = v
-            channels[cid] = (topic, sid, md)
-        elif op == 0x05:
-            message(rec, s, e)
-
-    for op, s, e in _records(b, len(MAGIC), len(b)):
-        if op == 0x0F:                       # DataEnd: the data section is complete
-            ended = True
-            break
-        if op == 0x06:                       # a chunk: start, end, size, crc, compression, records
-            o = s + 28
-            comp, o = _str(b, o)
-            if comp not in ("", "none"):
-                raise RepairError(f"compressed chunks ({comp}) are not supported")
-            n = _u64(b, o)
-            for op2, s2, e2 in _records(b, o + 8, o + 8 + n):
-                meta(b, op2, s2, e2)
-        else:
-            meta(b, op, s, e)
-        good = e
-    return {"schemas": schemas, "channels": channels, "counts": counts, "t_min": t_min, "t_max": t_max,
-            "good_end": good, "ended": ended, "size": len(b)}
 
 
 def _metadata(path: Path, storage: str, file: str, topics: list, t_min: int, t_max: int) -> dict:
@@ -117,28 +70,39 @@ def repair(path) -> dict:
     if mcaps:
         f = mcaps[0]
         b = f.read_bytes()
-        scan = scan_mcap(b)
-        if not scan["counts"]:
+        try:
+            scan = scan_mcap(b, keep_messages=False, name=f.name)
+        except RawBagError as e:
+            raise RepairError(str(e)) from None
+        if not scan.counts:
             # nothing to recover (issue 31: the 8-byte magic alone was "repaired" with exit 0 and stayed
             # unreadable); the file is left as it is
             raise RepairError(f"{f.name}: no complete message in its {len(b)} bytes "
-                              f"({len(scan['channels'])} channel(s) declared): nothing to recover")
-        cut = 0
-        if not (scan["ended"] and b.endswith(MAGIC)):
-            cut = len(b) - scan["good_end"]
+                              f"({len(scan.channels)} channel(s) declared"
+                              + (f"; damaged: {scan.damage}" if scan.damage else "") + "): nothing to recover")
+        cut, kept = 0, ""
+        if scan.damage or not (scan.ended and b.endswith(MAGIC)):
+            # after the last intact record (a half-written record, a zeroed tail, garbage, a chunk failing
+            # its CRC): cut, and a provisional end appended.  What is cut is kept beside the bag unless it
+            # is only zeroes or a summary (nothing of a message is lost without a trace)
+            cut = len(b) - scan.good_end
+            rest = b[scan.good_end:]
+            if scan.damage and rest.strip(b"\0"):
+                kept = f"{f.name}.cut-at-{scan.good_end}"
+                (path / kept).write_bytes(rest)
             with open(f, "r+b") as fh:
-                fh.truncate(scan["good_end"])
-                fh.seek(scan["good_end"])
+                fh.truncate(scan.good_end)
+                fh.seek(scan.good_end)
                 fh.write(mcap_provisional_end())
         topics = []
-        for cid, (topic, sid, md) in sorted(scan["channels"].items()):
-            meta = {"name": topic, "type": scan["schemas"].get(sid, ""), "serialization_format": "cdr",
+        for cid, (topic, sid, md) in sorted(scan.channels.items()):
+            meta = {"name": topic, "type": scan.schemas.get(sid, ""), "serialization_format": "cdr",
                     "offered_qos_profiles": md.get("offered_qos_profiles", ""), "type_description_hash": ""}
-            topics.append((meta, scan["counts"].get(cid, 0)))
-        write_metadata(path, _metadata(path, "mcap", f.name, topics, scan["t_min"], scan["t_max"]))
+            topics.append((meta, scan.counts.get(cid, 0)))
+        write_metadata(path, _metadata(path, "mcap", f.name, topics, scan.t_min, scan.t_max))
         _check_readable(path)
-        return {"bag": str(path), "storage": "mcap", "bytes_cut": cut, "had_end": scan["ended"],
-                "messages": sum(c for _, c in topics)}
+        return {"bag": str(path), "storage": "mcap", "bytes_cut": cut, "had_end": scan.ended,
+                "damage": scan.damage, "kept": kept, "messages": sum(c for _, c in topics)}
     f = dbs[0]
     con = sqlite3.connect(str(f))           # with write access: an interrupted transaction rolls back
     try:
@@ -161,9 +125,11 @@ def _check_readable(path: Path) -> None:
     """Never "repaired" on a bag that stays unreadable: the project's own reader must read it back."""
     from .rawbag import RawBagError, read
     try:
-        read(path)
+        raw = read(path)
     except (RawBagError, OSError, ValueError, KeyError, sqlite3.Error) as e:
         raise RepairError(f"repaired, but still unreadable: {e}") from None
+    if raw.damage or not raw.ended:
+        raise RepairError(f"repaired, but still damaged: {raw.damage or 'no end'}")
 
 
 def main(argv=None) -> int:
@@ -178,7 +144,12 @@ def main(argv=None) -> int:
             print(f"ehs bag-repair: {b}: {e}", file=sys.stderr)
             code = 2
             continue
-        cut = f", {r['bytes_cut']} bytes of an unfinished write cut" if r["bytes_cut"] else ""
+        cut = ""
+        if r.get("damage"):
+            cut = f", {r['bytes_cut']} bytes cut at the damage ({r['damage']})" + \
+                (f", kept as {r['kept']}" if r.get("kept") else "")
+        elif r["bytes_cut"]:
+            cut = f", {r['bytes_cut']} bytes of an unfinished write cut"
         print(f"{r['bag']}: {r['storage']}, {r['messages']} messages{cut}; metadata.yaml rewritten")
     return code
 

@@ -152,12 +152,91 @@ def composed_here(scenario: str, seconds: float, prio: int, cpu: int, source: st
     return res
 
 
+def proc_rss_mb(pid: int) -> float:
+    """Resident memory of process ``pid`` [MiB] (/proc/PID/status VmRSS; NaN once it is gone)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return math.nan
+
+
+class ShadowObservers:
+    """Shadow observer nodes (ehs_observers observer_node, one per type, labelled ``soak_<type>``) on the
+    topics the loop's telemetry tap publishes, for as long as the block runs; their resident memory is
+    sampled every 0.5 s from outside (at the start, 60 s in, at the end), and on the way out each is
+    stopped (SIGINT) and its log read for the last sample it estimated and any sample it refused."""
+
+    def __init__(self, scenario: str, types, loop_cpu: int, log_dir: str):
+        self.scenario, self.types, self.cpu, self.dir = scenario, tuple(types), loop_cpu, Path(log_dir)
+        self.procs, self.rss, self.t0 = [], [], None
+
+    def __enter__(self):
+        import subprocess
+        import threading
+
+        from . import procs
+        for t in self.types:
+            log = open(self.dir / f"observer_{t}.log", "w")
+            self.procs.append(subprocess.Popen(
+                [procs.executable("ehs_observers", "observer_node"), "--ros-args", "--params-file", self.scenario,
+                 "-r", f"__node:=soak_{t}", "-p", f"observer.type:={t}", "-p", f"name:=soak_{t}",
+                 "-p", "run.mode:=realtime"], stdout=log, stderr=subprocess.STDOUT,
+                preexec_fn=_off_loop_cpu(self.cpu)))
+            log.close()
+            self.rss.append({"start": math.nan, "60s": math.nan, "end": math.nan})
+        self.t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._th = threading.Thread(target=self._sample, daemon=True)
+        self._th.start()
+        return self
+
+    def _sample(self):
+        while not self._stop.wait(0.5):
+            for p, r in zip(self.procs, self.rss):
+                v = proc_rss_mb(p.pid)
+                if math.isfinite(v):
+                    r["start"] = v if not math.isfinite(r["start"]) else r["start"]
+                    if time.monotonic() - self.t0 >= 60.0 and not math.isfinite(r["60s"]):
+                        r["60s"] = v
+                    r["end"] = v
+
+    def __exit__(self, *exc):
+        import subprocess
+        self._stop.set()
+        self._th.join(timeout=5)
+        for p in self.procs:
+            if p.poll() is None:
+                p.send_signal(2)
+        self.results = []
+        for t, p, r in zip(self.types, self.procs, self.rss):
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            text = (self.dir / f"observer_{t}.log").read_text(errors="replace")
+            last = re.findall(r"published the estimates up to sample (\d+|None)", text)
+            self.results.append({"type": t, "exit": p.returncode, "rss_mb_start": r["start"],
+                                 "rss_mb_60s": r["60s"], "rss_mb_end": r["end"],
+                                 "rss_growth_after_60s_mb": r["end"] - r["60s"],
+                                 "last_sample": int(last[-1]) if last and last[-1] != "None" else None,
+                                 "refused": [ln.split("]: ", 1)[-1] for ln in text.splitlines()
+                                             if "not estimated on" in ln][:5],
+                                 "errors": [ln for ln in text.splitlines() if "[ERROR]" in ln or "Traceback" in ln][:5]})
+        return False
+
+
 def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", stock: bool = False,
-             board_process: bool = False) -> dict:
+             board_process: bool = False, observers=()) -> dict:
     """The composed loop recorded to an MCAP bag through its telemetry ring, with the bare loop beside
     it; the bag is read back afterwards and its samples counted.  ``stock``: the stock ``ros2 bag
     record -a`` records the topics the tap publishes, instead of the tap's own bag.  ``board_process``:
-    see :func:`composed`."""
+    see :func:`composed`.  ``observers``: observer types run as shadow observer nodes on the topics the
+    tap then publishes too (:class:`ShadowObservers`; their figures under ``observers``)."""
     import shutil
     import subprocess
     from ehs_record import bagio
@@ -165,6 +244,9 @@ def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
         bag = Path(d) / "bag"
         rec = None
         extra = {"telemetry": "ring", "tap_publish": False, "record": str(bag)}
+        if observers:          # the tap publishes for them as well, and waits for their readers first
+            extra.update(tap_publish=True, tap_wait_for_readers=10.0)
+        shadows = ShadowObservers(scenario, observers, cpu, d) if observers else contextlib.nullcontext()
         if stock:
             ros2 = shutil.which("ros2")
             if ros2 is None:
@@ -175,11 +257,14 @@ def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
                                    preexec_fn=_off_loop_cpu(cpu))
         bare_proc = bare_beside(seconds, cpu)
         try:
-            loop = composed(scenario, seconds, prio, cpu, source, rt_extra=extra, board_process=board_process)
+            with shadows:
+                loop = composed(scenario, seconds, prio, cpu, source, rt_extra=extra, board_process=board_process)
         finally:
             if rec is not None:
                 rec.send_signal(2)
                 rec.wait(timeout=60)
+        if observers:
+            loop["observers"] = shadows.results
         bare = bare_result(bare_proc, seconds)
         try:
             run = bagio.read_run(bag)
@@ -212,23 +297,48 @@ def recorded_line(name: str, r: dict) -> str:
             + (f"; LATCHED: {r['latched']}" if r.get("latched") else ""))
 
 
-def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool) -> int:
-    """./ehs bench --soak: the recorded composed loop for ``seconds``; its resident memory."""
-    r = recorded(scenario, seconds, prio, cpu)
+SOAK_OBSERVERS = ("eso", "levant")
+
+
+def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool, observers=SOAK_OBSERVERS) -> int:
+    """./ehs bench --soak: the recorded composed loop for ``seconds``, with shadow observer nodes of
+    ``observers`` on the topics its tap publishes; the resident memory of each process (at most 10 MB
+    growth after the first minute) and the bag (every sample the loop passed).  Exit 0 when every
+    figure meets its target, 1 when one misses."""
+    r = recorded(scenario, seconds, prio, cpu, observers=observers)
     num = lambda v: math.nan if v is None else v        # noqa: E731 - NaN comes back from JSON as null
     growth = num(r.get("rss_mb_end")) - num(r.get("rss_mb_60s"))
     r["rss_growth_after_60s_mb"] = growth
-    ok = growth <= 10.0
+    checks = {"rss_growth_after_60s_mb (<= 10)": {"value": growth, "meets_target": growth <= 10.0},
+              "bag: every sample the loop passed": {"value": r.get("bag", {}).get("missing"),
+                                                    "meets_target": bool(r.get("bag", {}).get("complete"))}}
+    checks["no latch of the loop's own (the bare loop beside saw as long a stall)"] = {
+        "value": r.get("latched") or "none", "meets_target": no_own_trip(r, r["bare"])}
+    last = r["samples"] + r.get("overrun_skipped", 0) - 1
+    for o in r.get("observers", []):
+        g = num(o["rss_growth_after_60s_mb"])
+        checks[f"observer {o['type']}: rss_growth_after_60s_mb (<= 10)"] = {"value": g, "meets_target": g <= 10.0}
+        # a shadow observer is off the loop's clock: it may lose a sample by design, but it must keep up
+        checks[f"observer {o['type']}: estimated to the run's end, no error"] = {
+            "value": o["last_sample"], "meets_target": o["last_sample"] is not None and
+            o["last_sample"] >= last - 1000 and not o["errors"]}
+    ok = all(c["meets_target"] for c in checks.values())
     if as_json:
-        print(jsonio.dumps({"soak": r, "checks": {"rss_growth_after_60s_mb (<= 10)": {"value": growth,
-                                                                                       "meets_target": ok}}},
-                           indent=2, default=str))
-        return 0
+        print(jsonio.dumps({"soak": r, "checks": checks}, indent=2, default=str))
+        return 0 if ok else 1
     print(recorded_line(f"soak {Path(scenario).stem}", r))
     print(f"resident memory: start {num(r.get('rss_mb_start')):.1f} MB, after 60 s "
           f"{num(r.get('rss_mb_60s')):.1f} MB, end {num(r.get('rss_mb_end')):.1f} MB: growth after the "
-          f"first minute {growth:.2f} MB ({'meets' if ok else 'MISSES'} the 10 MB target)")
-    return 0
+          f"first minute {growth:.2f} MB ({'meets' if growth <= 10.0 else 'MISSES'} the 10 MB target)")
+    for o in r.get("observers", []):
+        print(f"shadow observer {o['type']}: estimated up to sample {o['last_sample']} of the loop's {last}, "
+              f"exit {o['exit']}; resident memory {num(o['rss_mb_start']):.1f} -> {num(o['rss_mb_60s']):.1f} (60 s) "
+              f"-> {num(o['rss_mb_end']):.1f} MB: growth after the first minute "
+              f"{num(o['rss_growth_after_60s_mb']):.2f} MB" + (f"; refused: {o['refused']}" if o["refused"] else "")
+              + (f"; ERRORS: {o['errors']}" if o["errors"] else ""))
+    print("soak: " + ("every figure meets its target" if ok else
+                      "MISSED: " + ", ".join(k for k, c in checks.items() if not c["meets_target"])))
+    return 0 if ok else 1
 
 
 def telemetry_reader() -> None:
@@ -673,6 +783,8 @@ def main(argv=None) -> int:
     ap.add_argument("--soak", type=float, default=0.0, metavar="SECONDS",
                     help="only an endurance run: the composed loop recorded for SECONDS, resident memory at the "
                          "start, after the first minute and at the end")
+    ap.add_argument("--soak-observers", default=",".join(SOAK_OBSERVERS), metavar="TYPE,...",
+                    help="the soak's shadow observer nodes (observer types; '' = none; default: %(default)s)")
     ap.add_argument("--cpu-dma-latency", type=int, default=-1, metavar="US",
                     help="the composed loops hold this PM QoS request while they run (ehs_rt.cpu_dma_latency_us; "
                          "0 = CPUs never halt, as a bench PC is set up: docs/realtime.md; -1 = leave it)")
@@ -693,7 +805,12 @@ def main(argv=None) -> int:
     ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
     if a.soak > 0:
-        return soak(scenario, a.soak, a.rt_priority, a.cpu, a.json)
+        from ehs_core.registry import OBSERVERS
+        types = tuple(t.strip() for t in a.soak_observers.split(",") if t.strip())
+        unknown = [t for t in types if t not in OBSERVERS]
+        if unknown:
+            ap.error(f"--soak-observers: no observer type {', '.join(unknown)} (have: {', '.join(OBSERVERS.names())})")
+        return soak(scenario, a.soak, a.rt_priority, a.cpu, a.json, types)
     if a.cli_calls > 0:
         from .experiment import isolate_graph
         isolate_graph(lambda s: print(s, file=sys.stderr))
