@@ -307,31 +307,73 @@ def test_the_bridge_applies_its_safety_limits_from_the_next_frame(in_process, tm
         board.shutdown()
 
 
-def test_rt_loop_applies_its_live_parameters(tmp_path):
-    """ehs_rt's telemetry budget and diagnostic thresholds act from the next tick (before issue 14 the
-    loop kept its first values)."""
-    from conftest import short_scenario
-    from ehs_runtime.rt import RtLoop, RtParams
-    from ehs_runtime.scenario import load_scenario
-    from ehs_runtime.timing import TimingThresholds
-    scn = load_scenario(short_scenario(tmp_path, duration=0.2, name="ch4_slow_desmo_bc.yaml"))
-    loop = RtLoop.offline(scn.plant, scn.controller, RtParams())
-    calls = []
-    loop.publish = lambda m, out, u: calls.append(m.k)
-    ticks = []
-    applied = []
+@pytest.mark.ros
+def test_rt_loop_applies_its_live_parameters_set_through_ros(ros, tmp_path):
+    """ehs_rt's telemetry budget and diagnostic thresholds, set with ``set_parameters`` on a running
+    rt_loop (as ``ros2 param set`` does), act from the next executor slot, and back again (before issue 14
+    the loop kept its first values; the old form of this test called loop.apply by hand and counted on
+    the VM not stalling).  Each effect is an event the test waits for: telemetry skipped in a diagnostic
+    window and the stream stopping, the stream resuming, the loop's diagnostic level following the
+    thresholds both ways."""
+    import subprocess
 
-    def spin():
-        ticks.append(loop.last_k)
-        if len(ticks) == 3:            # sample 40 (later if the VM stalled): no telemetry budget from now on
-            applied.append(loop.last_k)
-            loop.apply(RtParams(telemetry_budget_us=0.0, spin_every=10,
-                                thresholds=TimingThresholds(max_consecutive_misses=3)))
-    loop.spin = spin
-    res = loop.run()
-    assert calls and max(calls) <= applied[0] and res["telemetry_skipped"] >= 200 - applied[0]
-    assert loop.stats.th.max_consecutive_misses == 3
-    assert ticks[3] - ticks[2] == 10                      # spin_every 10 from then on (no budget needed)
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from conftest import executable, stop_all, wait_for
+    from ehs_core.files import find_config
+    from ehs_msgs.msg import ControllerState
+    from ehs_ros import topics
+    log = tmp_path / "rt.log"
+    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
+                          str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
+                          "-p", "ehs_rt:seconds:=20.0", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000"],
+                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    n = ros.node("rt_live_params")
+    got, windows = [], []
+    n.create_subscription(ControllerState, topics.CONTROLLER_STATE, lambda m: got.append(m.sample), topics.TELEMETRY)
+    n.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: windows.extend(
+        {kv.key: kv.value for kv in st.values} | {"level": int.from_bytes(st.level, "little")
+                                                  if isinstance(st.level, bytes) else int(st.level)}
+        for st in m.status if st.name == "ehs_rt: loop"), 10)
+
+    def set_(**values):
+        fut = pc.set_parameters([Parameter(k.replace("__", "."), value=v) for k, v in values.items()])
+        assert wait_for(fut.done, timeout=20), "set_parameters not answered"
+        assert all(r.successful for r in fut.result().results), [r.reason for r in fut.result().results]
+        return len(windows)
+
+    try:
+        assert wait_for(lambda: len(got) > 200 and windows, timeout=40), (len(got), log.read_text()[-2000:])
+        pc = AsyncParameterClient(n, "/ehs_rt")
+        assert pc.wait_for_services(timeout_sec=10)
+
+        # 1. no telemetry budget: every tick's telemetry is skipped - a whole window's worth - and the
+        #    stream stops (a sample published after the change is at most the few already in flight)
+        skipped0 = int(windows[-1]["telemetry_skipped"])
+        w0 = set_(telemetry_budget_us=0.0)
+        k_set = got[-1]
+        assert wait_for(lambda: len(windows) > w0 + 1 and
+                        int(windows[-1]["telemetry_skipped"]) - skipped0 >= 900, timeout=20), windows[-3:]
+        late = [k for k in got if k > k_set + 500]
+        assert not late, (k_set, late[:5])
+        # 2. the budget back: the stream resumes
+        k_off = max(got)
+        set_(telemetry_budget_us=500.0)
+        assert wait_for(lambda: got[-1] > k_off + 1000, timeout=20), (k_off, got[-1])
+
+        # 3. thresholds no stall of this VM reaches: the next window is OK; a warn threshold of 0: WARN
+        w1 = set_(thresholds__jitter_warn_us=1.0e6, thresholds__jitter_error_us=1.0e6, thresholds__miss_warn_pct=100.0,
+                  thresholds__miss_error_pct=100.0, thresholds__exec_warn_us=1.0e6)
+        assert wait_for(lambda: any(w["level"] == 0 for w in windows[w1 + 1:]), timeout=20), windows[w1:]
+        w2 = set_(thresholds__exec_warn_us=0.0)
+        assert wait_for(lambda: any(w["level"] == 1 for w in windows[w2 + 1:]), timeout=20), windows[w2:]
+        assert all(w["level"] != 0 for w in windows[w2 + 1:]), windows[w2:]
+    finally:
+        ros.drop(n)
+        stop_all(p)
+    assert "parameters updated" in log.read_text()
 
 
 def test_every_gain_has_a_finite_upper_bound():

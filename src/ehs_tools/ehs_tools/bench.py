@@ -231,7 +231,7 @@ class ShadowObservers:
 
 
 def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", stock: bool = False,
-             board_process: bool = False, observers=()) -> dict:
+             board_process: bool = False, observers=(), rt: dict | None = None) -> dict:
     """The composed loop recorded to an MCAP bag through its telemetry ring, with the bare loop beside
     it; the bag is read back afterwards and its samples counted.  ``stock``: the stock ``ros2 bag
     record -a`` records the topics the tap publishes, instead of the tap's own bag.  ``board_process``:
@@ -243,7 +243,7 @@ def recorded(scenario: str, seconds: float, prio: int, cpu: int, source: str = "
     with tempfile.TemporaryDirectory() as d:
         bag = Path(d) / "bag"
         rec = None
-        extra = {"telemetry": "ring", "tap_publish": False, "record": str(bag)}
+        extra = {"telemetry": "ring", "tap_publish": False, "record": str(bag), **(rt or {})}
         if observers:          # the tap publishes for them as well, and waits for their readers first
             extra.update(tap_publish=True, tap_wait_for_readers=10.0)
         shadows = ShadowObservers(scenario, observers, cpu, d) if observers else contextlib.nullcontext()
@@ -298,6 +298,7 @@ def recorded_line(name: str, r: dict) -> str:
 
 
 SOAK_OBSERVERS = ("eso", "levant")
+SOAK_LATCH_OFF = 100000          # ehs_rt.thresholds.max_consecutive_misses of a soak
 
 
 def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool, observers=SOAK_OBSERVERS) -> int:
@@ -305,15 +306,16 @@ def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool, obse
     ``observers`` on the topics its tap publishes; the resident memory of each process (at most 10 MB
     growth after the first minute) and the bag (every sample the loop passed).  Exit 0 when every
     figure meets its target, 1 when one misses."""
-    r = recorded(scenario, seconds, prio, cpu, observers=observers)
+    # a stall of the machine must not latch the loop for the rest of an hour (its controller would sit in
+    # the safe state, a lighter load than the one soaked): the latch is off, the misses are counted
+    r = recorded(scenario, seconds, prio, cpu, observers=observers,
+                 rt={"thresholds": {"max_consecutive_misses": SOAK_LATCH_OFF}})
     num = lambda v: math.nan if v is None else v        # noqa: E731 - NaN comes back from JSON as null
     growth = num(r.get("rss_mb_end")) - num(r.get("rss_mb_60s"))
     r["rss_growth_after_60s_mb"] = growth
     checks = {"rss_growth_after_60s_mb (<= 10)": {"value": growth, "meets_target": growth <= 10.0},
               "bag: every sample the loop passed": {"value": r.get("bag", {}).get("missing"),
                                                     "meets_target": bool(r.get("bag", {}).get("complete"))}}
-    checks["no latch of the loop's own (the bare loop beside saw as long a stall)"] = {
-        "value": r.get("latched") or "none", "meets_target": no_own_trip(r, r["bare"])}
     last = r["samples"] + r.get("overrun_skipped", 0) - 1
     for o in r.get("observers", []):
         g = num(o["rss_growth_after_60s_mb"])
@@ -326,7 +328,8 @@ def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool, obse
     if as_json:
         print(jsonio.dumps({"soak": r, "checks": checks}, indent=2, default=str))
         return 0 if ok else 1
-    print(recorded_line(f"soak {Path(scenario).stem}", r))
+    print(recorded_line(f"soak {Path(scenario).stem}", r) + f" (the consecutive-miss latch off: "
+          f"max_consecutive_misses {SOAK_LATCH_OFF})")
     print(f"resident memory: start {num(r.get('rss_mb_start')):.1f} MB, after 60 s "
           f"{num(r.get('rss_mb_60s')):.1f} MB, end {num(r.get('rss_mb_end')):.1f} MB: growth after the "
           f"first minute {growth:.2f} MB ({'meets' if growth <= 10.0 else 'MISSES'} the 10 MB target)")
@@ -805,6 +808,9 @@ def main(argv=None) -> int:
     ls_cpu = a.lockstep_cpu if a.lockstep_cpu is not None else max(os.sched_getaffinity(0))
     scenario = str(find_config(a.scenario))
     if a.soak > 0:
+        if a.soak <= 60.0:
+            ap.error(f"--soak {a.soak:g}: more than 60 s (memory grows while the run starts; the soak compares "
+                     f"it after the first minute)")
         from ehs_core.registry import OBSERVERS
         types = tuple(t.strip() for t in a.soak_observers.split(",") if t.strip())
         unknown = [t for t in types if t not in OBSERVERS]
