@@ -147,12 +147,19 @@ def test_real_time_rejects_stale_samples_by_default(in_process, tmp_path):
 
 
 def test_the_age_limit_follows_the_parameter(in_process, tmp_path):
+    """A sample 1.5 s old, stamped after the run's first sample (so only the age can refuse it), is
+    refused with max_age 1 s and taken once ``guard.max_age`` is set to 2 s on the running node (the
+    old test's refusal came from a stamp before the run's start, whatever the limit)."""
+    from rclpy.parameter import Parameter
     node, cap = _realtime(in_process, tmp_path, guard={"max_age": 1.0})
-    node.on_sensor(_msg(_good(0), _now(node) - 0.9))
-    node.on_sensor(_msg(_good(1), _now(node) - 0.5))
+    node.on_sensor(_msg(_good(0), _now(node) - 10.0))           # the run started 10 s ago
+    node.on_sensor(_msg(_good(1), _now(node) - 1.6))
+    assert cap.last[2] and "old" in cap.last[3], cap.last     # by its age
+    assert node.set_parameters([Parameter("guard.max_age", value=2.0)])[0].successful
+    node.on_sensor(_msg(_good(2), _now(node) - 1.5))           # the change applies between two samples
+    assert node.stack.guard.p.max_age == 2.0 and not cap.last[2], cap.last
+    node.on_sensor(_msg(_good(3), _now(node) - 0.5))
     assert not cap.last[2], cap.last
-    node.on_sensor(_msg(_good(2), _now(node) - 1.5))             # older than the run: refused whatever the limit
-    assert cap.last[2], cap.last
 
 
 @pytest.mark.parametrize("fault", [{"p1": math.inf}, {"angle": -math.inf}, {"p2": math.nan}])
@@ -170,30 +177,36 @@ def test_every_field_is_checked_before_it_is_used(in_process, tmp_path, fault):
 
 
 # --------------------------------------------------------------------------- a silent sensor stream
-def test_a_silent_sensor_stream_is_reported_on_diagnostics_within_the_timeout(in_process, tmp_path):
-    import time
+def test_a_silent_sensor_stream_is_reported_on_diagnostics_within_the_timeout(in_process, tmp_path, monkeypatch):
+    """The controller's sensor-stream check on a clock the test moves (its module's time.monotonic):
+    with sensor_timeout 50 ms, a gap of 49 ms is not reported and one of 51 ms is, at once, on
+    /diagnostics as an error naming the gap; the next sample clears it.  (The old test recorded the
+    report's wall-clock time and never compared it with the timeout.)"""
+    import types
 
-    from rclpy.executors import SingleThreadedExecutor
+    from ehs_controllers import controller_node as cn
     node, cap = _realtime(in_process, tmp_path, guard={"sensor_timeout": 0.05})
+    clock = [1000.0]
+    monkeypatch.setattr(cn, "time", types.SimpleNamespace(monotonic=lambda: clock[0]))
     seen = []
     pub = node.pub_diag.publish
 
     def publish(arr):
-        seen.extend((st.level, st.message, time.monotonic()) for st in arr.status)
+        seen.extend((st.level, st.message, clock[0]) for st in arr.status)
         pub(arr)
     node.pub_diag.publish = publish
-    ex = SingleThreadedExecutor(context=node.context)
-    ex.add_node(node)
-    try:
-        for k in range(5):
-            node.on_sensor(_msg(_good(k), _now(node)))
+    for k in range(5):
+        clock[0] += 1e-3
+        node.on_sensor(_msg(_good(k), _now(node)))
+    t_last = clock[0]
 
-        def reported():
-            ex.spin_once(timeout_sec=0.01)
-            return any(lvl == b"\x02" or lvl == 2 for lvl, msg, _t in seen if "no sensor" in msg)
-        assert wait_for(reported, timeout=20.0, step=0.0), seen
-        node.on_sensor(_msg(_good(5), _now(node)))
-        assert not node.silent
-    finally:
-        ex.remove_node(node)
-        ex.shutdown()
+    def errors():
+        return [t for lvl, m, t in seen if (lvl == b"\x02" or lvl == 2) and "no sensor" in m]
+    clock[0] = t_last + 0.049
+    node.check_sensor_stream()
+    assert not node.silent and not errors(), seen
+    clock[0] = t_last + 0.051
+    node.check_sensor_stream()
+    assert node.silent and errors() == [t_last + 0.051], seen        # reported by the check that saw it
+    node.on_sensor(_msg(_good(5), _now(node)))
+    assert not node.silent
