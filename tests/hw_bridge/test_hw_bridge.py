@@ -336,16 +336,17 @@ def test_closed_loop_through_bridge_and_emulator_tracks_like_the_sim_plant(ros, 
     sub = n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
                                 lambda m: got.__setitem__(m.sample, m.tracking_error), topics.TELEMETRY)
     try:
-        # the controller first, and our reader matched to it, before the bridge starts the run
+        # the controller first, and our reader matched to it, before the bridge starts the run (from our
+        # side: its writer may see our reader a moment later, so the run's first samples may miss us; the
+        # metrics' window, 5-10 s, must be whole)
         ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
         assert wait_for(lambda: sub.get_publisher_count() >= 1, timeout=20)
-        time.sleep(0.5)
         br = start_node("ehs_hw_bridge", "bridge_node", f, log=tmp_path / "b.log")
         assert ctrl.wait(timeout=120) == 0, (tmp_path / "c.log").read_text()[-2000:]
         assert br.wait(timeout=20) == 0, (tmp_path / "b.log").read_text()[-2000:]
     finally:
         ros.drop(n)
-    assert len(got) >= 10000, len(got)
+    assert set(range(5000, 10001)) <= set(got), (len(got), sorted(set(range(5000, 10001)) - set(got))[:10])
     ks = sorted(got)
     m_hw = tracking_metrics([k * 1e-3 for k in ks], [got[k] for k in ks], 5.0, 10.0).scaled(RAD2DEG)
     sim = load_scenario(short_scenario(tmp_path, duration=10.0, name="ch6a_esmobc.yaml"))

@@ -221,10 +221,11 @@ def test_old_stamp_in_real_time(ros, controller):
     s = FakeSensor(ros, "fake_sensor_rt")
     try:
         assert wait_for(s.connected)
+        # stamped in the past (no sleep for the age: the stamps say it); the run starts at sample 0's
         now = time.time()
-        assert not s.send(0, t=now).safe_state
-        time.sleep(1.5)
-        c = s.send(1, t=now + 0.001)          # newer than sample 0, but 1.5 s old on arrival
+        c = s.send(0, t=now - 1.6)
+        assert c.safe_state and "ms old" in c.reason, c.reason
+        c = s.send(1, t=now - 1.5)            # newer than sample 0, but 1.5 s old on arrival
         assert c.safe_state and c.value == 0.0 and "ms old" in c.reason
         assert not s.send(2, t=time.time()).safe_state      # unlatched: fresh data is used again
     finally:
@@ -315,14 +316,18 @@ def test_realtime_mode_runs_at_the_wall_clock(tmp_path):
         doc["ehs_controller"]["ros__parameters"]["guard"]["sensor_timeout"] = 0.5
         doc["ehs_plant"]["ros__parameters"]["lockstep"] = {"command_timeout": 0.5}
     f = short_scenario(tmp_path, duration=1.0, edit=edit)
-    t0 = time.monotonic()
     plant = start_node("ehs_plant_sim", "plant_node", f, log=tmp_path / "p.log")
     ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
     assert plant.wait(timeout=30) == 0
     assert ctrl.wait(timeout=10) == 0
-    assert time.monotonic() - t0 > 1.0                       # it took (at least) the run's wall time
     plog, clog = (tmp_path / "p.log").read_text(), (tmp_path / "c.log").read_text()
     assert "run ended at sample 1000 (code 0)" in plog, plog
+    # paced by the wall clock: the plant's own count of its rate is at most 1 kHz (a stall only lowers
+    # it; an unpaced plant runs thousands of steps a second - the old check, the test's own clock around
+    # both processes' start-up, held for any plant)
+    import re
+    rate = float(re.search(r"(\d+) steps/s", plog).group(1))
+    assert rate <= 1050.0, plog
     assert "safe state" not in clog, clog                     # stamps and ages are consistent
     # the two-process latency is measured: sample k published -> command k back at the plant
     import re
@@ -405,17 +410,18 @@ def test_shadow_nndob_adapts_on_the_controllers_sigma_exactly_as_the_controllers
                          "-p", "name:=nndob_shadow",
                          log=tmp_path / "o.log")
         ctrl = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
-        # both estimate streams matched to our readers before the plant starts the run
+        # both estimate streams matched to our readers before the plant starts the run (from our side: a
+        # writer may see our reader a moment later, so the first samples may miss us - below, every
+        # sample both streams hold is compared, and from sample 50 on both must hold every one)
         assert wait_for(lambda: all(s.get_publisher_count() >= 1 for s in subs), timeout=15)
-        time.sleep(0.5)
         plant = start_node("ehs_plant_sim", "plant_node", f, "-p", "lockstep.wait_for_subscribers:=2",
                            log=tmp_path / "p.log")
         assert plant.wait(timeout=60) == 0, (tmp_path / "p.log").read_text()
         assert ctrl.wait(timeout=20) == 0, (tmp_path / "c.log").read_text()
         assert obs.wait(timeout=20) == 0, (tmp_path / "o.log").read_text()
-        assert wait_for(lambda: all(len(v) == 301 for v in got.values()), timeout=10), \
+        assert wait_for(lambda: all(set(range(50, 301)) <= set(v) for v in got.values()), timeout=10), \
             {k: len(v) for k, v in got.items()}
-        for k in range(301):
+        for k in sorted(set(got["nndob"]) & set(got["nndob_shadow"])):
             a, b = got["nndob"][k], got["nndob_shadow"][k]
             assert list(a.states) == list(b.states) and a.d1 == b.d1 and a.d2 == b.d2, k
         # the adaptation really acted: d2_hat moved off zero

@@ -59,13 +59,15 @@ def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_pa
     # a latch here must be the trip, explained by the misses it counted (every latch text says
     # "consecutive", so checking the text proved nothing; issue 31)
     assert not res["latched"] or res["max_consecutive_missed"] >= RtParams().thresholds.max_consecutive_misses
-    # a controller that takes 3 ms per step: misses in a row -> the output is held at its safe value
+    # a controller that takes 3 ms per step (on a clock the test moves: exact, whatever this VM's stalls):
+    # misses in a row -> the output is held at its safe value
+    clock = _VirtualTime(monkeypatch)
     slow = RtLoop.offline(scn.plant, scn.controller, RtParams(thresholds=TimingThresholds(max_consecutive_misses=5)))
     step = slow.control
     sent = []
 
     def slow_step(m):
-        time.sleep(3e-3)
+        clock.spend(3e-3)
         return step(m)
     slow.control = slow_step
     real_advance = slow.io.plant.advance
@@ -76,7 +78,7 @@ def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_pa
     res = slow.run()
     assert "consecutive missed ticks" in res["latched"] and res["max_consecutive_missed"] >= 5
     # from the tripping miss on, only the safe value (a skipped sample's too: the sample whose passing
-    # made the count is written safe); how many computed commands came before depends on this VM's timing
+    # made the count is written safe)
     assert len(tripped_at) == 1 and tripped_at[0] <= 6, (tripped_at, sent)
     assert all(u == 0.0 for u in sent[tripped_at[0]:]), sent
 
@@ -214,11 +216,13 @@ def _is_stop(v):
 
 def test_composed_loop_on_the_bridge_follows_the_boards_samples_and_ends_stopped(tmp_path):
     loop, io, (th, stop, core), sniffer, codec = _bridge_loop(tmp_path, 0.5)
+    from conftest import wait_for
     try:
         res = loop.run()
     finally:
         io.close()
-        time.sleep(0.02)
+        # the emulated board takes the close()'s stop frames before it is stopped (not a fixed wait)
+        wait_for(lambda: core.hw.md03_demand() == 0.0, timeout=10)
         stop.set()
         th.join(timeout=2.0)
     frames = _sent(sniffer, codec)
