@@ -78,7 +78,13 @@ def _records(tmp_path, name, duration, edit=None, tag=""):
     return rec.piece(1000, rec.n), scn
 
 
-TOL = {"J": 0.10, "B": 0.10, "A_f": 0.10, "C_t": 0.15, "beta_e": 0.15, "dead_band": 0.15}
+# The documented accuracy (docs/identification.md, "Measured here") with a stated margin (issue 31: these
+# were 10-15 %, about 10x what the fit reaches).  The EHA fit of the full bags came within 2.3 % for every
+# parameter; the short records here reach 0.5 % (J), 1.8 % (beta_e, the lag fit), 1.6 % (J, a lag model
+# on a drive without one) - the fit is deterministic, the margin is for another BLAS or CPU.
+TOL = {"J": 0.03, "B": 0.03, "A_f": 0.03, "C_t": 0.03, "beta_e": 0.03, "dead_band": 0.03}
+# the valve fit: C_t came within 3.5 % (-2.7 % here), every other parameter within 1.1 % (0.2 % here)
+VALVE_TOL = {"J": 0.02, "B": 0.02, "beta_e": 0.02, "C_t": 0.05, "k_t": 0.02, "tau_c": 0.02}
 
 
 def test_identify_recovers_a_non_nominal_plant_through_quantisation_and_noise(tmp_path):
@@ -93,6 +99,7 @@ def test_identify_recovers_a_non_nominal_plant_through_quantisation_and_noise(tm
     res = ident.identify_eha([rec], prior, stages=(10, 50), max_nfev=20, budget=16000)
     truth = _truth_theta(scn.plant.true.params, scn.plant.plant.dead_band)
     err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in TOL}
+    print("\nshort fit: " + ", ".join(f"{k} {100 * e:+.2f} %" for k, e in err.items()))
     assert all(err[k] <= TOL[k] for k in TOL), err
     # the starting point was not already there (the test can fail)
     ee = res.equation_error.theta
@@ -136,17 +143,17 @@ def _lag(tc):
 
 def test_identify_with_motor_lag_recovers_the_drives_lag(tmp_path):
     """The issue's "the motor's lag" (--motor-lag): the test plant with a 5-ms drive lag (corner 32 Hz,
-    inside the multisine's 1-60 Hz), a 9-s multisine and 12 s of the slow ramps: the lag within 15 %,
-    the Done-when's parameters within their tolerances, every one judged identified."""
+    inside the multisine's 1-60 Hz), a 9-s multisine and 12 s of the slow ramps: the lag within 3 % (0.4 %
+    here; the full bags gave +0.2 %), the other parameters within TOL, every one judged identified."""
     from ehs_tools.identify import judge
     ms, scn = _records(tmp_path, "ident_eha_multisine.yaml", 9.0, edit=_lag(0.005), tag="lag")
     rp, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0, edit=_lag(0.005), tag="lagr")
     prior = load_param_set("eha_bench_derived", "eha")
     res = ident.identify([ms, rp], ident.EHALagFixed(prior), stages=(10, 50), max_nfev=20, budget=16000)
     truth = dict(_truth_theta(scn.plant.true.params, scn.plant.plant.dead_band), motor_tc=0.005)
-    tol = dict(TOL, motor_tc=0.15)
+    tol = dict(TOL, motor_tc=0.03)
     err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in tol}
-    print("\nlag fit: " + ", ".join(f"{k} {100 * e:+.1f} %" for k, e in err.items()))
+    print("\nlag fit: " + ", ".join(f"{k} {100 * e:+.2f} %" for k, e in err.items()))
     assert all(err[k] <= tol[k] for k in tol), err
     j = judge(res)
     assert all(j[k]["identified"] for k in tol), {k: j[k]["why_not"] for k in tol}
@@ -165,7 +172,7 @@ def test_motor_lag_on_a_drive_without_lag_says_so_and_still_identifies_the_rest(
     truth = _truth_theta(scn.plant.true.params, scn.plant.plant.dead_band)
     err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in TOL}
     print(f"\nno-lag drive, lag model: motor_tc {res.theta['motor_tc']:.3g} s; "
-          + ", ".join(f"{k} {100 * e:+.1f} %" for k, e in err.items()))
+          + ", ".join(f"{k} {100 * e:+.2f} %" for k, e in err.items()))
     assert all(err[k] <= TOL[k] for k in TOL), err
     j = judge(res)
     assert not j["motor_tc"]["identified"], j["motor_tc"]
@@ -228,7 +235,9 @@ def test_esmobc_with_the_identified_set_tracks_as_with_the_true_model():
     doc = load_yaml(find_config("plants/eha_identified.yaml"))
     assert doc["identified"]["bags"] and all(len(b["sha256"]) == 64 for b in doc["identified"]["bags"])
     me = {n: run_one(f"scenarios/ident_ch6a_esmobc_{n}.yaml")["M_e_deg"] for n in ("truemodel", "identified", "prior")}
-    assert abs(me["identified"] / me["truemodel"] - 1.0) <= 0.10, me
+    print(f"\nM_e: {me}")
+    # docs/identification.md: +0.7 % on case a) (-1.6 % at most over the three cases); issue 19 asked 10 %
+    assert abs(me["identified"] / me["truemodel"] - 1.0) <= 0.02, me
     assert me["prior"] / me["truemodel"] - 1.0 > 0.2, me
 
 
@@ -309,7 +318,9 @@ def test_identify_recovers_the_valve_system(tmp_path):
     prior = load_param_set("table_5_1", "valve")
     res = ident.identify([ms, rp], ident.ValveFixed(prior), stages=(10, 50), max_nfev=20, budget=16000)
     p = scn.plant.true.params
-    for k, tol in (("J", 0.10), ("B", 0.10), ("beta_e", 0.15), ("C_t", 0.15), ("k_t", 0.05), ("tau_c", 0.15)):
+    print("\nvalve fit: " + ", ".join(f"{k} {100 * (res.theta[k] / getattr(p, k) - 1):+.2f} %"
+                                     for k in VALVE_TOL))
+    for k, tol in VALVE_TOL.items():
         assert res.theta[k] == pytest.approx(getattr(p, k), rel=tol), (k, res.theta[k], getattr(p, k))
         assert abs(getattr(prior, k) / getattr(p, k) - 1.0) > 0.05 or k == "k_t"
     j = judge(res)
