@@ -76,5 +76,8 @@ class Backstepping(Controller):
         g = mod.g_in(x1, x3, num)
         u_raw = num / g if g > 0.0 else math.nan
         u, sat = self.limits.clip(u_raw) if math.isfinite(u_raw) else (u_raw, False)
+        # no input gain (interpretation V-5): the stack outputs the safe value; the reason says why
+        why = "" if g > 0.0 else (f"g2 = 0: the load pressure x3 = {x3:.4g} ({p.x3_source}) reaches the supply "
+                                  f"pressure in the command's direction (outside Assumption 2-1)")
         return Command(u=u, u_raw=u_raw, saturated=sat, e1=z1, virtual_names=self._names,
-                       virtual=(a1, a2, da2, z1, z2, z3))
+                       virtual=(a1, a2, da2, z1, z2, z3), reason=why)

@@ -159,7 +159,12 @@ class ControlStack:
             cmd = Command(cmd.u + v, cmd.u_raw + v, cmd.saturated, cmd.e1, cmd.virtual_names + ("excitation",),
                           tuple(cmd.virtual) + (v,))
         if not math.isfinite(cmd.u) or not math.isfinite(cmd.u_raw):
-            cmd = safe_command(self.safe_value, e1, f"sample {m.k}: controller output is not finite ({cmd.u_raw})")
+            # what went in, so that a non-finite output can be traced (a soak under load latched here once)
+            cmd = safe_command(self.safe_value, e1, f"sample {m.k}: controller output is not finite ({cmd.u_raw})"
+                               + (f": {cmd.reason}" if cmd.reason else "")
+                               + f" [dt {1e3 * dt:.3g} ms; angle {m.angle:.5g} rad, p1 {m.p1:.4g}, p2 {m.p2:.4g} Pa; "
+                               f"estimate x {tuple(round(float(v), 5) for v in est.states)}, d1 {est.d1:.4g}, "
+                               f"d2 {est.d2:.4g}]")
             if self.cfg.guard.latch:
                 self.guard.latched = cmd.reason
         else:
