@@ -139,16 +139,14 @@ class Variation:
                 raise ConfigError(where, "a non-empty list")
             if len(self.arg) > MAX_POINTS:
                 raise ConfigError(where, f"{len(self.arg)} values; at most {MAX_POINTS}")
+            check_values(where, self.arg)
             for i, x in enumerate(self.arg):
-                # a number (finite), or a word for a choice field (a grid over output.dead_zone)
-                if not (isinstance(x, str) or is_finite_number(x)):
-                    raise ConfigError(f"{where}[{i}]", f"a finite number or a choice's name, not {x!r}")
                 if isinstance(x, str) and self.relative:
                     raise ConfigError(f"{where}[{i}]", f"relative: true needs numbers, not {x!r}")
         else:
             if not (isinstance(self.arg, list) and len(self.arg) == 2 and all(is_number(x) for x in self.arg)):
                 raise ConfigError(where, "two numbers")
-            if not all(is_finite_number(x) for x in self.arg) or not math.isfinite(float(self.arg[1]) - float(self.arg[0])):
+            if not finite_span(*self.arg):
                 raise ConfigError(where, f"finite numbers whose difference is finite, not {self.arg!r}")
             a, b = self.arg
             if self.kind == "uniform" and b < a:
@@ -171,6 +169,19 @@ class Variation:
 
 MAX_POINTS = 10_000          # points of a study (samples, or a grid's combinations): ~1 h per case here
 MAX_DURATION = 86_400.0      # s: a study's run length, as run.duration's
+
+
+def finite_span(lo, hi) -> bool:
+    """Two finite numbers whose difference is finite too (a draw between them cannot overflow)."""
+    return is_finite_number(lo) and is_finite_number(hi) and math.isfinite(float(hi) - float(lo))
+
+
+def check_values(where: str, xs: list) -> None:
+    """Each of a study's listed values is a finite number, or a word for a choice field (a grid over
+    output.dead_zone); else a ConfigError naming the item."""
+    for i, x in enumerate(xs):
+        if not (isinstance(x, str) or is_finite_number(x)):
+            raise ConfigError(f"{where}[{i}]", f"a finite number or a choice's name, not {x!r}")
 
 
 def is_finite_number(x) -> bool:

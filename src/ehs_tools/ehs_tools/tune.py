@@ -97,12 +97,10 @@ class Space:
         if self.choices is not None:
             if not isinstance(self.choices, list) or not self.choices:
                 raise ConfigError(f"{where}.choices", "a non-empty list")
-            for i, x in enumerate(self.choices):
-                if not (isinstance(x, str) or sweep.is_finite_number(x)):
-                    raise ConfigError(f"{where}.choices[{i}]", f"a finite number or a choice's name, not {x!r}")
+            sweep.check_values(f"{where}.choices", self.choices)
             return
         lo, hi = spec.get("low"), spec.get("high")
-        if not all(sweep.is_finite_number(x) for x in (lo, hi)) or not lo < hi or not math.isfinite(float(hi) - float(lo)):
+        if not sweep.finite_span(lo, hi) or not lo < hi:
             raise ConfigError(where, f"needs finite numbers low < high; got {lo!r}, {hi!r}")
         self.low, self.high = float(lo), float(hi)
         self.log, self.int = spec.get("log", False), spec.get("int", False)
