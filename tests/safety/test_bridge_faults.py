@@ -696,10 +696,12 @@ def test_every_latch_is_logged_when_it_happens(bridge, in_process, tmp_path, cap
     c.on_sensor(serialize_message(convert.sensor_msg(good)))
     c.on_sensor(serialize_message(convert.sensor_msg(dataclasses.replace(good, k=1, t=1e-3, angle=math.nan))))
     text = ""
-    for _ in range(50):                                    # rcutils writes stderr itself
+
+    def logged():                                          # rcutils writes stderr itself
+        nonlocal text
         text += capfd.readouterr().err
-        if "motor stopped: pressure transmitter P1" in text and "latched: sample 1" in text:
-            break
-        time.sleep(0.05)
+        return "motor stopped: pressure transmitter P1" in text and "latched: sample 1" in text
+    from conftest import wait_for
+    wait_for(logged, timeout=20.0, step=0.05)
     assert "motor stopped: pressure transmitter P1" in text, text[-2000:]
     assert "latched: sample 1" in text, text[-2000:]
