@@ -8,6 +8,7 @@ import pytest
 
 from ehs_core.files import load_param_set
 from ehs_core.models.eha import GRAVITY, EHAModel
+from ehs_core.params import ConfigError
 
 ident = pytest.importorskip("ehs_tools.ident")
 
@@ -267,9 +268,23 @@ def test_identify_from_bags_writes_a_selectable_set_with_provenance_and_a_report
     out = tmp_path / "plants" / "eha_test_id.yaml"
     code, stdout, err = cli("identify", bags / "ms", "--validate", bags / "chirp", "--out", out, "--report",
                             tmp_path / "rep", "--segments", "10", "--max-nfev", "6", "--json")
-    assert code == 0, err[-3000:]
+    # six evaluations on 4 s of data: the file is written, and says it is NOT IDENTIFIED (exit 1); param_set
+    # refuses it unless the section accepts it (issue 30: it was headed IDENTIFIED and loaded like any set)
+    assert code == 1 and "NOT IDENTIFIED" in err, err[-3000:]
     summary = json.loads(stdout)
-    doc = yaml.safe_load(out.read_text())
+    text = out.read_text()
+    assert text.startswith("# eha_test_id: NOT IDENTIFIED") and "IDENTIFIED by" not in text.splitlines()[0], text[:300]
+    doc = yaml.safe_load(text)
+    assert doc["identified"]["verdict"] == "NOT IDENTIFIED" and doc["identified"]["core_not_identified"]
+    import os
+    os.environ["EHS_CONFIG_DIR"] = str(tmp_path)
+    try:
+        from ehs_core.files import load_param_set
+        with pytest.raises(ConfigError, match="NOT IDENTIFIED"):
+            load_param_set("eha_test_id", "eha")
+        load_param_set("eha_test_id", "eha", accept_unidentified=True)
+    finally:
+        del os.environ["EHS_CONFIG_DIR"]
     assert doc["model"] == "eha" and set(doc["params"]) >= {"J_A", "B", "A_f", "D_P", "C_t", "beta_e"}
     idf = doc["identified"]
     assert idf["bags"][0]["sha256"] == bag_sha256(bags / "ms")
@@ -283,11 +298,11 @@ def test_identify_from_bags_writes_a_selectable_set_with_provenance_and_a_report
     from ehs_core.models.eha import EHAParams
     from ehs_core.params import from_mapping
     from_mapping(EHAParams, doc["params"], "params")
-    # bad input: a clear message, exit 1, nothing written
+    # bad input: a clear message, exit 2 (issue 30: it was 1, a failed fit's code), nothing written
     code, _, err = cli("identify", bags / "ms", "--out", tmp_path / "x.yaml", "--fix", "J,nonsense")
-    assert code == 1 and "nonsense" in err and not (tmp_path / "x.yaml").exists()
+    assert code == 2 and "nonsense" in err and not (tmp_path / "x.yaml").exists()
     code, _, err = cli("identify", tmp_path / "nobag", "--out", tmp_path / "y.yaml")
-    assert code == 1 and "no such bag" in err
+    assert code == 2 and "no such bag" in err
     before = out.read_text()
     code, _, err = cli("identify", bags / "ms", "--out", out)
     assert code == 2 and "--force" in err and out.read_text() == before

@@ -76,8 +76,11 @@ def load_top_mapping(path, key: str, allowed) -> tuple[Path, dict]:
     return p, sec
 
 
-def load_param_set(name: str, model: str):
-    """A named, validated parameter set (config/plants/<name>.yaml) of the plant model ``model``."""
+def load_param_set(name: str, model: str, accept_unidentified: bool = False):
+    """A named, validated parameter set (config/plants/<name>.yaml) of the plant model ``model``.  A set
+    that ./ehs identify wrote as NOT IDENTIFIED (its ``identified.verdict``: a core parameter the bags
+    could not identify) is refused unless ``accept_unidentified`` - the section's own flag next to its
+    ``param_set`` (issue 30: such a set loaded like any other)."""
     if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
         raise ConfigError("param_set", f"a parameter set's name (config/plants/NAME.yaml); got {name!r}")
     path = find_config(f"plants/{name}.yaml")
@@ -86,6 +89,12 @@ def load_param_set(name: str, model: str):
         raise ConfigError("", f"{path}: a parameter set needs 'model' and 'params'")
     if doc["model"] != model:
         raise ConfigError("param_set", f"set '{name}' is for model '{doc['model']}', not '{model}'")
+    idf = doc.get("identified")
+    if isinstance(idf, Mapping) and idf.get("verdict") == "NOT IDENTIFIED" and not accept_unidentified:
+        missing = idf.get("core_not_identified") or {}
+        why = "; ".join(f"{k}: {w}" for k, w in missing.items()) if isinstance(missing, Mapping) else str(missing)
+        raise ConfigError("param_set", f"set '{name}' is NOT IDENTIFIED ({why or 'see its identified block'}): "
+                                       f"set accept_unidentified: true beside param_set to use it anyway")
     return from_mapping(PLANTS.resolve(model).Params, doc["params"], f"{name}.params")
 
 

@@ -71,6 +71,8 @@ class RunParams(ParamSet):
 @dataclass(frozen=True)
 class PlantSection(ParamSet):
     param_set: str = pfield(doc="named TRUE parameter set of the simulated plant (config/plants)", runtime=False)
+    accept_unidentified: bool = pfield(False, doc="take a param_set that ./ehs identify wrote as NOT IDENTIFIED "
+                                       "(refused otherwise)", runtime=False)
     substeps: int = pfield(1, doc="RK4 sub-steps per sample (chosen by a convergence check)", lo=1, hi=10000)
     initial_angle: float = pfield(0.0, doc="initial angle (inside the actuator's stroke)", unit="rad",
                                   runtime=False)
@@ -152,6 +154,7 @@ class ModelChoice:
     type: str
     param_set: str
     params: Any
+    accept_unidentified: bool = False      # the section takes a set ./ehs identify wrote as NOT IDENTIFIED
 
     @property
     def model(self):
@@ -192,13 +195,16 @@ def _model_choice(sec: dict, path: str, type_key: str, model_type: str | None = 
     set_name = sec.pop("param_set", None)
     if set_name is None:
         raise ConfigError(f"{path}.param_set", f"missing; sets for '{mtype}': {', '.join(param_set_names(mtype))}")
+    accept = sec.pop("accept_unidentified", False)
+    if not isinstance(accept, bool):
+        raise ConfigError(f"{path}.accept_unidentified", f"true or false; got {accept!r}")
     try:
-        base = load_param_set(set_name, mtype)
+        base = load_param_set(set_name, mtype, accept_unidentified=accept)
     except ConfigError as e:
         raise ConfigError(f"{path}.param_set", e.message) from None
     over = sec.pop("params", {}) or {}
     params = from_mapping(PLANTS.resolve(mtype).Params, over, f"{path}.params", base=base)
-    return ModelChoice(mtype, set_name, params), sec
+    return ModelChoice(mtype, set_name, params, accept), sec
 
 
 def _algo(sec: dict, path: str, registry, default_type: str | None = None):
@@ -273,7 +279,8 @@ def plant_config(d: Mapping) -> PlantConfig:
     psec = _section(d, "plant", "")
     true_over = psec.pop("params", {}) or {}
     plant = from_mapping(PlantSection, psec, "plant")
-    true, _ = _model_choice({"param_set": plant.param_set, "params": true_over}, "plant", "type", nominal.type)
+    true, _ = _model_choice({"param_set": plant.param_set, "accept_unidentified": plant.accept_unidentified,
+                             "params": true_over}, "plant", "type", nominal.type)
     model = true.model
     if plant.input_limit > model.default_input_limit:
         raise ConfigError("plant.input_limit", f"must lie within the actuator's range {model.default_input_limit:g} "
@@ -387,6 +394,9 @@ def _model_specs(prefix: str, choice: ModelChoice, with_type: bool) -> list[Para
     if with_type:
         out.append(_selector(f"{prefix}.type", choice.type, "model of the plant (2.6) or (2.15)", PLANTS.names()))
     out.append(ParamSpec(f"{prefix}.param_set", str, choice.param_set, "named parameter set (config/plants)",
+                         "", None, None, None, False))
+    out.append(ParamSpec(f"{prefix}.accept_unidentified", bool, choice.accept_unidentified,
+                         "take a param_set that ./ehs identify wrote as NOT IDENTIFIED (refused otherwise)",
                          "", None, None, None, False))
     cls = PLANTS.resolve(choice.type)
     rows = specs(type(choice.params), f"{prefix}.params.", choice.params)

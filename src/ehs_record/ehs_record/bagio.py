@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -128,6 +129,8 @@ class BagRun:
     sensors: dict                # k -> (angle, p1, p2)
     topics: dict                 # topic -> message count
     dt: float = 0.0              # the sample period [s] (sample_period)
+    command_modes: tuple = ()    # ehs_msgs/ActuatorCommand modes seen on ehs/command (0 valve V, 1 pump rad/s)
+    safe_reasons: dict = field(default_factory=dict)   # why the controller was safe -> its samples
 
     def error(self):
         """Tracking error per controller sample: true angle when the bag has truth, else measured."""
@@ -438,6 +441,8 @@ def read_run(path: str | Path) -> BagRun:
         counts: dict = {}
         batches = []
         controller = None
+        modes: set = set()
+        reasons: dict = {}
         for c, _t, raw in msgs:
             topic = rel(c.topic)
             counts[topic] = counts.get(topic, 0) + 1
@@ -446,6 +451,12 @@ def read_run(path: str | Path) -> BagRun:
                 cs[m.sample] = (_stamp(m.header), m.reference, m.tracking_error, m.command, m.command_raw,
                                 bool(m.saturated), bool(m.safe_state))
                 controller = controller or m.controller
+                if m.safe_state:
+                    # the cause without its sample number, so that one latch counts as one reason
+                    why = re.sub(r"\bsample \d+", "sample N", m.reason or "(no reason given)")
+                    reasons[why] = reasons.get(why, 0) + 1
+            elif topic == "ehs/command" and counts[topic] <= 20:
+                modes.add(int(ts.deserialize_cdr(raw, c.msgtype).mode))
             elif topic == "ehs/truth":
                 m = ts.deserialize_cdr(raw, c.msgtype)
                 truth[m.sample] = (m.x1, m.x2, m.d1, m.d2)
@@ -484,7 +495,8 @@ def read_run(path: str | Path) -> BagRun:
     return BagRun(
         path=str(p), label=label, metadata=meta, t=[k * dt for k in ks], k=ks, r=list(cols[1]), dt=dt,
         e_meas=list(cols[2]), u=list(cols[3]), u_raw=list(cols[4]), saturated=list(cols[5]), safe=list(cols[6]),
-        controller=controller, truth=truth or None, estimates=est, sensors=sens, topics=counts)
+        controller=controller, truth=truth or None, estimates=est, sensors=sens, topics=counts,
+        command_modes=tuple(sorted(modes)), safe_reasons=reasons)
 
 
 def _as_stamp(t: float) -> float:

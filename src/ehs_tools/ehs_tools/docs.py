@@ -228,6 +228,8 @@ def parameters_md() -> str:
           f"| `model.type` | str | required |  | {plants} | read-only | model of the plant "
           "(2.6) or (2.15) |",
           "| `model.param_set` | str | required |  |  | read-only | named parameter set (config/plants) |",
+          "| `model.accept_unidentified` | bool | false |  |  | read-only | take a param_set that ./ehs identify "
+          "wrote as NOT IDENTIFIED (refused otherwise) |",
           "| `model.params.*` |  |  |  |  | yes | overrides of the set's values |", ""]
     L += ["## `ehs_plant` - the simulated plant (plant_node; the sim I/O of rt_loop)", ""]
     L += group("the true plant", schema.PlantSection, "plant.",

@@ -72,18 +72,59 @@ def _declared_load(meta: dict) -> tuple:
         return None
 
 
-def records_from_bag(path: str, skip: float, min_len: int) -> list:
-    """The bag's contiguous stretches of samples with a command and valid sensors, after ``skip`` s."""
+MODEL_OF_MODE = {0: "valve", 1: "eha"}         # ehs_msgs/ActuatorCommand.mode -> the plant model it drives
+
+
+def bag_model(run) -> tuple:
+    """(model, how it is known) of the plant a bag recorded: its scenario's model type where the bag stores
+    its parameters (an ehs bag), else the mode of its commands (valve voltage or pump speed: any bag of the
+    graph, a stock ``ros2 bag record`` too); (None, "") when it holds neither."""
+    p = run.metadata.get("ehs.parameters")
+    if isinstance(p, dict):
+        for path in (("plant", "true", "type"), ("plant", "nominal", "type"), ("controller", "nominal", "type")):
+            v = p
+            for key in path:
+                v = v.get(key) if isinstance(v, dict) else None
+            if isinstance(v, str):
+                return v, f"its scenario's model ({'.'.join(path)})"
+    modes = {MODEL_OF_MODE.get(m) for m in run.command_modes}
+    if len(modes) == 1 and None not in modes:
+        kind = modes.pop()
+        return kind, f"its commands' mode ({'pump speed' if kind == 'eha' else 'valve voltage'} on ehs/command)"
+    return None, ""
+
+
+def records_from_bag(path: str, skip: float, min_len: int, model: str | None = None, excluded: dict | None = None) -> list:
+    """The bag's contiguous stretches of samples with a command and valid sensors, after ``skip`` s.
+    ``model``: the plant the fit assumes - a bag of another plant is an IdentifyError naming both.  The
+    samples left out go to ``excluded[path]``: those the controller answered in its safe state (the
+    guard or the actuator had latched: their command is not what the plant got), by reason, and those
+    without valid sensors (issue 30: a bag recorded while the guard tripped was fitted on what was left
+    without a word about it)."""
     run = bagio.read_run(path)
+    if model is not None:
+        kind, how = bag_model(run)
+        if kind is not None and kind != model:
+            raise IdentifyError(f"{path}: a bag of the {kind} plant ({how}), not of the {model} model that "
+                                f"--model {model} fits")
     dt = run.dt
     u = dict(zip(run.k, run.u))
     safe = dict(zip(run.k, run.safe))
-    ks = [k for k in run.k if k * dt >= skip and k in run.sensors and not safe[k]
+    after = [k for k in run.k if k * dt >= skip]
+    unsafe = [k for k in after if safe[k]]
+    ks = [k for k in after if k in run.sensors and not safe[k]
           and all(math.isfinite(v) for v in run.sensors[k]) and math.isfinite(u[k])]
+    if excluded is not None:
+        excluded[str(path)] = {"samples": len(run.k), "after_skip": len(after), "usable": len(ks),
+                               "safe_state": len(unsafe), "safe_reasons": dict(run.safe_reasons),
+                               "invalid_or_missing": len(after) - len(unsafe) - len(ks)}
     pieces = ident.contiguous(ks, min_len)
     if not pieces:
+        why = (f"; {len(unsafe)} were answered in the safe state ("
+               + "; ".join(f"{n} x {r}" for r, n in sorted(run.safe_reasons.items(), key=lambda x: -x[1])[:3]) + ")"
+               if unsafe else "")
         raise IdentifyError(f"{path}: no stretch of {min_len} consecutive samples with a command and valid sensors "
-                            f"after {skip:g} s (samples: {len(run.k)}, usable: {len(ks)})")
+                            f"after {skip:g} s (samples: {len(run.k)}, usable: {len(ks)}{why})")
     sha = bag_sha256(Path(path))
     out = []
     for i, (a, b) in enumerate(pieces):
@@ -223,9 +264,24 @@ def plot_validation(v: dict, rec: ident.Record, path: Path) -> None:
     plt.close(fig)
 
 
+# The parameters a set must have identified to be headed IDENTIFIED (issue 30): what the controllers'
+# nominal models and the dead-zone compensation read.  The Stribeck slopes, the gravity torque and the
+# displacement are reported as the others, but a set does not stand or fall by them.
+CORE = {"eha": ("J", "B", "A_f", "C_t", "beta_e", "dead_band", "motor_tc"),
+        "valve": ("J", "B", "tau_c", "beta_e", "C_t", "k_t")}
+
+
+def verdict(kind: str, judged: dict) -> tuple:
+    """("IDENTIFIED" | "NOT IDENTIFIED", {core parameter: why not}) of a fit's judged estimates: identified
+    when every core parameter the fit estimated is (a parameter held fixed is not the fit's to vouch for)."""
+    missing = {k: judged[k]["why_not"] for k in CORE[kind] if k in judged and not judged[k]["identified"]}
+    return ("NOT IDENTIFIED" if missing else "IDENTIFIED"), missing
+
+
 def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_name: str, fx, load: tuple,
-                  recs: list, vals: list, judged: dict) -> dict:
+                  recs: list, vals: list, judged: dict, excluded: dict | None = None) -> dict:
     params = fx.param_set_values(res.theta, load)
+    head, missing = verdict(fx.kind, judged)
     last = res.stages[-1]
     m, r, sign = load
     bags = {}
@@ -237,11 +293,15 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
         key = {"J": "J_total", "tau_g": "tau_gravity"}.get(k, k) if fx.kind == "eha" else k
         est[key] = dict(j)
     identified = {
+        "verdict": head,
+        "core": [k for k in CORE[fx.kind] if k in judged],
+        "core_not_identified": missing,
         "tool": "ehs identify (docs/identification.md)", "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "git_commit": bagio.git_commit(mark_dirty=True), "prior": prior_name,
         "model": {"eha": "eha (2.9)-(2.14) + drive dead band", "valve": "valve (2.1)-(2.6) + valve dead band"}[fx.kind]
         + (" and lag (--motor-lag)" if fx.lag else ""),
         "bags": list(bags.values()),
+        "excluded": excluded or {},
         "declared_load": ({"m_load": m, "r_drum": r, "load_sign": sign, "J_A": "J_total - m_load r_drum^2",
                            "m_load_from_tau_gravity": (res.theta["tau_g"] / (sign * GRAVITY * r)) if r > 0 else None}
                           if fx.kind == "eha" else None),
@@ -268,8 +328,15 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
                      f"(prior {prior_name}; see 'identified')",
            "params": params, "identified": json.loads(jsonio.dumps(identified))}
     out.parent.mkdir(parents=True, exist_ok=True)
-    header = (f"# {name}: IDENTIFIED by ./ehs identify (docs/identification.md) - select it with param_set: {name}.\n"
-              f"# Provenance, intervals, what the data could not identify and the validation: 'identified' below.\n")
+    if missing:
+        header = (f"# {name}: NOT IDENTIFIED - ./ehs identify (docs/identification.md) could not identify "
+                  f"{', '.join(missing)} from these bags.\n"
+                  f"# param_set: {name} refuses it unless the section says accept_unidentified: true.  The reasons, "
+                  f"the intervals and the validation: 'identified' below.\n")
+    else:
+        header = (f"# {name}: IDENTIFIED by ./ehs identify (docs/identification.md) - select it with param_set: "
+                  f"{name}.\n# Provenance, intervals, what the data could not identify and the validation: "
+                  f"'identified' below.\n")
     out.write_text(header + yaml.safe_dump(doc, sort_keys=False, width=110))
     report.mkdir(parents=True, exist_ok=True)
     for v in vals:
@@ -285,11 +352,24 @@ def _fmt(v) -> str:
 
 
 def report_md(name: str, out: Path, idf: dict, params: dict) -> str:
-    L = [f"# Identification: {name}", "",
+    miss = idf["core_not_identified"]
+    if miss:
+        verdict_line = (f"**NOT IDENTIFIED**: " + "; ".join(f"{k}: {w}" for k, w in miss.items())
+                        + f".  `param_set: {name}` refuses this set unless the section says `accept_unidentified: true`.")
+    else:
+        verdict_line = f"**IDENTIFIED**: every core parameter ({', '.join(idf['core'])})."
+    L = [f"# Identification: {name}", "", verdict_line, "",
          f"Parameter set: `{out}` (select it with `param_set: {name}`).  Prior (the fixed geometry and the "
          f"start): `{idf['prior']}`.  {idf['date']}, commit {idf['git_commit'][:10] or 'unknown'}.", "",
          "## Data", "", "| bag | sha256 | samples used |", "|---|---|---|"]
     L += [f"| `{b['path']}` | `{b['sha256'][:16]}` | {b['samples']} |" for b in idf["bags"]]
+    for path, x in idf.get("excluded", {}).items():
+        if x["safe_state"] or x["invalid_or_missing"]:
+            L.append("")
+            L.append(f"Left out of `{path}`: {x['safe_state']} samples answered in the safe state"
+                     + (" (" + "; ".join(f"{n} x {r}" for r, n in x["safe_reasons"].items()) + ")"
+                        if x["safe_reasons"] else "")
+                     + f", {x['invalid_or_missing']} without valid sensors; {x['usable']} of {x['after_skip']} used.")
     L += ["", "## Estimates", "",
           "95 % intervals from the output-error fit's Jacobian (s^2 (J^T J)^-1, the segments' initial states "
           "included).  They hold for this model structure; they do not contain the bias of a wrong structure "
@@ -389,12 +469,23 @@ def main(argv=None) -> int:
         stages = tuple(int(x) for x in a.segments.split(","))
         if not stages or min(stages) < 2:
             raise IdentifyError("--segments: lengths of at least 2 samples")
-        recs = []
+        recs, excluded = [], {}
         for b in a.bags:
-            recs += records_from_bag(b, a.skip, 4 * max(stages))
+            recs += records_from_bag(b, a.skip, 4 * max(stages), a.model, excluded)
         vrecs = []
         for b in a.validate:
-            vrecs += records_from_bag(b, a.skip, 100)
+            vrecs += records_from_bag(b, a.skip, 100, a.model)
+        for path, x in excluded.items():
+            if x["safe_state"] or x["invalid_or_missing"]:
+                log(f"identify: {path}: left out {x['safe_state']} samples answered in the safe state"
+                    + (" (" + "; ".join(f"{n} x {r}" for r, n in x["safe_reasons"].items()) + ")"
+                       if x["safe_reasons"] else "")
+                    + f" and {x['invalid_or_missing']} without valid sensors; {x['usable']} of {x['after_skip']} used")
+    except (IdentifyError, ConfigError, ValueError, bagio.BagError) as e:
+        # the input: the bags, the options, the prior - refused before any fit (exit 2)
+        print(f"ehs identify: {e}", file=sys.stderr)
+        return 2
+    try:
         declared = next((r.meta["load"] for r in recs if r.meta.get("load")), None) or (0.0, 0.05, 1.0)
         load = (a.load_mass if a.load_mass is not None else declared[0],
                 a.drum_radius if a.drum_radius is not None else declared[1],
@@ -414,7 +505,7 @@ def main(argv=None) -> int:
                 f"{v['nrmse']['identified']['p1']:.1f} %, p2 {v['nrmse']['identified']['p2']:.1f} % "
                 f"(prior set: {v['nrmse']['prior']['angle']:.1f} / {v['nrmse']['prior']['p1']:.1f} / "
                 f"{v['nrmse']['prior']['p2']:.1f} %)")
-        summary = write_outputs(out, report, name, res, prior_name, fx, load, recs, vals, judged)
+        summary = write_outputs(out, report, name, res, prior_name, fx, load, recs, vals, judged, excluded)
     except (IdentifyError, ConfigError, ValueError, bagio.BagError) as e:
         print(f"ehs identify: {e}", file=sys.stderr)
         return 1
@@ -425,6 +516,11 @@ def main(argv=None) -> int:
             print(f"{k:12s} {e['value']:12.5g} +- {e['ci95']:.3g} {e['unit']:12s} "
                   f"{'' if e['identified'] else 'NOT IDENTIFIED: ' + e['why_not']}")
         print(f"wrote {out} and {report}/report.md")
+    idf = summary["identified"]
+    if idf["core_not_identified"]:
+        print(f"ehs identify: NOT IDENTIFIED: {', '.join(idf['core_not_identified'])} (the file says so; param_set: "
+              f"{name} refuses it unless the section says accept_unidentified: true)", file=sys.stderr)
+        return 1
     return 0
 
 
