@@ -114,3 +114,27 @@ def test_the_verdict_is_the_core_parameters_and_a_not_identified_set_is_refused_
         where["accept_unidentified"] = "yes"
         with pytest.raises(ConfigError, match="accept_unidentified"):
             load_scenario(str(write_doc(d, tmp_path / f"bad_{section}.yaml")))
+
+
+def test_each_output_error_stage_shows_its_progress_against_its_budget(tmp_path):
+    """Issue 30: 12.5 minutes with no progress shown between the stage lines.  Each stage logs a bar of
+    its evaluations against the budget, the cost, the time so far and the most it can still take (at
+    least its first and its last evaluation, else one line per 2 s)."""
+    import numpy as np
+
+    from conftest import short_scenario
+    from ehs_core.files import load_param_set
+    from ehs_runtime.runners import run
+    from ehs_runtime.scenario import load_scenario
+    from ehs_tools import ident
+    scn = load_scenario(short_scenario(tmp_path, 2.0, "ident_eha_multisine.yaml"))
+    log = run(scn)
+    rec = ident.Record("ms", scn.plant.run.dt, np.array(log.u), np.array(log.y), np.array(log.p1), np.array(log.p2))
+    lines = []
+    ident.identify([rec.piece(500, rec.n)], ident.EHAFixed(load_param_set("eha_bench_derived", "eha")),
+                   stages=(10, 20), max_nfev=3, budget=1000, log=lines.append)
+    bars = [ln for ln in lines if "evaluation" in ln]
+    for stage in ("stage 1/2 (segments of 10)", "stage 2/2 (segments of 20)"):
+        mine = [ln for ln in bars if stage in ln]
+        assert mine and "evaluation 1/3" in mine[0] and "at most ~" in mine[0], bars
+        assert "[####################] evaluation 3/3" in mine[-1], bars

@@ -36,6 +36,7 @@ written for arrays (:func:`eha_rhs`; a test holds the two equal).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -536,10 +537,25 @@ RES_CAP = 1e6                          # the largest residual (in noise units) a
 
 def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int, window: int,
                  substeps: int, max_nfev: int = 60, defect_weight: float = 3.0, x0_init: dict | None = None,
-                 budget: int = 0, log=None) -> OutputError:
+                 budget: int = 0, log=None, label: str = "") -> OutputError:
     """Step 2 (module docstring): multiple shooting, least_squares over the free parameters and every
-    segment's initial state."""
+    segment's initial state.  ``log`` gets a progress line at most every 2 s: the evaluations against the
+    budget as a bar, the cost, the time so far and, at the pace so far, the time to the budget (the most
+    the stage can take; it ends sooner when it converges)."""
     from scipy.optimize import least_squares
+    prog = {"n": 0, "t0": time.perf_counter(), "shown": 0.0}
+
+    def progress(cost: float) -> None:
+        prog["n"] += 1
+        now = time.perf_counter() - prog["t0"]
+        if log is None or (1 < prog["n"] < max_nfev and now - prog["shown"] < 2.0):
+            return                               # the first, the last, and one a 2 s between
+        prog["shown"] = now
+        n = prog["n"]
+        bar = "#" * round(20 * min(n, max_nfev) / max_nfev)
+        left = now / n * max(max_nfev - n, 0)
+        log(f"  {label}[{bar:<20}] evaluation {n}/{max_nfev}, cost {cost:.4g}, {now:.0f} s"
+            + (f", at most ~{left:.0f} s more" if n < max_nfev else ""))
 
     seg = segments(recs, L, window, fx, budget)
     if x0_init:
@@ -585,7 +601,9 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
         res = np.concatenate([lane_major(out - seg.y).ravel(), d.T.ravel()])
         # a simulation that diverged (a trial step into a stiff corner) is a large, finite residual: not
         # inf/NaN, and not so large that the cost overflows
-        return np.clip(np.where(np.isfinite(res), res, RES_CAP), -RES_CAP, RES_CAP)
+        res = np.clip(np.where(np.isfinite(res), res, RES_CAP), -RES_CAP, RES_CAP)
+        progress(0.5 * float(res @ res))
+        return res
 
     m_data = nl * 3 * L
     m = m_data + ns * len(chain)
@@ -762,7 +780,7 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
         # records of a drive without lag, and the next stage's simulation diverged)
         f = tuple(k for k in free if k not in held and not (k == "motor_tc" and si == 0 and len(stages) > 1))
         oe = output_error(recs, fx, theta, f, sig, L, window, substeps, max_nfev=max_nfev, x0_init=x0,
-                          budget=budget, log=log)
+                          budget=budget, log=log, label=f"stage {si + 1}/{len(stages)} (segments of {L}) ")
         theta, x0 = dict(oe.theta), oe.x0
         out.append(oe)
         # the next stage weighs each channel by this one's residual (the maximum-likelihood weighting
