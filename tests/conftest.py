@@ -16,6 +16,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
 
+# rt_loop with its missed-tick latch off (both rules: a run of misses, and their rate), for a test about
+# something else that a stall of this VM must not end (the latch has tests of its own)
+LATCH_OFF = ["-p", "ehs_rt:thresholds.max_consecutive_misses:=100000", "-p", "ehs_rt:thresholds.miss_rate_trip_pct:=0.0"]
+
 # One DDS domain per test session, so that tests never talk to another graph on this machine.
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(30, 200)))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -12,7 +12,7 @@ import uuid
 
 import pytest
 
-from conftest import executable, short_scenario, wait_for
+from conftest import LATCH_OFF, executable, short_scenario, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -21,7 +21,7 @@ def _rt(scn, *args):
     # these tests are about the recording: a stall of this VM of 10 ms or more (the bare loop sees them too)
     # would latch the loop and end it with exit 4, a safe end with every sample still recorded
     return [executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file", str(scn),
-            "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000", *args]
+            *LATCH_OFF, *args]
 
 
 def _bag_samples(bag):

@@ -3,6 +3,8 @@ import time
 
 import pytest
 
+from conftest import LATCH_OFF
+
 
 def _rt_loop(*args, timeout=60):
     import subprocess
@@ -17,7 +19,7 @@ def test_rt_loop_on_the_bridge_and_emulator_runs_and_exits_cleanly():
     # a stall of this VM must not trip the loop's latch or the bridge's 20-ms watchdogs: a clean run and
     # exit is what is tested (the latch and the watchdogs have tests of their own)
     r = _rt_loop("--params-file", str(find_config("scenarios/hw_emulated_rt_ch6a_esmobc.yaml")),
-                 "-p", "ehs_rt:seconds:=0.5", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000",
+                 "-p", "ehs_rt:seconds:=0.5", *LATCH_OFF,
                  "-p", "ehs_bridge:safety.command_timeout:=1.0", "-p", "ehs_bridge:safety.sensor_timeout:=1.0",
                  "-p", "ehs_bridge:safety.board_timeout:=2.0")
     out = r.stdout + r.stderr
@@ -134,7 +136,7 @@ def test_the_sim_rt_loop_has_an_estop_and_a_reset(ros, tmp_path):
                           str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
                           "-p", "ehs_rt:seconds:=10.0",
                           # a stall of this VM must not latch the loop by itself: the e-stop is tested
-                          "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000"],
+                          *LATCH_OFF],
                          stdout=open(log, "w"), stderr=subprocess.STDOUT)
     n = ros.node("rt_sim_estop_client")
     seen = []
@@ -190,7 +192,7 @@ def test_a_parameter_storm_on_the_rt_loop_is_answered_and_leaves_the_executor_fr
     log = tmp_path / "rt.log"
     p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
                           str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
-                          "-p", "ehs_rt:seconds:=20.0", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000"],
+                          "-p", "ehs_rt:seconds:=20.0", *LATCH_OFF],
                          stdout=open(log, "w"), stderr=subprocess.STDOUT)
     n = ros.node("rt_storm_client")
     name = "telemetry_budget_us"

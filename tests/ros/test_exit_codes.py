@@ -11,7 +11,7 @@ import subprocess
 
 import pytest
 
-from conftest import call_service, executable, scenario_copy, start_node, stop_all, wait_for
+from conftest import LATCH_OFF, call_service, executable, scenario_copy, start_node, stop_all, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -107,7 +107,7 @@ def test_a_composed_loop_that_ends_in_its_e_stop_exits_4(ros):
     from ehs_core.files import find_config
     p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
                           str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
-                          "-p", "ehs_rt:seconds:=6.0", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000"],
+                          "-p", "ehs_rt:seconds:=6.0", *LATCH_OFF],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     n = ros.node("rt_exit_code_client")
     try:

@@ -329,3 +329,39 @@ def test_a_cpu_latency_request_that_cannot_be_made_warns_and_the_loop_goes_on(tm
     with CpuLatencyRequest(0, path=str(tmp_path / "no_such_device")) as pm:
         assert not pm.held
         assert "cpu_dma_latency 0 us not applied" in pm.warning and "No such file" in pm.warning
+
+
+def test_a_starved_loop_trips_on_its_miss_rate_though_no_run_reaches_the_consecutive_limit(tmp_path, monkeypatch):
+    """Issue 31's soak: a loop starved by a busy machine missed ticks in runs of 3-24 (no 10 in a row for
+    seconds), its held commands drove the valve plant past the supply pressure and the controller's output
+    went NaN 4 s later.  Every third tick costing 2.5 ms here: runs of one or two misses, far from 10 in a
+    row - the miss rate (30 % of the last 200 ticks) trips, and from then on only the safe value."""
+    from conftest import short_scenario
+    from ehs_runtime.rt import RtLoop, RtParams
+    from ehs_runtime.scenario import load_scenario
+    clock = _VirtualTime(monkeypatch)
+    scn = load_scenario(short_scenario(tmp_path, duration=1.0, name="ch4_slow_desmo_bc.yaml"))
+    loop = RtLoop.offline(scn.plant, scn.controller, RtParams())
+    step, sent, tripped_at = loop.control, [], []
+
+    def starved(m):
+        clock.spend(2.5e-3 if m.k % 3 == 0 and m.k >= 100 else 0.2e-3)
+        return step(m)
+    loop.control = starved
+    real_advance = loop.io.plant.advance
+    loop.io.plant.advance = lambda u: (sent.append(u), real_advance(u))
+    loop.on_trip = lambda reason: tripped_at.append(len(sent))
+    res = loop.run()
+    assert res["max_consecutive_missed"] < 10, res["max_consecutive_missed"]
+    assert "of the last 200 ticks missed" in res["latched"] and "limit 30 %" in res["latched"], res["latched"]
+    assert res["max_miss_rate_pct"] >= 30.0
+    # not before the window is full (200 ticks), and within it once the starving began at sample 100
+    assert len(tripped_at) == 1 and 199 <= tripped_at[0] <= 100 + 200, tripped_at
+    assert all(u == 0.0 for u in sent[tripped_at[0]:]), sent[tripped_at[0]:][:10]
+    # the same loop with the rate trip off (0) does not latch
+    clock2 = _VirtualTime(monkeypatch)
+    from ehs_runtime.timing import TimingThresholds
+    loop2 = RtLoop.offline(scn.plant, scn.controller, RtParams(thresholds=TimingThresholds(miss_rate_trip_pct=0.0)))
+    step2 = loop2.control
+    loop2.control = lambda m: (clock2.spend(2.5e-3 if m.k % 3 == 0 and m.k >= 100 else 0.2e-3), step2(m))[1]
+    assert not loop2.run()["latched"]

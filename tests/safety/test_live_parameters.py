@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from conftest import SCENARIOS as DIR
+from conftest import LATCH_OFF, SCENARIOS as DIR
 from ehs_core.signals import Measurement
 
 N = 400                 # samples per run
@@ -328,7 +328,7 @@ def test_rt_loop_applies_its_live_parameters_set_through_ros(ros, tmp_path):
     log = tmp_path / "rt.log"
     p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
                           str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
-                          "-p", "ehs_rt:seconds:=20.0", "-p", "ehs_rt:thresholds.max_consecutive_misses:=100000"],
+                          "-p", "ehs_rt:seconds:=20.0", *LATCH_OFF],
                          stdout=open(log, "w"), stderr=subprocess.STDOUT)
     n = ros.node("rt_live_params")
     got, windows = [], []

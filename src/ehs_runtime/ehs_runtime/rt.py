@@ -384,8 +384,7 @@ class RtLoop:
 
     def _check_trip(self, k: int) -> None:
         if self.stats.tripped and not self.latched:
-            self.latched = (f"{self.stats.consecutive} consecutive missed ticks at sample {k}: "
-                            f"output at its safe value")
+            self.latched = f"{self.stats.trip_reason()} at sample {k}: output at its safe value"
             self.io.write(self.safe_value, None)
             self.u_out = self.safe_value
             if self.on_trip is not None:

@@ -29,6 +29,10 @@ class TimingThresholds(ParamSet):
     max_consecutive_misses: int = pfield(10, doc="after this many missed ticks in a row the output goes to its "
                                          "safe value and the fault latches (at most 10 M: ~3 h at 1 kHz)", lo=1,
                                          hi=10_000_000)
+    miss_rate_trip_pct: float = pfield(30.0, doc="... and so it does when this share of the last miss_rate_ticks "
+                                       "ticks missed, in runs however short (a starved loop holds its commands "
+                                       "too often for a 1-kHz design; 0 = off)", lo=0.0, hi=100.0)
+    miss_rate_ticks: int = pfield(200, doc="the window of miss_rate_trip_pct [ticks]", lo=10, hi=100_000)
 
 
 def percentile(values, q: float) -> float:
@@ -117,6 +121,9 @@ class LoopStats:
         self.missed = 0
         self.consecutive = 0
         self.max_consecutive = 0
+        self._flags: deque = deque()         # missed (1) or not (0), the last th.miss_rate_ticks ticks
+        self._flag_sum = 0
+        self.max_rate_pct = 0.0               # the most of a full miss_rate_ticks window that missed [%]
         self._reset_window()
         self.all_late = StreamingQuantiles()
         self.all_latency = StreamingQuantiles()
@@ -136,6 +143,7 @@ class LoopStats:
         self.ticks += 1
         self.w_ticks += 1
         missed = lateness > self.period or lateness + busy > 2 * self.period
+        self._flag(missed)
         if missed:
             self.missed += 1
             self.w_missed += 1
@@ -170,12 +178,34 @@ class LoopStats:
         self.w_ticks += 1
         self.missed += 1
         self.w_missed += 1
+        self._flag(True)
         self.consecutive += 1
         self.max_consecutive = max(self.max_consecutive, self.consecutive)
 
+    def _flag(self, missed: bool) -> None:
+        self._flags.append(1 if missed else 0)
+        self._flag_sum += 1 if missed else 0
+        while len(self._flags) > self.th.miss_rate_ticks:      # a live change of the window applies at once
+            self._flag_sum -= self._flags.popleft()
+        if missed and len(self._flags) >= self.th.miss_rate_ticks:
+            self.max_rate_pct = max(self.max_rate_pct, 100.0 * self._flag_sum / len(self._flags))
+
+    @property
+    def rate_tripped(self) -> bool:
+        """miss_rate_trip_pct of the last miss_rate_ticks ticks missed (a full window: not at the start; 0: off)."""
+        n, pct = self.th.miss_rate_ticks, self.th.miss_rate_trip_pct
+        return pct > 0.0 and len(self._flags) >= n and self._flag_sum >= pct / 100.0 * n
+
     @property
     def tripped(self) -> bool:
-        return self.consecutive >= self.th.max_consecutive_misses
+        return self.consecutive >= self.th.max_consecutive_misses or self.rate_tripped
+
+    def trip_reason(self) -> str:
+        """Why :attr:`tripped` holds."""
+        if self.consecutive >= self.th.max_consecutive_misses:
+            return f"{self.consecutive} consecutive missed ticks"
+        return (f"{self._flag_sum} of the last {len(self._flags)} ticks missed "
+                f"({100.0 * self._flag_sum / max(len(self._flags), 1):.0f} %, limit {self.th.miss_rate_trip_pct:g} %)")
 
     def window(self) -> dict:
         """Summary of the ticks since the last call [us, %], with a level: ok | warn | error."""
@@ -206,6 +236,7 @@ class LoopStats:
         return {"ticks": self.ticks, "missed": self.missed,
                 "missed_pct": 100.0 * self.missed / self.ticks if self.ticks else 0.0,
                 "max_consecutive_missed": self.max_consecutive,
+                "max_miss_rate_pct": self.max_rate_pct,
                 "jitter_p50_us": self.all_late.percentile(50) * us, "jitter_p99_us": self.all_late.percentile(99) * us,
                 "jitter_max_us": self.all_late.maximum * us,
                 "latency_p50_us": self.all_latency.percentile(50) * us,

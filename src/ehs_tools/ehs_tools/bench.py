@@ -45,10 +45,13 @@ TARGETS = {"loop_latency_p50_us": 100.0, "loop_latency_p99_us": 500.0, "loop_mis
 
 
 def no_own_trip(r: dict, bare: dict) -> bool:
-    """A latch of the consecutive-miss trip is the loop's fault only if the bare loop beside it did not
-    see a stall that long too (the loop's own threshold, TimingThresholds.max_consecutive_misses)."""
+    """A latch of the missed-tick trip is the loop's fault only if the bare loop beside it did not see as
+    long a stall (TimingThresholds.max_consecutive_misses) or as dense a run of misses
+    (miss_rate_trip_pct over miss_rate_ticks) too - the loop's own thresholds."""
     from ehs_runtime.timing import TimingThresholds
-    return not r.get("latched") or bare.get("max_consecutive_missed", 0) >= TimingThresholds().max_consecutive_misses
+    th = TimingThresholds()
+    return not r.get("latched") or bare.get("max_consecutive_missed", 0) >= th.max_consecutive_misses or \
+        bare.get("max_miss_rate_pct", 0.0) >= th.miss_rate_trip_pct
 
 
 def composed(scenario: str, seconds: float, prio: int, cpu: int, source: str = "sim", reader: bool = False,
@@ -309,7 +312,7 @@ def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool, obse
     # a stall of the machine must not latch the loop for the rest of an hour (its controller would sit in
     # the safe state, a lighter load than the one soaked): the latch is off, the misses are counted
     r = recorded(scenario, seconds, prio, cpu, observers=observers,
-                 rt={"thresholds": {"max_consecutive_misses": SOAK_LATCH_OFF}})
+                 rt={"thresholds": {"max_consecutive_misses": SOAK_LATCH_OFF, "miss_rate_trip_pct": 0.0}})
     num = lambda v: math.nan if v is None else v        # noqa: E731 - NaN comes back from JSON as null
     growth = num(r.get("rss_mb_end")) - num(r.get("rss_mb_60s"))
     r["rss_growth_after_60s_mb"] = growth
@@ -328,8 +331,8 @@ def soak(scenario: str, seconds: float, prio: int, cpu: int, as_json: bool, obse
     if as_json:
         print(jsonio.dumps({"soak": r, "checks": checks}, indent=2, default=str))
         return 0 if ok else 1
-    print(recorded_line(f"soak {Path(scenario).stem}", r) + f" (the consecutive-miss latch off: "
-          f"max_consecutive_misses {SOAK_LATCH_OFF})")
+    print(recorded_line(f"soak {Path(scenario).stem}", r) + f" (the missed-tick latch off: "
+          f"max_consecutive_misses {SOAK_LATCH_OFF}, miss_rate_trip_pct 0)")
     print(f"resident memory: start {num(r.get('rss_mb_start')):.1f} MB, after 60 s "
           f"{num(r.get('rss_mb_60s')):.1f} MB, end {num(r.get('rss_mb_end')):.1f} MB: growth after the "
           f"first minute {growth:.2f} MB ({'meets' if growth <= 10.0 else 'MISSES'} the 10 MB target)")
