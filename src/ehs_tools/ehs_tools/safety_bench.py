@@ -802,8 +802,9 @@ print(t0)
 """
 
 
-def process_cases(repeats: int, tmp: Path) -> dict:
-    """Each fault across the process boundary, ``repeats`` times (docs/can_protocol.md's bounds)."""
+def process_cases(repeats: int, tmp: Path, case: str = "") -> dict:
+    """Each fault across the process boundary, ``repeats`` times (docs/can_protocol.md's bounds);
+    ``case``: only the faults whose name contains it."""
     if _sim_board() is None:
         print("ehs bench-safety: processes: firmware/sim_board.py not found (run it from the checkout): skipped",
               file=sys.stderr)
@@ -813,6 +814,8 @@ def process_cases(repeats: int, tmp: Path) -> dict:
               "fault:hang": 51.0}
     out = {}
     for name, action, detector, _reason in PROCESS_FAULTS:
+        if case and case not in name:
+            continue
         times, reasons = [], set()
         for _ in range(repeats):
             ms, _who, reason = process_trial(tmp, action, lambda s: print(s, file=sys.stderr))
@@ -855,6 +858,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=20, help="injections per fault (default: %(default)s)")
     ap.add_argument("--only", choices=("bridge", "controller", "plant", "recorder", "processes"), action="append",
                     help="measure only these groups (repeatable)")
+    ap.add_argument("--case", default="", metavar="TEXT",
+                    help="processes: only the faults whose name contains TEXT, each --repeats times (without it "
+                         "at most 3: every trial starts the three processes); e.g. 'composed loop' for the e-stop "
+                         "through rt_loop")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--report", metavar="RESULT.json", default=None,
                     help="print the markdown table of a saved --json result and exit")
@@ -872,6 +879,13 @@ def main(argv=None) -> int:
         return 2
     from .experiment import isolate_graph
     isolate_graph(lambda s: print(s, file=sys.stderr))
+    if a.case and a.only != ["processes"]:
+        print("ehs bench-safety: --case selects process trials: give it with --only processes", file=sys.stderr)
+        return 2
+    if a.case and not any(a.case in name for name, *_ in PROCESS_FAULTS):
+        print(f"ehs bench-safety: --case {a.case!r}: no process fault's name contains it (have: "
+              f"{'; '.join(name for name, *_ in PROCESS_FAULTS)})", file=sys.stderr)
+        return 2
     groups = a.only or ["bridge", "controller", "plant", "recorder", "processes"]
     fns = {"bridge": bridge_cases, "controller": controller_cases, "plant": plant_cases,
            "recorder": recorder_cases, "processes": process_cases}
@@ -880,9 +894,10 @@ def main(argv=None) -> int:
         for g in groups:
             print(f"ehs bench-safety: {g} ...", file=sys.stderr)
             # the recorder's and the processes' trials start processes each: fewer of them
-            n = a.repeats if g not in ("recorder", "processes") else min(a.repeats, 8 if g == "recorder" else 3)
+            n = a.repeats if g not in ("recorder", "processes") or a.case else \
+                min(a.repeats, 8 if g == "recorder" else 3)
             try:
-                cases.update(fns[g](max(1, n), Path(d)))
+                cases.update(fns[g](max(1, n), Path(d), a.case) if g == "processes" else fns[g](max(1, n), Path(d)))
             except Exception as e:  # noqa: BLE001 - a group that fails loses neither the others' figures nor its reason
                 errors[g] = f"{type(e).__name__}: {e}"
                 print(f"ehs bench-safety: {g} FAILED: {errors[g]}", file=sys.stderr)
