@@ -176,3 +176,23 @@ def test_the_flow_estimate_is_stable_for_a_time_constant_below_half_a_sample():
     for _ in range(50):
         b = est.step(0.0, 1e6, 1e6, 130.0, 1e-3)
     assert math.isfinite(b) and b == pytest.approx(30.0, rel=1e-6)
+
+
+def test_the_true_d2_holds_the_drives_dead_band_share(tmp_path):
+    """Issue 31: truth() took the plant's derivative with the command while the plant integrated the
+    dead-zoned input, so the published true d2 left the dead band out.  A command inside the dead band
+    moves nothing: the true d2 then cancels the nominal input term g(u) u (the observers' model thinks the
+    command acts), and differs from the same plant's without a dead band by exactly that term."""
+    sim, scn = _plant(tmp_path, 31.4)
+    ref, _ = _plant(tmp_path, 0.0)
+    for _ in range(50):
+        sim.advance(0.0)
+        ref.advance(0.0)
+    sim.advance(25.0)                                   # inside the dead band: the drive delivers nothing
+    ref.advance(0.0)
+    assert sim.x == pytest.approx(ref.x, rel=1e-12)     # the same state: nothing was delivered
+    t_db, t_ref = sim.truth(), ref.truth()
+    nom = scn.plant.nominal.model
+    share = nom.g_in(t_db.x1, t_db.x3, 25.0) * 25.0      # what the nominal model says the command does
+    assert share != 0.0
+    assert t_db.d2 == pytest.approx(t_ref.d2 - share, rel=1e-9, abs=1e-9 * abs(share))
