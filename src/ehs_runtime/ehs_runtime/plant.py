@@ -47,7 +47,6 @@ class PlantSimulator:
         self.t = 0.0
         self.x = self.x0 = tuple(self.model.initial_state(p.initial_angle, p_mean=p.initial_p_mean))
         self.u = 0.0
-        self.w = 0.0                       # what the drive delivered of u (its dead band applied)
         self.sensors = SensorModel(self.cfg.sensors)
         self._measured = None
 
@@ -68,10 +67,17 @@ class PlantSimulator:
             return lambda t, x: deriv(t, x, u, D1(t), D2(t))
         return lambda t, x: deriv(t, x, u, D1(t), D2(t), TAU(t))
 
+    def _delivered(self, u: float) -> float:
+        """What the drive delivers of the command ``u`` now (its dead band, drifting or not, applied)."""
+        if self.db0 > 0.0 or self.db_rate:
+            return dead_zone(u, max(self.db0 + self.db_rate * self.t, 0.0))
+        return u
+
     def _f(self, t, x):
-        # the plant's own derivative: the input the drive delivered (issue 31: it was the command, so the
-        # true d2 of a drive with a dead band left out the dead band's share)
-        return self._rhs(self.w)(t, x)
+        # the plant's own derivative: with the input the drive delivers of the held command (issue 31: it
+        # was the command, so the true d2 of a drive with a dead band left out the dead band's share).  The
+        # command is self.u, whoever set it (advance, or a continuous-time runner)
+        return self._rhs(self._delivered(self.u))(t, x)
 
     def measure(self) -> Measurement:
         """The sensor sample at t_k.  Measured once per sample: a second call (a lockstep resend)
@@ -84,8 +90,8 @@ class PlantSimulator:
 
     def truth(self) -> PlantTruth:
         """True states and the true lumped disturbances of (2.6)/(2.15) w.r.t. the nominal model, for the
-        command ``u`` the plant was given: the true derivative is the plant's with what its drive delivered
-        (``w``), the nominal input term g(u) u the command's - so a drive's dead band is part of the true
+        command ``u`` the plant was given: the true derivative is the plant's with what its drive delivers of
+        it, the nominal input term g(u) u the command's - so a drive's dead band is part of the true
         d2, as it is of what an observer of the nominal model estimates (docs/deadzone.md)."""
         x = self.x
         xd = self._f(self.t, x)
@@ -104,10 +110,7 @@ class PlantSimulator:
         if not math.isfinite(u):
             u = 0.0           # never integrate a NaN input; the controller side reports it
         self.u, _ = self.limits.clip(u)
-        w = self.u
-        if self.db0 > 0.0 or self.db_rate:
-            w = dead_zone(self.u, max(self.db0 + self.db_rate * self.t, 0.0))   # what the drive delivers
-        self.w = w
+        w = self._delivered(self.u)                                              # what the drive delivers
         self.x = rk4(self._rhs(w), self.t, self.x, self.dt, self.substeps)
         self.k += 1
         self.t = self.k * self.dt          # no accumulated round-off in the time base
