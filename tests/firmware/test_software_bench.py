@@ -186,7 +186,7 @@ def _driven_untripped(ros_node, log: Path, tries: int = 3) -> None:
     this VM can trip the bridge's 20-ms watchdogs first (its latch opens the board's motor power): then
     the bridge is reset (one operator action) and the motor driven again, up to ``tries`` times; a fault
     injected into a tripped bench would test nothing."""
-    since = log.read_text().find("motor driven")
+    since = max(log.read_text().find("motor driven"), 0)            # 0: it never drove yet
 
     def tripped():
         return "motor power open" in log.read_text()[since:]
@@ -240,8 +240,11 @@ def test_a_board_side_fault_mid_run_stops_the_pump_on_the_board(ros, tmp_path, m
                                           stdout=open(log, "w"), stderr=subprocess.STDOUT, env=dict(os.environ))
         procs["controller"] = start_node("ehs_controllers", "controller_node", f, log=tmp_path / "c.log")
         procs["bridge"] = start_node("ehs_hw_bridge", "bridge_node", f, log=blog)
-        assert wait_for(lambda: len(seen) >= 2000 and "motor driven" in log.read_text(), timeout=90), \
-            (len(seen), log.read_text()[-1500:], blog.read_text()[-1500:])
+        # driven - or latched before it ever drove (a stall of this VM at the start tripped the board's
+        # 200-ms heartbeat watchdog once in CI): _driven_untripped resets the bench and drives it again
+        assert wait_for(lambda: len(seen) >= 2000 and ("motor driven" in log.read_text()
+                                                       or "fault latched on the board" in log.read_text()),
+                        timeout=90), (len(seen), log.read_text()[-1500:], blog.read_text()[-1500:])
         _driven_untripped(n, log)                                   # the MD03 holds a drive command now
         mark = len(log.read_text())
         ff.with_suffix(".tmp").write_text(fault)
