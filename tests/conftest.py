@@ -165,6 +165,36 @@ def stop_all(*procs, sig=signal.SIGINT, timeout=20):
             p.kill()
 
 
+def start_rt_loop_sim(log: Path, seconds: float) -> subprocess.Popen:
+    """rt_loop on the sim plant (ch4_slow_desmo_bc) in real time for ``seconds``, its missed-tick latch off
+    (LATCH_OFF: a stall of this VM must not end a test about something else), output to ``log``."""
+    from ehs_core.files import find_config
+    from ehs_tools.procs import popen_logged
+    return popen_logged([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
+                         str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
+                         "-p", f"ehs_rt:seconds:={seconds}", *LATCH_OFF], log)
+
+
+def write_sample_bag(path: Path, storage: str, n: int):
+    """A bag of ``n`` ControllerState samples 0 .. n-1 (1 ms apart) by the project's writer, a checkpoint
+    every 100; returns the writer, still open (the caller closes it, or leaves it as a killed one)."""
+    from rclpy.serialization import serialize_message
+
+    from ehs_msgs.msg import ControllerState
+    from ehs_record import bagio
+    from ehs_record.bagwriter import BagWriter
+    w = BagWriter(path, storage)
+    w.open()
+    conn = w.add_connection("/ehs/controller_state", "ehs_msgs/msg/ControllerState", bagio.typestore())
+    msg = ControllerState()
+    for k in range(n):
+        msg.sample = k
+        w.write(conn, 1_000_000_000 + k * 1_000_000, serialize_message(msg))
+        if k % 100 == 99:
+            w.checkpoint()
+    return w
+
+
 def run_to_exit(p, timeout=60):
     try:
         out, _ = p.communicate(timeout=timeout)

@@ -127,17 +127,11 @@ def test_the_sim_rt_loop_has_an_estop_and_a_reset(ros, tmp_path):
 
     from std_srvs.srv import Trigger
 
-    from conftest import call_service, executable, wait_for
-    from ehs_core.files import find_config
+    from conftest import call_service, start_rt_loop_sim, wait_for
     from ehs_msgs.msg import ControllerState
     from ehs_ros import topics
     log = tmp_path / "rt.log"
-    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
-                          str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
-                          "-p", "ehs_rt:seconds:=10.0",
-                          # a stall of this VM must not latch the loop by itself: the e-stop is tested
-                          *LATCH_OFF],
-                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    p = start_rt_loop_sim(log, 10.0)      # the latch off: the e-stop is tested
     n = ros.node("rt_sim_estop_client")
     seen = []
     n.create_subscription(ControllerState, topics.CONTROLLER_STATE,
@@ -187,13 +181,9 @@ def test_a_parameter_storm_on_the_rt_loop_is_answered_and_leaves_the_executor_fr
     from rcl_interfaces.srv import GetParameters, SetParameters
     from rclpy.qos import qos_profile_parameters
 
-    from conftest import call_service, executable, wait_for
-    from ehs_core.files import find_config
+    from conftest import call_service, start_rt_loop_sim, wait_for
     log = tmp_path / "rt.log"
-    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
-                          str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
-                          "-p", "ehs_rt:seconds:=20.0", *LATCH_OFF],
-                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    p = start_rt_loop_sim(log, 20.0)
     n = ros.node("rt_storm_client")
     name = "telemetry_budget_us"
 

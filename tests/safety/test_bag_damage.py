@@ -27,21 +27,8 @@ N = 350
 
 
 def _write(bag: Path, crc: bool = True) -> None:
-    from rclpy.serialization import serialize_message
-
-    from ehs_msgs.msg import ControllerState
-    from ehs_record import bagio
-    from ehs_record.bagwriter import BagWriter
-    w = BagWriter(bag, "mcap")
-    w.open()
-    conn = w.add_connection("/ehs/controller_state", "ehs_msgs/msg/ControllerState", bagio.typestore())
-    msg = ControllerState()
-    for k in range(N):
-        msg.sample = k
-        w.write(conn, 1_000_000_000 + k * 1_000_000, serialize_message(msg))
-        if k % 100 == 99:
-            w.checkpoint()
-    w.close()
+    from conftest import write_sample_bag
+    write_sample_bag(bag, "mcap", N).close()
     if not crc:                                   # as a writer that computes none (rosbags' own) leaves it
         from ehs_record.rawbag import MAGIC, _records
         f = bag / "bag.mcap"

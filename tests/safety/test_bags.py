@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import executable, run_to_exit, stop_all, wait_for
+from conftest import executable, run_to_exit, stop_all, wait_for, write_sample_bag
 
 pytestmark = pytest.mark.ros
 
@@ -178,28 +178,10 @@ def test_an_unwritable_or_existing_output_folder_is_a_clear_error(tmp_path, out,
 
 
 # ------------------------------------------------------------------------------------ bag-repair
-def _write_bag(path: Path, storage: str, n: int):
-    from ehs_msgs.msg import ControllerState
-    from ehs_record import bagio
-    from ehs_record.bagwriter import BagWriter
-    from rclpy.serialization import serialize_message
-    ts = bagio.typestore()
-    w = BagWriter(path, storage)
-    w.open()
-    conn = w.add_connection("/ehs/controller_state", "ehs_msgs/msg/ControllerState", ts)
-    msg = ControllerState()
-    for k in range(n):
-        msg.sample = k
-        w.write(conn, 1_000_000_000 + k * 1_000_000, serialize_message(msg))
-        if k % 100 == 99:
-            w.checkpoint()
-    return w
-
-
 @pytest.mark.parametrize("damage", ["half_a_chunk", "no_metadata", "no_end"])
 def test_bag_repair_rebuilds_the_end_of_an_mcap_bag_whose_writer_died(tmp_path, damage):
     bag = tmp_path / "bag"
-    w = _write_bag(bag, "mcap", 350)                      # 300 checkpointed, 50 in the open chunk
+    w = write_sample_bag(bag, "mcap", 350)                      # 300 checkpointed, 50 in the open chunk
     f = bag / "bag.mcap"
     if damage == "half_a_chunk":                          # the writer died while writing a chunk
         w.w.storage.close_chunk()
@@ -220,7 +202,7 @@ def test_bag_repair_rebuilds_the_end_of_an_mcap_bag_whose_writer_died(tmp_path, 
 
 def test_bag_repair_of_a_killed_sqlite3_bag_rolls_back_and_counts(tmp_path):
     bag = tmp_path / "bag"
-    _write_bag(bag, "sqlite3", 250)                       # 200 committed, 50 in the open transaction
+    write_sample_bag(bag, "sqlite3", 250)                       # 200 committed, 50 in the open transaction
     (bag / "metadata.yaml").unlink()
     shutil.copytree(bag, tmp_path / "copy")               # the files as a killed process leaves them
     r = subprocess.run([executable("ehs_record", "bag_repair"), str(tmp_path / "copy")], capture_output=True,

@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from conftest import LATCH_OFF, SCENARIOS as DIR
+from conftest import SCENARIOS as DIR
 from ehs_core.signals import Measurement
 
 N = 400                 # samples per run
@@ -321,15 +321,11 @@ def test_rt_loop_applies_its_live_parameters_set_through_ros(ros, tmp_path):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
-    from conftest import executable, stop_all, wait_for
-    from ehs_core.files import find_config
+    from conftest import start_rt_loop_sim, stop_all, wait_for
     from ehs_msgs.msg import ControllerState
     from ehs_ros import topics
     log = tmp_path / "rt.log"
-    p = subprocess.Popen([executable("ehs_bringup", "rt_loop"), "--ros-args", "--params-file",
-                          str(find_config("scenarios/ch4_slow_desmo_bc.yaml")), "-p", "run.mode:=realtime",
-                          "-p", "ehs_rt:seconds:=20.0", *LATCH_OFF],
-                         stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    p = start_rt_loop_sim(log, 20.0)
     n = ros.node("rt_live_params")
     got, windows = [], []
     n.create_subscription(ControllerState, topics.CONTROLLER_STATE, lambda m: got.append(m.sample), topics.TELEMETRY)
