@@ -94,6 +94,13 @@ def bag_model(run) -> tuple:
     return None, ""
 
 
+def left_out(x: dict) -> str:
+    """What records_from_bag left out of a bag (its ``excluded`` entry), for the log and the report."""
+    why = " (" + "; ".join(f"{n} x {r}" for r, n in x["safe_reasons"].items()) + ")" if x["safe_reasons"] else ""
+    return (f"{x['safe_state']} samples answered in the safe state{why}, {x['invalid_or_missing']} without valid "
+            f"sensors; {x['usable']} of {x['after_skip']} used")
+
+
 def records_from_bag(path: str, skip: float, min_len: int, model: str | None = None, excluded: dict | None = None) -> list:
     """The bag's contiguous stretches of samples with a command and valid sensors, after ``skip`` s.
     ``model``: the plant the fit assumes - a bag of another plant is an IdentifyError naming both.  The
@@ -366,10 +373,7 @@ def report_md(name: str, out: Path, idf: dict, params: dict) -> str:
     for path, x in idf.get("excluded", {}).items():
         if x["safe_state"] or x["invalid_or_missing"]:
             L.append("")
-            L.append(f"Left out of `{path}`: {x['safe_state']} samples answered in the safe state"
-                     + (" (" + "; ".join(f"{n} x {r}" for r, n in x["safe_reasons"].items()) + ")"
-                        if x["safe_reasons"] else "")
-                     + f", {x['invalid_or_missing']} without valid sensors; {x['usable']} of {x['after_skip']} used.")
+            L.append(f"Left out of `{path}`: {left_out(x)}.")
     L += ["", "## Estimates", "",
           "95 % intervals from the output-error fit's Jacobian (s^2 (J^T J)^-1, the segments' initial states "
           "included).  They hold for this model structure; they do not contain the bias of a wrong structure "
@@ -477,10 +481,7 @@ def main(argv=None) -> int:
             vrecs += records_from_bag(b, a.skip, 100, a.model)
         for path, x in excluded.items():
             if x["safe_state"] or x["invalid_or_missing"]:
-                log(f"identify: {path}: left out {x['safe_state']} samples answered in the safe state"
-                    + (" (" + "; ".join(f"{n} x {r}" for r, n in x["safe_reasons"].items()) + ")"
-                       if x["safe_reasons"] else "")
-                    + f" and {x['invalid_or_missing']} without valid sensors; {x['usable']} of {x['after_skip']} used")
+                log(f"identify: {path}: left out {left_out(x)}")
     except (IdentifyError, ConfigError, ValueError, bagio.BagError) as e:
         # the input: the bags, the options, the prior - refused before any fit (exit 2)
         print(f"ehs identify: {e}", file=sys.stderr)
