@@ -26,6 +26,10 @@
 #    (current_limit_trip_us, over_temperature_trip_us: a normal start raises them briefly), the
 #    hardwired e-stop, an exception in the main loop: stop, power open, fault latched (HeartbeatBoard
 #    State 3, BoardStatus.Fault says which);
+#  - after a boot the board takes no drive command and keeps the power open until the PC has said
+#    State 1 (idle) since that boot: a PC that was driving before a reset still says active, and its
+#    commands in flight were meant for the board before the reset (the PC answers the board's new boot
+#    id, HeartbeatBoard State 0, with State 1 once it has judged the boot);
 #  - a latched fault re-arms only when the PC says State 1 (idle: its output disabled) and the cause
 #    is gone (for an I2C fault: the stop written again succeeds); drive commands need State 2;
 #  - a PC stop frame always reaches the MD03 (command 0 first: the instant stop), and while stopped
@@ -180,7 +184,10 @@ class Board:
         self.t_heartbeat = now_us
         self.hb_alive = True
         self.pc_state = st
-        if self.state == BOARD_INIT:
+        if self.state == BOARD_INIT and st == PC_IDLE:
+            # a new boot is taken up only through the PC's idle: a PC that drove the board before its reset
+            # still says active, and its commands in flight were meant for the board before the reset - they
+            # are refused (power open) until the PC has heard the new boot id and said idle (State 1)
             self.state = BOARD_OK
             self._status_frames()                            # the PC learns at once that the board hears it
         if st == PC_FAULT:
@@ -344,10 +351,12 @@ class Board:
 
     def _send_one(self):
         """The most urgent frame of the outbox: BoardStatus first (it names a fault: the PC learns the cause
-        with the first frame that tells it), then HeartbeatBoard (the state), then the index."""
+        with the first frame that tells it), then HeartbeatBoard (the state), then the index - except while
+        the board waits for the PC's idle after its boot (State 0): then HeartbeatBoard, whose boot id the PC
+        judges before it answers, goes first."""
         fr = self.frames
         hal = self.hal
-        if self.outbox & OUT_STATUS:
+        if self.outbox & OUT_STATUS and not (self.state == BOARD_INIT and self.outbox & OUT_HEARTBEAT):
             self.outbox &= ~OUT_STATUS
             st = self.md03_status
             flags = ((FLAG_CURRENT_LIMIT if st & ST_CURRENT_LIMIT else 0)

@@ -114,9 +114,16 @@ def booted(hal=None, cfg=None):
     return hal, b
 
 
+def greeted(hal=None, cfg=None, t=0):
+    """A booted board that the PC has said idle to (State 1: the PC has heard its boot)."""
+    hal, b = booted(hal, cfg)
+    hb(b, fwp.PC_IDLE, t)
+    return hal, b
+
+
 def started():
-    """A booted board, the PC active, the motor turning."""
-    hal, b = booted()
+    """A booted board, the PC idle then active, the motor turning."""
+    hal, b = greeted()
     hb(b, fwp.PC_ACTIVE, 0)
     drive(b, 0)
     assert b.running and hal.power, (b.running, hal.power)
@@ -179,7 +186,7 @@ def test_decoders_refuse_bad_frames():
 
 
 def test_bad_frames_are_counted_and_change_nothing():
-    hal, b = booted()
+    hal, b = greeted()
     hb(b, fwp.PC_ACTIVE, 0)
     n = len(hal.writes)
     for data in (bytes.fromhex("FF640007"), bytes.fromhex("FDF40007"), bytes.fromhex("FD64"), b""):
@@ -202,8 +209,9 @@ def test_boot_stops_the_md03_first_and_announces_itself():
     b.tick(0)
     b.tick(1000)
     ids = [i for i, _d in hal.sent]
-    assert ids == [fwp.BOARD_STATUS, fwp.ENCODER_COUNTS, fwp.PRESSURES,
-                   fwp.HEARTBEAT_BOARD, fwp.ENCODER_COUNTS, fwp.PRESSURES], ids
+    # HeartbeatBoard first while the board waits for the PC (its boot id is what the PC answers), then BoardStatus
+    assert ids == [fwp.HEARTBEAT_BOARD, fwp.ENCODER_COUNTS, fwp.PRESSURES,
+                   fwp.BOARD_STATUS, fwp.ENCODER_COUNTS, fwp.PRESSURES], ids
     h = heartbeat_of(hal)
     assert h[1] == fwp.BOARD_INIT and h[2] | (h[3] << 8) == 0x1234 and h[4] == fwp.RESET_WDT
 
@@ -217,6 +225,38 @@ def test_the_board_tells_the_pc_at_once_when_it_hears_it():
     assert [i for i, _d in hal.sent[-6:]] == [fwp.BOARD_STATUS, fwp.ENCODER_COUNTS, fwp.PRESSURES,
                                              fwp.HEARTBEAT_BOARD, fwp.ENCODER_COUNTS, fwp.PRESSURES]
     assert hal.power is False                           # idle: the power stays open
+
+
+def test_after_a_boot_the_board_drives_only_once_the_pc_has_said_idle():
+    hal, b = booted()
+    hb(b, fwp.PC_ACTIVE, 0)                             # a PC that has not heard this boot: still 'active'
+    drive(b, 0)
+    settle(b, 1000, 2)
+    assert b.state == fwp.BOARD_INIT and heartbeat_of(hal)[1] == fwp.BOARD_INIT     # it says so
+    assert not b.running and hal.power is False and hal.md03[logic.REG_COMMAND] == 0
+    hb(b, fwp.PC_IDLE, 4000)                            # the PC has judged the boot: idle, then active
+    assert b.state == fwp.BOARD_OK and hal.power is False
+    hb(b, fwp.PC_ACTIVE, 5000)
+    drive(b, 5000)
+    assert b.running and hal.power is True and hal.md03[logic.REG_COMMAND] == 1
+
+
+def test_a_reset_while_driving_is_not_driven_on_by_the_pcs_commands_in_flight():
+    hal, b = started()                                  # the MD03 drives
+    assert hal.md03[logic.REG_COMMAND] == 1 and hal.md03[logic.REG_SPEED] == 100
+    b = Board(hal, None, boot_id=0xCAFE, reset_cause=fwp.RESET_HARD)   # a reset: the MD03 still holds its command
+    b.boot(10000)
+    assert hal.md03[logic.REG_COMMAND] == 0 and hal.power is False       # the boot's stop
+    t = 10000
+    for k in range(30):                                 # the PC, not yet aware: heartbeats and drive commands
+        t += 1000
+        if k % 10 == 0:
+            hb(b, fwp.PC_ACTIVE, t)
+        drive(b, t, seq=k & 0xFF)
+        b.tick(t)
+    assert not b.running and hal.power is False and hal.md03[logic.REG_COMMAND] == 0, \
+        (b.running, hal.power, hal.md03[logic.REG_COMMAND])
+    assert b.state == fwp.BOARD_INIT and b.fault == fwp.FAULT_NONE
 
 
 # ------------------------------------------------------------------------------ driving the MD03
@@ -241,7 +281,7 @@ def test_drive_needs_an_active_pc_and_writes_speed_first_only_on_change():
 
 
 def test_a_pc_stop_frame_always_reaches_the_md03():
-    hal, b = booted()
+    hal, b = greeted()
     hb(b, fwp.PC_ACTIVE, 0)
     hal.md03[logic.REG_COMMAND], hal.md03[logic.REG_SPEED] = 1, 90     # (held from before a reset)
     n = len(hal.writes)
@@ -286,8 +326,8 @@ def test_a_pc_fault_heartbeat_stops_at_once_without_a_board_fault():
 
 
 def test_the_watchdogs_hold_across_the_tick_clocks_wrap():
-    hal, b = booted()
     t0 = logic.TICKS_MASK - 50000                       # 50 ms before ticks_us wraps to 0
+    hal, b = greeted(t=t0)
     hb(b, fwp.PC_ACTIVE, t0)
     drive(b, t0)
     assert b.running
@@ -513,6 +553,7 @@ def test_the_sample_allocates_nothing():
     hal = QuietHal()
     b = Board(hal, None, boot_id=1)
     b.boot(0)
+    hb(b, fwp.PC_IDLE, 0)
     hb(b, fwp.PC_ACTIVE, 0)
     drive(b, 0)
     hal.edges, hal.idx = 1, 77

@@ -118,9 +118,12 @@ def test_main_stops_the_md03_first_at_boot_and_opens_the_motor_power():
 
 
 def active_pc(w, speed=120):
-    """The PC, as main.py sees it: a HeartbeatPC (State 2) every 50 ms and a MotorCommand every ms."""
+    """The PC, as main.py sees it: a HeartbeatPC (State 2) every 50 ms, the first one after a State 1 (idle:
+    the bridge's answer to the board's boot, ehs_hw_bridge.core.boot_ack), and a MotorCommand every ms."""
     def each_ms(t):
         k = t // 1000
+        if k == 1:
+            w.rx.append(hb(1, k))
         if k % 50 == 1:
             w.rx.append(hb(2, k))
         w.rx.append(cmd(1, speed, k))

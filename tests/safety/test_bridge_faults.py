@@ -267,6 +267,36 @@ def test_a_board_reboot_latches_and_the_bridge_will_not_drive_until_homed():
     assert m.angle == pytest.approx(0.3)
 
 
+def _pc_states(frames):
+    out = []
+    for arb, data in frames:
+        name, v = CODEC.decode(arb, data)
+        if name == "HeartbeatPC":
+            out.append(int(v["State"]))
+    return out
+
+
+def test_a_board_that_says_it_has_not_heard_the_pc_since_its_boot_gets_the_pcs_idle_first():
+    """The board takes a boot up only through the PC's idle (firmware: a PC still 'active' from before a
+    reset would drive it with commands in flight).  At first contact the bridge answers HeartbeatBoard
+    State 0 with State 1, then its own state, at once; a new boot id latches first and gets no idle."""
+    core = BridgeCore(BridgeParams(safety=SafetyParams(rearm_ramp=0.0)), CODEC)
+    core.activate(0.0)                                                 # active before the board is heard
+    _m, frames = core.on_frame(*heartbeat(0, boot=0x1111), 0.001)
+    assert _pc_states(frames) == [1, 2], frames
+    assert _pc_states(core.on_frame(*status(), 0.0015)[1]) == []      # its BoardStatus is no boot to answer
+    _m, frames = core.on_frame(*heartbeat(1, boot=0x1111), 0.002)      # it heard us: nothing more to say
+    assert _pc_states(frames) == []
+    idle = BridgeCore(BridgeParams(), CODEC)                           # inactive: State 1 is its own state
+    assert _pc_states(idle.on_frame(*heartbeat(0, boot=0x1111), 0.0)[1]) == [1]
+    # a reboot: latched ("board rebooted", the stop), no idle - the board stays stopped until reset
+    _m, frames = core.on_frame(*heartbeat(0, boot=0x2222), 0.003)
+    assert core.state == FAULT and "board rebooted" in core.fault
+    assert _pc_states(frames) == [] and frames and is_stop(frames[0])
+    _m, frames = core.on_frame(*heartbeat(0, boot=0x2222), 0.004)      # still latched: still no idle
+    assert _pc_states(frames) == []
+
+
 def test_homing_that_finds_no_index_within_its_window_faults():
     from ehs_hw_bridge.core import HomingParams
     p = BridgeParams(safety=SafetyParams(rearm_ramp=0.0), homing=HomingParams(enabled=True, window=0.1,

@@ -44,7 +44,7 @@ from .protocol import Codec, FrameError
 
 INACTIVE, ACTIVE, HOMING, FAULT = "inactive", "active", "homing", "fault"
 HB_STATE = {INACTIVE: 1, ACTIVE: 2, HOMING: 2, FAULT: 3}
-BOARD_OK = 1
+BOARD_INIT, BOARD_OK = 0, 1
 # BoardStatus.Fault and HeartbeatBoard.ResetCause (firmware/ehs_fw/protocol.py, config/can/ehs_bench.dbc)
 BOARD_FAULTS = {0: "none", 1: "no PC heartbeat", 2: "no MotorCommand", 3: "I2C error with the MD03",
                 4: "MD03 current limit held", 5: "MD03 over-temperature held", 6: "hardwired e-stop open",
@@ -390,6 +390,23 @@ class BridgeCore:
         self._hb_state_sent = st
         return self.codec.encode("HeartbeatPC", {"Counter": self.hb, "State": st})
 
+    def boot_ack(self, t: float) -> list:
+        """The answer to a board that says it has not heard the PC since its boot (HeartbeatBoard State 0),
+        once its boot id has been judged (a new one latched "board rebooted" before this is reached): the
+        board takes a boot up only through the PC's idle (firmware/ehs_fw/logic.py), so HeartbeatPC State 1
+        goes first, then the bridge's own state when that is another.  Sent at once, also in lockstep: the
+        board's frame, not a clock, calls for it, so a run stays deterministic."""
+        if not self.heartbeat_enabled:
+            return []
+        out = []
+        own = self._hb_state()
+        for st in ((1,) if own == 1 else (1, own)):
+            self.t_hb = t
+            self.hb = (self.hb + 1) & 0xFF
+            self._hb_state_sent = st
+            out.append(self.codec.encode("HeartbeatPC", {"Counter": self.hb, "State": st}))
+        return out
+
     def tick(self, t: float) -> list:
         """Watchdogs and heartbeat; the frames to send now."""
         out = []
@@ -458,6 +475,8 @@ class BridgeCore:
             problems = [p for p in self.problems(t) if p.startswith("board:")]
             if self.state in (ACTIVE, HOMING) and problems:
                 return None, [self.trip(problems[0], t)]
+            if name == "HeartbeatBoard" and self.board_state == BOARD_INIT and self.state != FAULT:
+                return None, self.boot_ack(t)
             return None, []
         if name != "EncoderCounts":
             return None, []
