@@ -29,6 +29,12 @@ def bench_file(tmp_path: Path, rig: dict, channel: str, settings: dict | None = 
                plant: dict | None = None) -> tuple[Path, dict]:
     d = load_doc("commission_emulated.yaml")
     emu = d["ehs_bridge"]["ros__parameters"]["emulator"]
+    # the emulated board runs in the commissioning process (one GIL with the PC side): on this 2-core VM under
+    # load its 50-ms MotorCommand watchdog tripped in 3 of 3 commissioning runs of one CI (reproduced here
+    # with two busy loops beside it).  These tests are of commissioning, not of the board's timing (that is
+    # tests/firmware and ./ehs bench-safety): its command watchdog is 0.5 s here, above the heartbeat's
+    # 200 ms, so that "the PC heartbeat stops" trips on the heartbeat, as a real board would
+    emu["board_command_timeout"] = 0.5
     emu.update(rig)
     d["ehs_commission"]["ros__parameters"].update(settings or {})
     d["ehs_plant"]["ros__parameters"]["plant"]["params"].update(plant or {})

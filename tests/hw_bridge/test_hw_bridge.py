@@ -275,8 +275,9 @@ def test_emulator_plays_the_board_on_the_virtual_bus():
         a.send(can.Message(arbitration_id=i, data=d, is_extended_id=False))
     board = emulated_board(scn.plant, send)
     stop = threading.Event()
-    arb, data = CODEC.encode("HeartbeatPC", {"Counter": 1, "State": 2})         # the PC: active
-    b.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+    for n, st in ((1, 1), (2, 2)):                     # the PC: idle (it has heard the boot), then active
+        arb, data = CODEC.encode("HeartbeatPC", {"Counter": n, "State": st})
+        b.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
     th = threading.Thread(target=run_board, args=(board, a, 3, 1e-3, True, stop), daemon=True)
     th.start()
     samples, states = [], []
@@ -501,3 +502,32 @@ def test_estop_service_and_lifecycle_deactivate_send_stop(ros, tmp_path):
     phases = [s for i, s in enumerate(seq) if i == 0 or s != seq[i - 1]]
     assert phases == ["run", "stop", "run", "stop"], phases
     assert "e-stop service" in (tmp_path / "b.log").read_text()
+
+
+def test_the_emulated_boards_watchdogs_are_the_firmwares_unless_set_and_a_set_one_takes_effect():
+    """emulator.board_command_timeout / board_heartbeat_timeout reach the emulated board's firmware Config;
+    the MotorCommand watchdog then trips at the set time, not at the firmware's 50 ms."""
+    from ehs_core.files import find_config
+    from ehs_fw import logic as fw
+    from ehs_fw import protocol as fwp
+    from ehs_hw_bridge.bridge_config import EmulatorParams
+    from ehs_hw_bridge.emulator import emulated_board
+    from ehs_runtime.scenario import load_scenario
+    dflt = EmulatorParams().board_config()
+    assert (dflt.command_timeout_us, dflt.heartbeat_timeout_us) == (fw.Config.command_timeout_us,
+                                                                   fw.Config.heartbeat_timeout_us) == (50000, 200000)
+    plant = load_scenario(str(find_config("scenarios/ch6a_esmobc.yaml"))).plant
+    for timeout in (0.05, 0.3):
+        board = emulated_board(plant, lambda i, d: None, cfg=EmulatorParams(board_command_timeout=timeout).board_config())
+        board.boot(0)
+        for st in (fwp.PC_IDLE, fwp.PC_ACTIVE):
+            board.on_frame(fwp.HEARTBEAT_PC, bytes((0, st)), 0)
+        board.on_frame(fwp.MOTOR_COMMAND, fwp.encode_motor_command(1, 100, 0, 0), 0)
+        assert board.board.running
+        t = 0
+        while board.board.running and t < 1_000_000:
+            t += 1000
+            if t % 50000 == 0:
+                board.on_frame(fwp.HEARTBEAT_PC, bytes((0, fwp.PC_ACTIVE)), t)   # heartbeats on, commands off
+            board.tick(t)
+        assert board.board.fault == fwp.FAULT_COMMAND_TIMEOUT and t == round(timeout * 1e6) + 1000, (timeout, t)

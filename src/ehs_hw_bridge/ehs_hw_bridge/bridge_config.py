@@ -55,6 +55,14 @@ class EmulatorParams:
                                      "'SECONDS:FAULT' (ehs_hw_bridge.board_model.FAULTS: over-current, "
                                      "over-temperature, i2c, reset, hang, estop, p1-open, p2-open, heartbeat-lost)",
                                      runtime=False)
+    board_command_timeout: float = pfield(0.05, doc="emulated board: its MotorCommand watchdog (firmware Config."
+                                          "command_timeout_us; the real board's is 50 ms). Raise it only for an "
+                                          "emulated bench on a machine that stalls: the board then shares this "
+                                          "process (and its GIL) with the PC side", unit="s", lo=0.005, hi=5.0,
+                                          runtime=False)
+    board_heartbeat_timeout: float = pfield(0.2, doc="emulated board: its HeartbeatPC watchdog (firmware Config."
+                                            "heartbeat_timeout_us; the real board's is 200 ms)", unit="s", lo=0.02,
+                                            hi=5.0, runtime=False)
     rig_p1_offset: float = pfield(0.0, doc="emulated rig: what transmitter 1 reads above the true pressure",
                                   unit="Pa", lo=-5.0e6, hi=5.0e6, runtime=False)
     rig_p2_offset: float = pfield(0.0, doc="emulated rig: what transmitter 2 reads above the true pressure",
@@ -80,6 +88,14 @@ class EmulatorParams:
                 raise ConfigError("emulator.faults", f"'{item}': want 'SECONDS:FAULT', FAULT one of {', '.join(FAULTS)}")
             out.append((ts, what))
         return sorted(out)
+
+    def board_config(self):
+        """The emulated board's firmware Config: the firmware's own, with the watchdogs set here."""
+        from ehs_fw import logic as fw
+        cfg = fw.Config()
+        cfg.command_timeout_us = int(round(self.board_command_timeout * 1e6))
+        cfg.heartbeat_timeout_us = int(round(self.board_heartbeat_timeout * 1e6))
+        return cfg
 
     def rig_currents(self) -> list:
         """[P1, P2] forced loop currents [mA], None where the transmitter reads its pressure."""

@@ -190,7 +190,8 @@ class BridgeNode(EhsNode, LifecycleNode):
                                                 encoder=e.rig_encoder(self.cfg.bridge.encoder),
                                                 p_offsets=(e.rig_p1_offset, e.rig_p2_offset),
                                                 index_angle=e.rig_index_angle,
-                                                timed_faults=e.fault_schedule(), currents=e.rig_currents())
+                                                timed_faults=e.fault_schedule(), currents=e.rig_currents(),
+                                                cfg=e.board_config())
         self.get_logger().info(f"bench emulator on the virtual bus '{self.cfg.can.channel}' (plant of "
                                f"{e.scenario}), {'lockstep' if self.lockstep else 'real time'}")
 

@@ -184,10 +184,16 @@ class Guard:
         self.moved = moved
         self.start = None
         self.hist: list = []                   # (t, max pressure) of the last samples
+        self.reboots = None                    # the core's reboot count at the first sample checked
 
     def check(self, x: "Sample") -> None:
         c, s = self.c, self.c.s
         core = c.core
+        reboots = getattr(core, "reboots", 0)
+        if self.reboots is None:
+            self.reboots = reboots
+        elif reboots != self.reboots:              # the board refuses the step's commands now: it ends here
+            raise CommissionError(f"board: {core.rebooted} during the step")
         board = c.board_problem() if self.board else ""
         if board:
             raise CommissionError(board)
@@ -295,7 +301,9 @@ class Commissioning:
             msg = self.bus.recv(timeout=0.005)
             if msg is None:
                 continue
-            m, _ = self.core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+            m, frames = self.core.on_frame(msg.arbitration_id, bytes(msg.data), time.monotonic())
+            for f in frames:                            # a stop on a reboot; the PC's idle to a new boot
+                self._send(f)
             if m is None:
                 continue
             # t: the board's sample clock (k dt); the pressures less the zero offsets once they are known
@@ -917,7 +925,8 @@ def main(argv=None) -> int:
                                        cfg.can.channel, 10 ** 9, cfg.run.dt, False, stop,
                                        encoder=e.rig_encoder(cfg.bridge.encoder),
                                        p_offsets=(e.rig_p1_offset, e.rig_p2_offset), index_angle=e.rig_index_angle,
-                                       timed_faults=e.fault_schedule(), currents=e.rig_currents())
+                                       timed_faults=e.fault_schedule(), currents=e.rig_currents(),
+                                       cfg=e.board_config())
         print(f"commission: the emulated bench on the virtual bus '{cfg.can.channel}' (rig of {e.scenario})",
               flush=True)
     c = Commissioning(cfg, choice.params, settings, bus, cfg.run.dt, _operator(a.yes, emu_core))

@@ -37,31 +37,32 @@ from .protocol import CanParams, Codec
 
 def emulated_board(plant: PlantConfig, send, md03: MD03Params = MD03Params(),
                    transmitter: TransmitterParams = TransmitterParams(), encoder=None, p_offsets: tuple = (0.0, 0.0),
-                   index_angle: float = 0.3, log=None, seed: int | None = 0) -> EmulatedBoard:
+                   index_angle: float = 0.3, log=None, seed: int | None = 0, cfg=None) -> EmulatedBoard:
     """The board of the emulated rig: ``md03``, ``transmitter`` its true MD03 mapping and transmitter
     range; ``encoder`` (an EncoderParams, optional): its counter's true direction and the angle at which it
     reads 0 (where the board was powered up; default: angle 0, the default calibration's zero);
     ``p_offsets`` what each transmitter reads above the true pressure; ``index_angle`` the true angle of
-    the encoder's index pulse.  Commissioning (ehs_hw_bridge.commission) finds them."""
+    the encoder's index pulse.  Commissioning (ehs_hw_bridge.commission) finds them.  ``cfg``: the board's
+    firmware Config (default: the firmware's own)."""
     from ehs_core.sensors import EncoderParams
     e = encoder or EncoderParams()
     rig = PlantRig(plant)
     hw = BoardHardware(rig, send, md03, transmitter, counts_per_rad=e.counts_per_rad, encoder_direction=e.direction,
-                       index_angle=index_angle, p_offsets=p_offsets, zero_angle=e.zero_offset)
+                       index_angle=index_angle, p_offsets=p_offsets, zero_angle=e.zero_offset, cfg=cfg)
     return EmulatedBoard(hw, log=log, seed=seed)
 
 
 def start_emulator(plant_cfg, codec: Codec, md03: MD03Params, transmitter: TransmitterParams, channel: str,
                    n_samples: int, dt: float, lockstep: bool, stop: threading.Event, ready=None, on_done=None,
                    encoder=None, p_offsets: tuple = (0.0, 0.0), index_angle: float = 0.3, faults: dict | None = None,
-                   timed_faults: list | None = None, currents=None):
+                   timed_faults: list | None = None, currents=None, cfg=None):
     """The bench emulator on python-can's virtual bus ``channel`` in a thread of this process (the
     in-process hardware path of a simulated experiment).  ``ready()`` (optional) is polled until true
     before sample 0, then the graph gets 0.5 s to settle, as the sim plant's settle time; ``on_done(k)``
     (optional) is called when the run is over.  Returns (thread, EmulatedBoard)."""
     import can
     ebus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    board = emulated_board(plant_cfg, bus_sender(ebus), md03, transmitter, encoder, p_offsets, index_angle)
+    board = emulated_board(plant_cfg, bus_sender(ebus), md03, transmitter, encoder, p_offsets, index_angle, cfg=cfg)
     if currents is not None:
         board.hw.tx_override = list(currents)
 
