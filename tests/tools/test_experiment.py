@@ -187,6 +187,10 @@ def test_experiment_with_an_unknown_controller_fails_before_running(tmp_path):
                           storage="zip")
     code, _, err = cli("experiment", f2, timeout=60)
     assert code == 2 and "mcap, sqlite3" in err
+    # a label too long for a file name (CI's fuzzing: an OSError traceback from the validation's temp file)
+    f3 = write_experiment(tmp_path / "bad3.yaml", [{"label": "x" * 400, "scenario": "scenarios/ch4_slow_desmo_bc.yaml"}])
+    code, _, err = cli("experiment", f3, "--out", tmp_path / "r3", timeout=60)
+    assert code == 2 and "runs[0].label" in err and "at most 80 characters" in err and "Traceback" not in err, err
 
 
 def test_sigterm_during_a_run_leaves_a_readable_bag(ros, tmp_path):

@@ -58,6 +58,7 @@ from . import compare, procs
 SEMANTICS = ("lockstep", "realtime")
 KEYS = {"title", "scenario", "semantics", "duration", "windows", "storage", "runs", "name"}
 RUN_KEYS = {"label", "scenario", "overlay", "controller", "observer", "plant"}
+LABEL_MAX = 80                 # characters of a run's label
 PLANTS = ("sim", "hw-emulated")
 
 
@@ -149,6 +150,11 @@ def load_experiment(path: str) -> tuple[dict, list[RunSpec]]:
         if not isinstance(label, (str, int, float)) or isinstance(label, bool) or not str(label).strip():
             raise ConfigError(f"{where}.label", f"a name for the run; got {label!r}")
         label = str(label)
+        if len(label) > LABEL_MAX:
+            # it names the run's bag folder and file names (a file name holds at most 255 bytes): CI's fuzzing
+            # found a long label ending in an OSError traceback
+            raise ConfigError(f"{where}.label", f"at most {LABEL_MAX} characters (it names the run's bag folder); "
+                              f"got {len(label)}")
         if _slug(label) in labels:
             raise ConfigError(f"{where}.label", f"'{label}' used twice")
         labels.add(_slug(label))

@@ -706,8 +706,14 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
                                                        "--ros-args", "--params-file", str(f)], clog, env=env)
                 ps["bridge"] = procs.popen_logged([procs.executable("ehs_hw_bridge", "bridge_node"), "--ros-args",
                                                    "--params-file", str(f)], blogb, env=env)
-            if not _wait(lambda: "motor driven" in blog.read_text(errors="replace"), 60.0):
+            if not _wait(lambda: "motor driven" in blog.read_text(errors="replace") or _self_trip(blog, blogb), 60.0):
                 raise RuntimeError(f"the three-process bench did not start: {blog.read_text()[-500:]}")
+            if "motor driven" not in blog.read_text(errors="replace"):
+                # latched before it ever drove (CI: a stall of the VM tripped a 20-ms watchdog 81 ms after the
+                # board's power came on): that run tripped by itself, as one that trips after driving
+                log(f"ehs bench-safety: {action}: the run tripped by itself before it drove "
+                    f"({_self_trip(blog, blogb)}); again")
+                continue
             time.sleep(1.0)                                   # the loop runs
             # a trip before the injection (a stall of this VM past a 20-ms watchdog): start again.  The
             # controller's own stop commands (inside the MD03 dead band) are not trips.
