@@ -81,10 +81,11 @@ def _records(tmp_path, name, duration, edit=None, tag=""):
 
 # The documented accuracy (docs/identification.md, "Measured here") with a stated margin (issue 31: these
 # were 10-15 %, about 10x what the fit reaches).  The EHA fit of the full bags came within 2.3 % for every
-# parameter; the short records here reach 0.5 % (J), 1.8 % (beta_e, the lag fit), 1.6 % (J, a lag model
-# on a drive without one) - the fit is deterministic, the margin is for another BLAS or CPU.
+# parameter; the short records here, each stage converged (ftol/xtol, issue 30: a budget of 100 evaluations,
+# not reached), reach 0.5 % (J), 1.1 % (beta_e, the lag fit), 1.5 % (J, a lag model on a drive without one) -
+# the fit is deterministic, the margin is for another BLAS or CPU.
 TOL = {"J": 0.03, "B": 0.03, "A_f": 0.03, "C_t": 0.03, "beta_e": 0.03, "dead_band": 0.03}
-# the valve fit: C_t came within 3.5 % (-2.7 % here), every other parameter within 1.1 % (0.2 % here)
+# the valve fit: C_t came within 3.5 % (-3.1 % here), every other parameter within 1.1 % (0.2 % here)
 VALVE_TOL = {"J": 0.02, "B": 0.02, "beta_e": 0.02, "C_t": 0.05, "k_t": 0.02, "tau_c": 0.02}
 
 
@@ -97,7 +98,7 @@ def test_identify_recovers_a_non_nominal_plant_through_quantisation_and_noise(tm
     rec, scn = _records(tmp_path, "ident_eha_multisine.yaml", 9.0)
     assert scn.plant.sensors.encoder.enabled and scn.plant.sensors.pressure.noise_std > 0
     prior = load_param_set("eha_bench_derived", "eha")
-    res = ident.identify_eha([rec], prior, stages=(10, 50), max_nfev=20, budget=16000)
+    res = ident.identify_eha([rec], prior, stages=(10, 50), max_nfev=100, budget=16000, workers=2)
     truth = _truth_theta(scn.plant.true.params, scn.plant.plant.dead_band)
     err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in TOL}
     print("\nshort fit: " + ", ".join(f"{k} {100 * e:+.2f} %" for k, e in err.items()))
@@ -150,7 +151,7 @@ def test_identify_with_motor_lag_recovers_the_drives_lag(tmp_path):
     ms, scn = _records(tmp_path, "ident_eha_multisine.yaml", 9.0, edit=_lag(0.005), tag="lag")
     rp, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0, edit=_lag(0.005), tag="lagr")
     prior = load_param_set("eha_bench_derived", "eha")
-    res = ident.identify([ms, rp], ident.EHALagFixed(prior), stages=(10, 50), max_nfev=20, budget=16000)
+    res = ident.identify([ms, rp], ident.EHALagFixed(prior), stages=(10, 50), max_nfev=100, budget=16000, workers=2)
     truth = dict(_truth_theta(scn.plant.true.params, scn.plant.plant.dead_band), motor_tc=0.005)
     tol = dict(TOL, motor_tc=0.03)
     err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in tol}
@@ -169,7 +170,7 @@ def test_motor_lag_on_a_drive_without_lag_says_so_and_still_identifies_the_rest(
     ms, scn = _records(tmp_path, "ident_eha_multisine.yaml", 9.0, tag="nolag")
     rp, _ = _records(tmp_path, "ident_eha_ramps.yaml", 12.0, tag="nolagr")
     res = ident.identify([ms, rp], ident.EHALagFixed(load_param_set("eha_bench_derived", "eha")), stages=(10, 50),
-                         max_nfev=20, budget=16000)
+                         max_nfev=100, budget=16000, workers=2)
     truth = _truth_theta(scn.plant.true.params, scn.plant.plant.dead_band)
     err = {k: abs(res.theta[k] / truth[k] - 1.0) for k in TOL}
     print(f"\nno-lag drive, lag model: motor_tc {res.theta['motor_tc']:.3g} s; "
@@ -331,7 +332,7 @@ def test_identify_recovers_the_valve_system(tmp_path):
     ms, scn = _records(tmp_path, "ident_valve_multisine.yaml", 20.0)
     rp, _ = _records(tmp_path, "ident_valve_ramps.yaml", 60.0)       # the friction knee needs the slow legs
     prior = load_param_set("table_5_1", "valve")
-    res = ident.identify([ms, rp], ident.ValveFixed(prior), stages=(10, 50), max_nfev=20, budget=16000)
+    res = ident.identify([ms, rp], ident.ValveFixed(prior), stages=(10, 50), max_nfev=100, budget=16000, workers=2)
     p = scn.plant.true.params
     print("\nvalve fit: " + ", ".join(f"{k} {100 * (res.theta[k] / getattr(p, k) - 1):+.2f} %"
                                      for k in VALVE_TOL))
@@ -340,3 +341,47 @@ def test_identify_recovers_the_valve_system(tmp_path):
         assert abs(getattr(prior, k) / getattr(p, k) - 1.0) > 0.05 or k == "k_t"
     j = judge(res)
     assert not j["dead_band"]["identified"] and j["J"]["identified"]
+
+
+def test_a_stage_stops_on_a_stated_criterion_and_a_budget_that_runs_out_identifies_nothing(tmp_path):
+    """Issue 30: every output-error stage stopped at its evaluation budget (the tolerances were 1e-10), and
+    what it left was reported as identified.  Now a stage ends on ftol, xtol or gtol (ident.FTOL...), says
+    which, and a last stage that runs out of budget is a warning whose parameters are not identified."""
+    from ehs_tools.identify import judge, verdict
+    rec, _ = _records(tmp_path, "ident_eha_multisine.yaml", 5.0)
+    prior = load_param_set("eha_bench_derived", "eha")
+    short = ident.identify_eha([rec], prior, stages=(10,), max_nfev=2, budget=4000)
+    st = short.stages[-1]
+    assert st.stop == 0 and not st.converged and st.stopped_by.startswith("budget"), (st.stop, st.status)
+    j = judge(short)
+    assert all("evaluation budget" in j[k]["why_not"] for k in j), j
+    assert verdict("eha", j)[0] == "NOT IDENTIFIED"
+    full = ident.identify_eha([rec], prior, stages=(10,), max_nfev=200, budget=4000)
+    st = full.stages[-1]
+    assert st.converged and st.stopped_by.split(":")[0] in ("ftol", "xtol", "gtol", "ftol and xtol"), \
+        (st.stop, st.nfev, st.status)
+    assert st.nfev < 200 and st.tolerances == {"ftol": ident.FTOL, "xtol": ident.XTOL, "gtol": ident.GTOL,
+                                               "max_nfev": 200}
+    assert not any("evaluation budget" in x["why_not"] for x in judge(full).values())
+    # a converged fit that leaves twice the noise on a channel is a local minimum (the shipped experiments'
+    # converged to one with beta_e +37 %, 2.2x on the angle): not identified; at 3.0x (before) it passed
+    import dataclasses
+
+    from ehs_tools.identify import MAX_FIT_RATIO, fit_ratio
+    assert max(fit_ratio(full).values()) < MAX_FIT_RATIO
+    worse = dataclasses.replace(full, stages=full.stages[:-1] + [dataclasses.replace(
+        st, rms={k: v * 2.2 / max(fit_ratio(full).values()) for k, v in st.rms.items()})])
+    assert 2.0 < max(fit_ratio(worse).values()) < 3.0
+    assert all("the noise on the" in x["why_not"] for x in judge(worse).values())
+
+
+def test_the_jacobians_simulations_in_worker_processes_give_the_same_fit(tmp_path):
+    """--workers: the Jacobian's independent simulations go to spawned processes; the fit is the same
+    number for number (measured: the 9-s multisine fit 32.0 s in one process, 18.0 s in two)."""
+    rec, _ = _records(tmp_path, "ident_eha_multisine.yaml", 4.0)
+    prior = load_param_set("eha_bench_derived", "eha")
+    kw = dict(stages=(10,), max_nfev=4, budget=2000)
+    one = ident.identify_eha([rec], prior, workers=1, **kw)
+    two = ident.identify_eha([rec], prior, workers=2, **kw)
+    assert one.theta == two.theta and one.stages[-1].cost == two.stages[-1].cost
+    assert ident.default_workers() >= 1

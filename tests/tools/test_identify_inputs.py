@@ -61,6 +61,10 @@ def test_a_bag_of_another_plant_exits_2_naming_the_mismatch(tmp_path, capsys):
         assert not out.exists()
     code = identify.main([str(tmp_path / "nobag"), "--out", str(tmp_path / "n.yaml")])
     assert code == 2 and "no such bag" in capsys.readouterr().err       # bad input: 2, as every bad input
+    for opt, v in (("--ftol", "0"), ("--xtol", "=-1e-8"), ("--gtol", "nan"), ("--ftol", "1")):
+        args = [opt + v] if v.startswith("=") else [opt, v]
+        code = identify.main([str(eha), "--out", str(tmp_path / "t.yaml"), *args])
+        assert code == 2 and opt in capsys.readouterr().err and not (tmp_path / "t.yaml").exists(), (opt, v)
 
 
 def test_samples_answered_in_the_safe_state_are_left_out_and_counted_by_reason(tmp_path):

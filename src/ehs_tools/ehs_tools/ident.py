@@ -530,14 +530,88 @@ class OutputError:
     rms: dict                # residual rms per channel in physical units
     n_segments: int
     x0: dict = None          # (record, first sample) -> the segment's fitted initial state
+    stop: int = 0            # least_squares' status: which criterion ended the stage (STOP), 0 the budget
+    tolerances: dict = None  # {"ftol", "xtol", "gtol", "max_nfev"} the stage ran with
+
+    @property
+    def converged(self) -> bool:
+        """The stage ended on a convergence criterion (ftol, xtol or gtol), not on its budget."""
+        return self.stop > 0
+
+    @property
+    def stopped_by(self) -> str:
+        return STOP.get(self.stop, f"status {self.stop}")
 
 
 RES_CAP = 1e6                          # the largest residual (in noise units) an evaluation returns
 
 
+# ------------------------------------------------------------------ the Jacobian's simulations, in parallel
+# A Jacobian is nf + ns independent simulations (one per parameter, one per initial-state component):
+# they go to a pool of worker processes, each holding the stage's commands (sent once, when the pool
+# starts).  Spawned, not forked: a caller may have threads (a test process with a ROS executor).
+_W: dict = {}
+
+
+def _worker_init(u, dt, fx, substeps):
+    import os
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _W.update(u=u, dt=dt, fx=fx, substeps=substeps)
+
+
+def _worker_sim(task):
+    x0, th = task
+    return simulate(x0, _W["u"], _W["dt"], th, _W["fx"], _W["substeps"])
+
+
+class _Sims:
+    """simulate() for many (x0, theta) at once: in ``workers`` processes, or here when workers <= 1."""
+
+    def __init__(self, u, dt, fx, substeps, workers: int):
+        self.u, self.dt, self.fx, self.substeps = u, dt, fx, substeps
+        self.pool = None
+        if workers > 1:
+            import multiprocessing as mp
+            self.pool = mp.get_context("spawn").Pool(workers, _worker_init, (u, dt, fx, substeps))
+
+    def many(self, tasks: list) -> list:
+        if self.pool is None:
+            return [simulate(x0, self.u, self.dt, th, self.fx, self.substeps) for x0, th in tasks]
+        return self.pool.map(_worker_sim, tasks, chunksize=1)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+
+
+def default_workers() -> int:
+    """The cores this process may use (os.sched_getaffinity), at most 8."""
+    import os
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:
+        n = os.cpu_count() or 1
+    return max(1, min(n, 8))
+
+# The output error's stopping criteria (scipy.optimize.least_squares' own, stated in the report): the
+# cost's relative decrease in a step below FTOL, the step below XTOL relative to the parameters, or the
+# scaled gradient below GTOL.  FTOL: the cost is ~m/2 at the optimum for m residuals in noise units
+# (~1e5 for the shipped experiments), so 1e-6 of it is ~0.05 units of chi^2 - far below the 1.92 units
+# that a 95 % interval spans: a step that gains less changes no estimate that the report can tell.
+# Before 2026-12-25 all three were 1e-10, so that every stage ran to its budget (issue 30).
+FTOL, XTOL, GTOL = 1e-6, 1e-8, 1e-8
+STOP = {0: "budget: the evaluation budget (max_nfev) ran out before any convergence criterion",
+        1: "gtol: the scaled gradient fell below gtol", 2: "ftol: the cost's relative decrease fell below ftol",
+        3: "xtol: the step fell below xtol", 4: "ftol and xtol: the cost's decrease and the step both fell "
+        "below their tolerances", -1: "failed: the search could not proceed"}
+
+
 def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int, window: int,
                  substeps: int, max_nfev: int = 60, defect_weight: float = 3.0, x0_init: dict | None = None,
-                 budget: int = 0, log=None, label: str = "") -> OutputError:
+                 budget: int = 0, log=None, label: str = "", ftol: float = FTOL, xtol: float = XTOL,
+                 gtol: float = GTOL, workers: int = 1) -> OutputError:
     """Step 2 (module docstring): multiple shooting, least_squares over the free parameters and every
     segment's initial state.  ``log`` gets a progress line at most every 2 s: the evaluations against the
     budget as a bar, the cost, the time so far and, at the pace so far, the time to the budget (the most
@@ -623,6 +697,7 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
             return blk, de
         R, C, V = [], [], []
         all_rows = np.arange(m)
+        tasks, steps = [], []
         for i in range(nf):                       # the model's parameters: one simulation each
             zz = z.copy()
             hstep = eps * max(abs(z[i]), 1.0)
@@ -630,18 +705,26 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
                 hstep = -hstep
             zz[i] += hstep
             th2, x02 = unpack(zz)          # a derived initial state moves with the parameters
-            out, end = simulate(x02, seg.u, dt, th2, fx, substeps)
-            blk, de = diffs(out, end, hstep)
+            tasks.append((x02, th2))
+            steps.append(hstep)
+        for c in range(ns):                        # each initial-state component, every segment at once
+            hstep = eps * max(float(np.max(np.abs(z[nf + c::ns]))), 1.0)
+            x2 = x0.copy()
+            x2[c] += hstep * ss[c]
+            tasks.append((x2, th))
+            steps.append(hstep)
+        sims = pool.many(tasks)                    # independent: in parallel over the workers
+        for i in range(nf):
+            out, end = sims[i]
+            blk, de = diffs(out, end, steps[i])
             R.append(all_rows)
             C.append(np.full(m, i))
             V.append(np.concatenate([blk.ravel(), de.T.ravel()]))
         rows = np.arange(nl)[:, None] * 3 * L + np.arange(3 * L)[None, :]
         drow = m_data + ns * np.arange(len(chain))
-        for c in range(ns):                        # each initial-state component, every segment at once
-            hstep = eps * max(float(np.max(np.abs(z[nf + c::ns]))), 1.0)
-            x2 = x0.copy()
-            x2[c] += hstep * ss[c]
-            out, end = simulate(x2, seg.u, dt, th, fx, substeps)
+        for c in range(ns):
+            hstep = steps[nf + c]
+            out, end = sims[nf + c]
             blk, de = diffs(out, end, hstep)
             cols = nf + ns * np.arange(nl) + c
             R.append(rows.ravel())
@@ -657,8 +740,12 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
         vals = np.concatenate(V)
         vals[~np.isfinite(vals)] = 0.0          # a perturbed simulation that diverged says nothing here
         return coo_matrix((vals, (np.concatenate(R), np.concatenate(C))), shape=(m, len(z))).tocsr()
-    res = least_squares(residuals, z0, jac=jacobian, bounds=(lo, hi), method="trf", tr_solver="lsmr",
-                        x_scale="jac", max_nfev=max_nfev, verbose=0, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    pool = _Sims(seg.u, dt, fx, substeps, workers)
+    try:
+        res = least_squares(residuals, z0, jac=jacobian, bounds=(lo, hi), method="trf", tr_solver="lsmr",
+                            x_scale="jac", max_nfev=max_nfev, verbose=0, xtol=xtol, ftol=ftol, gtol=gtol)
+    finally:
+        pool.close()
     th, x0_fit = unpack(res.x)
     # covariance s^2 (J^T J)^-1, its parameters' block: the inverse of the Schur complement
     # A - B D^-1 B^T of J^T J (D: the initial states' block, sparse) - the initial states' uncertainty
@@ -711,11 +798,14 @@ def output_error(recs: list, fx, theta0: dict, free: tuple, sigma: tuple, L: int
     rms = {"angle": float(np.sqrt(np.mean(fr[:, 0] ** 2)) * sigma[0]),
            "p1": float(np.sqrt(np.mean(fr[:, 1] ** 2)) * sigma[1]),
            "p2": float(np.sqrt(np.mean(fr[:, 2] ** 2)) * sigma[1])}
+    stop = int(res.status)
     if log:
-        log(f"output error: {res.nfev} evaluations, cost {res.cost:.4g}, {res.message}")
+        log(f"output error: {res.nfev} evaluations, cost {res.cost:.4g}, stopped by {STOP.get(stop, stop)}"
+            + ("" if stop > 0 else " - a warning: this stage's parameters are not a converged fit"))
     return OutputError({k: float(v) for k, v in th.items()}, se, float(res.cost), int(res.nfev), str(res.message),
                        float(s2), cond, weak, corr, at_bound, rms, nl,
-                       {st: x0_fit[:, j].copy() for j, st in enumerate(seg.start)})
+                       {st: x0_fit[:, j].copy() for j, st in enumerate(seg.start)}, stop,
+                       {"ftol": ftol, "xtol": xtol, "gtol": gtol, "max_nfev": max_nfev})
 
 
 def nrmse_fit(y, yhat) -> float:
@@ -746,7 +836,8 @@ def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, **kw) -> Result:
 
 
 def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages: tuple = (10, 50, 100),
-             substeps: int = 0, max_nfev: int = 40, budget: int = 60000, log=None) -> Result:
+             substeps: int = 0, max_nfev: int = 100, budget: int = 60000, log=None, ftol: float = FTOL,
+             xtol: float = XTOL, gtol: float = GTOL, workers: int = 1) -> Result:
     """Equation error, then output error over segments of growing length (each stage starts from the
     last one's parameters and initial states: short segments keep the first stage near the equation
     error's convex problem, long ones see the slow dynamics; Bock's multiple shooting is used the same
@@ -780,7 +871,8 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
         # records of a drive without lag, and the next stage's simulation diverged)
         f = tuple(k for k in free if k not in held and not (k == "motor_tc" and si == 0 and len(stages) > 1))
         oe = output_error(recs, fx, theta, f, sig, L, window, substeps, max_nfev=max_nfev, x0_init=x0,
-                          budget=budget, log=log, label=f"stage {si + 1}/{len(stages)} (segments of {L}) ")
+                          budget=budget, log=log, label=f"stage {si + 1}/{len(stages)} (segments of {L}) ",
+                          ftol=ftol, xtol=xtol, gtol=gtol, workers=workers)
         theta, x0 = dict(oe.theta), oe.x0
         out.append(oe)
         # the next stage weighs each channel by this one's residual (the maximum-likelihood weighting

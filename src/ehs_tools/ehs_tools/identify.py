@@ -153,7 +153,15 @@ def fit_ratio(res: ident.Result) -> dict:
     return {"angle": rms["angle"] / res.sigma[0], "pressure": 0.5 * (rms["p1"] + rms["p2"]) / res.sigma[1]}
 
 
-def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3, max_fit_ratio: float = 3.0) -> dict:
+# A fit whose residual is above this many times the records' noise (on any channel) is not identified.  The
+# right model at its global minimum leaves ~1x (the committed eha_identified fit: 0.95x angle, 0.61x pressure);
+# the shipped experiments' fit converged (issue 30) to a minimum with beta_e +37 % and J +8.5 % off that left
+# 2.2x on the angle with intervals of +-0.4 %.  It was 3.0 before 2026-12-25, which let that fit through.
+MAX_FIT_RATIO = 1.5
+
+
+def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3,
+          max_fit_ratio: float = MAX_FIT_RATIO) -> dict:
     """Per parameter: identified or not, and why not.  Three checks, each of which alone has been seen
     to pass on records that cannot tell (docs/identification.md): the output-error interval (it is
     local: at a wrong optimum it can be narrow), the records' excitation of the parameter (the
@@ -174,6 +182,10 @@ def judge(res: ident.Result, rel_ci: float = 0.05, min_excitation: float = 0.3, 
         v, se = res.theta[k], res.se[k]
         half = 1.96 * se
         why = []
+        if not last.converged:
+            why.append(f"the fit stopped at its evaluation budget ({last.nfev} evaluations) before any convergence "
+                       f"criterion (ftol {last.tolerances['ftol']:g}, xtol {last.tolerances['xtol']:g}, gtol "
+                       f"{last.tolerances['gtol']:g}): not a minimum - raise --max-nfev")
         if max(ratio.values()) > max_fit_ratio:
             ch = max(ratio, key=ratio.get)
             why.append(f"the fit leaves {ratio[ch]:.1f}x the noise on the {ch}: a local minimum or dynamics the "
@@ -319,6 +331,10 @@ def write_outputs(out: Path, report: Path, name: str, res: ident.Result, prior_n
                   "use": "output.dead_zone: fixed with output.dead_band (docs/deadzone.md); plant.dead_band in a "
                          "simulation of this bench"},
         "fit": {"segments": [s.n_segments for s in res.stages], "cost": last.cost, "status": last.status,
+                "converged": last.converged,
+                "stages": [{"segments": s.n_segments, "evaluations": s.nfev, "cost": s.cost,
+                            "stopped_by": s.stopped_by, "converged": s.converged, "tolerances": s.tolerances}
+                           for s in res.stages],
                 "residual_rms": last.rms, "noise": {"angle": res.sigma[0], "pressure": res.sigma[1]},
                 "residual_over_noise": fit_ratio(res),
                 "weights": {"angle": res.weights[0], "pressure": res.weights[1]},
@@ -391,10 +407,16 @@ def report_md(name: str, out: Path, idf: dict, params: dict) -> str:
           "## Fit", ""]
     f = idf["fit"]
     worst = max(f["residual_over_noise"].values())
-    if worst > 3.0:
+    if worst > MAX_FIT_RATIO:
         L += [f"**The fit does not explain the records: its residual is {worst:.1f}x their noise.** A local "
               "minimum (try other --segments, or a record that excites the friction knee) or dynamics the model "
               "lacks (a drive lag, friction of another shape); no estimate here is to be trusted.", ""]
+    if not f["converged"]:
+        L += ["**The last stage stopped at its evaluation budget, before any convergence criterion:** its parameters "
+              "are not a minimum of the fit, and none is identified. Raise `--max-nfev`.", ""]
+    for i, st in enumerate(f["stages"]):
+        L.append(f"- stage {i + 1}: {st['segments']} segments, {st['evaluations']} evaluations, cost {st['cost']:.4g}, "
+                 f"stopped by {st['stopped_by']}" + ("" if st["converged"] else " (a warning)"))
     L += [f"- output error over segments of {f['segments']} (per stage), cost {f['cost']:.4g}, {f['status']}",
           f"- residual rms: angle {f['residual_rms']['angle']:.3g} rad, p1 {f['residual_rms']['p1']:.3g} Pa, "
           f"p2 {f['residual_rms']['p2']:.3g} Pa (noise estimated at {f['noise']['angle']:.3g} rad, "
@@ -438,7 +460,16 @@ def main(argv=None) -> int:
     ap.add_argument("--segments", default="10,50,100", help="output-error segment lengths per stage [samples]")
     ap.add_argument("--substeps", type=int, default=0, help="RK4 steps per sample in the simulation (default: the "
                                                             "model's, 8 for the EHA, 20 for the valve system)")
-    ap.add_argument("--max-nfev", type=int, default=40, help="output-error evaluations per stage")
+    ap.add_argument("--max-nfev", type=int, default=100, help="output-error evaluations per stage: a budget; a stage "
+                    "ends on --ftol, --xtol or --gtol, and a last stage that runs out of it identifies nothing")
+    ap.add_argument("--ftol", type=float, default=ident.FTOL, help="output error: stop when a step lowers the cost by "
+                    "less than this share of it (default %(default)g: ~0.05 units of chi^2 on the shipped experiments)")
+    ap.add_argument("--xtol", type=float, default=ident.XTOL, help="output error: stop when the step is below this "
+                    "share of the parameters (default %(default)g)")
+    ap.add_argument("--workers", type=int, default=0, help="processes for the output error's simulations (default 0: "
+                    "one per core, at most 8; 1: in this process)")
+    ap.add_argument("--gtol", type=float, default=ident.GTOL, help="output error: stop when the scaled gradient is "
+                    "below this (default %(default)g)")
     ap.add_argument("--load-mass", type=float, default=None, help="the load hanging on the drum [kg] (default: "
                                                                   "what the bag declares, else 0)")
     ap.add_argument("--drum-radius", type=float, default=None, help="the drum's radius [m]")
@@ -448,6 +479,14 @@ def main(argv=None) -> int:
     ap.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     a = ap.parse_args(argv)
+    if not 0 <= a.workers <= 64:
+        print(f"ehs identify: --workers {a.workers}: want 0 (one per core) to 64", file=sys.stderr)
+        return 2
+    for opt in ("ftol", "xtol", "gtol"):
+        v = getattr(a, opt)
+        if not (math.isfinite(v) and 0.0 < v < 1.0):
+            print(f"ehs identify: --{opt} {v}: want a tolerance in (0, 1)", file=sys.stderr)
+            return 2
     out = Path(a.out)
     if out.suffix != ".yaml":
         print("ehs identify: --out must be a .yaml file (config/plants/NAME.yaml)", file=sys.stderr)
@@ -494,7 +533,9 @@ def main(argv=None) -> int:
         log(f"identify ({a.model}): {len(recs)} record(s), {sum(r.n for r in recs)} samples"
             + (f"; declared load {load[0]:g} kg on r = {load[1]:g} m" if a.model == "eha" else ""))
         t0 = time.perf_counter()
-        res = ident.identify(recs, fx, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev, log=log)
+        res = ident.identify(recs, fx, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev, log=log,
+                             ftol=a.ftol, xtol=a.xtol, gtol=a.gtol,
+                             workers=a.workers or ident.default_workers())
         log(f"identify: fitted in {time.perf_counter() - t0:.0f} s")
         judged = judge(res)
         vals = []
