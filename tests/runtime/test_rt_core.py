@@ -56,9 +56,12 @@ def test_composed_loop_runs_at_the_period_and_trips_on_consecutive_misses(tmp_pa
     assert all(o % period == 0 for o in offsets) and offsets == sorted(set(offsets))
     assert len(deadlines) + res["overrun_skipped"] == 301 and res["samples"] == len(deadlines)
     assert len(wakes) == 301 and all(w >= deadlines[0] * 1e-9 - 1e-6 for w in wakes)
-    # a latch here must be the trip, explained by the misses it counted (every latch text says
-    # "consecutive", so checking the text proved nothing; issue 31)
-    assert not res["latched"] or res["max_consecutive_missed"] >= RtParams().thresholds.max_consecutive_misses
+    # a latch here must be a trip explained by the misses it counted (every latch text says "consecutive", so
+    # checking the text proved nothing; issue 31): misses in a row, or the miss rate (CI: a stall of the VM
+    # missed 68 of 200 ticks, 9 in a row at most - the rate trip, 34 % against its 30 %)
+    th = RtParams().thresholds
+    assert not res["latched"] or res["max_consecutive_missed"] >= th.max_consecutive_misses \
+        or res["max_miss_rate_pct"] >= th.miss_rate_trip_pct, res
     # a controller that takes 3 ms per step (on a clock the test moves: exact, whatever this VM's stalls):
     # misses in a row -> the output is held at its safe value
     clock = _VirtualTime(monkeypatch)
