@@ -728,7 +728,9 @@ def process_trial(tmp: Path, action: str, log=print) -> tuple[float, str, str]:
                 if cli.stdout.readline().strip() != "ready":
                     raise RuntimeError(f"the e-stop client did not connect: {cli.communicate(timeout=30)[1][-500:]}")
             # inject while the motor turns (a stop of a stopped motor is not logged)
-            if not _wait(lambda: _last_event(blog) == "driven", 10.0):
+            # (30 s: near its set point the controller's commands cross the MD03 dead band now and then, and a
+            # CI run polled 'stopped' for 10 s of a composed loop that drove between its stops)
+            if not _wait(lambda: _last_event(blog) == "driven", 30.0):
                 # a watchdog trip while the e-stop client connected (a stall of this VM) latches the
                 # motor off: that run tripped by itself too; a motor stopped on the controller's
                 # commands alone for 10 s is a fault of the bench
