@@ -384,9 +384,12 @@ class BridgeCore:
         ``heartbeat_enabled`` is false, and in lockstep unless ``sample`` (it goes with a sample's answer)."""
         if not self.heartbeat_enabled or (self.lockstep and not sample):
             return None
+        return self._heartbeat_pc(t, self._hb_state())
+
+    def _heartbeat_pc(self, t: float, st: int) -> tuple[int, bytes]:
+        """One HeartbeatPC with State ``st``, counted and noted as sent at ``t``."""
         self.t_hb = t
         self.hb = (self.hb + 1) & 0xFF
-        st = self._hb_state()
         self._hb_state_sent = st
         return self.codec.encode("HeartbeatPC", {"Counter": self.hb, "State": st})
 
@@ -398,14 +401,8 @@ class BridgeCore:
         board's frame, not a clock, calls for it, so a run stays deterministic."""
         if not self.heartbeat_enabled:
             return []
-        out = []
         own = self._hb_state()
-        for st in ((1,) if own == 1 else (1, own)):
-            self.t_hb = t
-            self.hb = (self.hb + 1) & 0xFF
-            self._hb_state_sent = st
-            out.append(self.codec.encode("HeartbeatPC", {"Counter": self.hb, "State": st}))
-        return out
+        return [self._heartbeat_pc(t, st) for st in ((1,) if own == 1 else (1, own))]
 
     def tick(self, t: float) -> list:
         """Watchdogs and heartbeat; the frames to send now."""
