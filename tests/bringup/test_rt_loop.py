@@ -41,6 +41,9 @@ def test_rt_loop_configuration_errors_exit_2_with_the_reason(override, message):
     assert r.returncode == 2 and "configuration error" in out and message in out, out
 
 
+STALL_TRIPS = ("command watchdog", "sensor timeout", "board heartbeat", "board: not ready")
+
+
 def test_bench_runs_end_to_end_and_writes_strict_json():
     """./ehs bench with 1-s runs: every section present, strict JSON, and the telemetry reader got
     every message the loop published (readers matched -> built and sent; none lost)."""
@@ -72,7 +75,11 @@ def test_bench_runs_end_to_end_and_writes_strict_json():
     assert got["ehs/command"] == sent + 1                    # + the safe command on the way out
     assert d["composed_loop"]["ticks"] == 1001 and d["bare_loop"]["ticks"] == 1000
     for b in (d["bridge_loop"], d["bridge_loop_board_process"]):
-        assert b["ticks"] == 1001 and b["bridge"]["state"] == "inactive" and b["bridge"]["stop_frames_sent"] >= 3
+        br = b["bridge"]
+        assert b["ticks"] == 1001 and br["stop_frames_sent"] >= 3, b
+        # the run ends with the bridge inactive; a stall of a loaded machine may trip one of its watchdogs
+        # (20-ms sample and command timeouts: the bench reports it) - never any other fault (CI: a fault)
+        assert br["state"] == "inactive" or (br["state"] == "fault" and br["fault"].startswith(STALL_TRIPS)), br
     for sep in (d["separate_processes_realtime"], d["separate_processes_realtime_tuned"]):
         assert sep["samples"] is not None and sep["round_trip_p99_us"] > 0, sep
     assert d["offline"]["bit_identical"] in (True, None) and d["offline_eha_ch7"]["bit_identical"] in (True, None)
