@@ -57,6 +57,25 @@ def test_the_simulation_is_the_simulated_plant(tmp_path):
     assert np.max(np.abs(out[0, 0] - truth_angle)) < 1e-9
 
 
+def test_the_mechanics_model_is_the_plants_torque_balance():
+    """ident.MechanicsFixed (the --mechanics-start model): driven by the pressure difference, its (phi',
+    phi'') are EHAModel's (2.9) at those pressures, and the records it reads carry P1 - P2 as the input."""
+    import dataclasses
+    p = dataclasses.replace(load_param_set("eha_ident_truth", "eha"), m_load=3.0)
+    model = EHAModel(p)
+    fx = ident.MechanicsFixed(p)
+    th = _truth_theta(p)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        phi, v, p1, p2 = rng.uniform(0, 1), rng.uniform(-1, 1), rng.uniform(0, 1e7), rng.uniform(0, 1e7)
+        want = model.derivatives(0.0, (phi, v, p1, p2, 0.0), 0.0)[:2]
+        got = fx.rhs((np.array([phi]), np.array([v])), np.array([p1 - p2]), th)
+        assert float(got[0][0]) == pytest.approx(want[0]) and float(got[1][0]) == pytest.approx(want[1], rel=1e-12)
+    rec = ident.Record("r", 1e-3, np.zeros(3), np.arange(3.0), np.array([5e6, 6e6, 7e6]), np.array([1e6, 1e6, 2e6]))
+    m = ident.mechanics_records([rec])[0]
+    assert list(m.u) == [4e6, 5e6, 5e6] and not m.p1.any() and list(m.angle) == [0.0, 1.0, 2.0]
+
+
 def test_contiguous_stretches():
     assert ident.contiguous([0, 1, 2, 3, 7, 8, 9, 20], 3) == [(0, 4), (4, 7)]
     assert ident.contiguous([], 1) == []

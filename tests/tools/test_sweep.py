@@ -83,7 +83,8 @@ def test_the_command_writes_a_table_and_a_report(tmp_path):
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in (__import__("pathlib").Path(__file__).resolve().parents[2]
-                                                          / "config" / "studies").glob("*.yaml")))
+                                                          / "config" / "studies").glob("*.yaml")
+                                         if "\nident_study:" not in p.read_text()))      # ./ehs ident-study's
 def test_every_shipped_study_validates(name):
     st = sweep.load_study(f"studies/{name}")
     tl = sweep.tasks(st)

@@ -16,6 +16,7 @@ COMMANDS = {
     "feasibility": ("ehs_tools.feasibility", "can an EHA parameter set produce the Ch. 6-7 experiments at all?"),
     "commission": ("ehs_hw_bridge.commission", "bring up a pump bench: link, transmitters, MD03, encoder, safety chain -> calibration YAML"),
     "identify": ("ehs_tools.identify", "the bench's model from its bags: a named parameter set with provenance, intervals, validation"),
+    "ident-study": ("ehs_tools.ident_study", "Monte-Carlo acceptance study of ./ehs identify: test plants drawn far off the prior, scored against their truth"),
     "sweep": ("ehs_tools.sweep", "grid / Monte-Carlo study over scenario fields: many offline runs, a table and a report"),
     "tune": ("ehs_tools.tune", "gain tuning with Optuna over a Monte-Carlo set of plants; resumable; writes a TUNED overlay"),
     "bench-studies": ("ehs_tools.study_bench", "throughput of the study executors: 1 vs 2 processes, PyPy, a local Ray cluster"),

@@ -203,6 +203,52 @@ class EHALagFixed(EHAFixed):
         return dict(super().param_set_values(theta, load), motor_tc=float(theta["motor_tc"]))
 
 
+MECH_PARAMS = ("J", "B", "A_f", "tau1", "tau2", "tau_g")
+
+
+class MechanicsFixed(EHAFixed):
+    """The EHA's mechanics alone, driven by the MEASURED pressure difference: the torque balance (2.9),
+    J phi'' = D_A (P1 - P2) - B phi' - A_f S_f(phi') - tau_g, simulated from each segment's (phi, phi')
+    with the measured D_A (P1 - P2) held over each sample, its output the angle.  The hydraulics (D_P,
+    C_t, beta_e), the drive's dead band and lag do not enter: the measured pressures cut the loop, so
+    the inertia and the friction shape are fitted without the directions they trade off against there
+    (J against the lag and beta_e).  Splitting a hydraulic servo's identification at the measured
+    chamber pressures into a mechanical and a hydraulic part is the practice of Jelali and Kroll,
+    *Hydraulic Servo-systems: Modelling, Identification and Control* (Springer, 2003), ch. 7-8.
+    Used by :func:`identify` for the start of the full output error (:func:`mechanics_start`).  The
+    records it takes are :func:`mechanics_records`: the command slot holds the pressure difference
+    [Pa], the pressure channels are zero (the model outputs zero there: they add nothing)."""
+    params = MECH_PARAMS
+    n_states = 2
+    n_free_states = 2
+    state_scale = (1e-3, 1e-2)
+
+    def __init__(self, prior):
+        import dataclasses
+        super().__init__(dataclasses.replace(prior, motor_tc=0.0))     # the drive is not in this model
+        self.prior = prior
+        self.limit = math.inf          # drive(): the pressure difference passes unclipped, no dead band
+
+    def rhs(self, x, w, th):
+        _phi, v = x
+        torque = self.D_A * w - th["B"] * v - th["A_f"] * (np.tanh(th["tau1"] * v) - np.tanh(th["tau2"] * v)) \
+            - th["tau_g"]
+        return v, torque / th["J"]
+
+    def outputs(self, x, th):
+        z = 0.0 * x[0]
+        return x[0], z, z
+
+    def x0_from(self, s, a: int) -> tuple:
+        return (s.phi[a], s.v[a])
+
+
+def mechanics_records(recs: list) -> list:
+    """The records as :class:`MechanicsFixed` reads them: the measured P1 - P2 in the command's slot."""
+    return [Record(r.name, r.dt, r.p1 - r.p2, r.angle, np.zeros_like(r.p1), np.zeros_like(r.p2), source=r.source,
+                   sha256=r.sha256, meta=dict(r.meta)) for r in recs]
+
+
 def lagged(w, tau: float, dt: float):
     """A first-order lag of time constant ``tau`` on a signal held over each sample, sampled: exact for
     the zero-order hold, y[k] = a y[k-1] + (1 - a) w[k-1] with a = exp(-dt / tau), at rest at the start."""
@@ -828,6 +874,64 @@ class Result:
     weights: tuple = ()      # the last stage's residual scales (angle, pressure)
     units: dict = field(default_factory=dict)
     docs: dict = field(default_factory=dict)
+    mechanics: OutputError | None = None     # the mechanics start (mechanics_start), None if not run
+    tau1_profile: list = field(default_factory=list)     # its [(tau1, cost)]
+
+
+# The friction knee's profile of the mechanics start (mechanics_start): tau1 on a doubling grid over the
+# range a rig's Stribeck slope takes (0.01 rad/s to 0.0002 rad/s at the knee), the equation error's own too.
+TAU1_GRID = (10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0, 1280.0)
+PROFILE_BUDGET, PROFILE_NFEV = 15000, 30         # samples and evaluations per grid point (a ranking, not a fit)
+
+
+def mechanics_start(recs: list, fx, theta: dict, sigma: tuple, free: tuple, L: int = 100, max_nfev: int = 100,
+                    budget: int = 60000, log=None, ftol: float = FTOL, xtol: float = XTOL, gtol: float = GTOL,
+                    workers: int = 1) -> tuple:
+    """The start of the full output error for the mechanics' parameters (J, B, A_f, tau1, tau2, tau_g):
+    :class:`MechanicsFixed` fitted to the angle, driven by the measured pressure difference.
+
+    Its one non-convex direction is the friction knee tau1 (measured, issue 30: from the equation
+    error's tau1 the fit went to J +650 %; from the truth's, to J +1.6 %).  So tau1 is **profiled**: for
+    each tau1 of TAU1_GRID (and the equation error's), the other free mechanics parameters are fitted with
+    tau1 held, on PROFILE_BUDGET samples for PROFILE_NFEV evaluations - enough to rank the grid points
+    (their costs differed by 20x and more on the test plants) - and the best point's fit is refined with
+    tau1 free on the full budget.  An option (``--mechanics-start``), not the default: measured on four
+    plants of the Monte-Carlo study (docs/identification.md), it took one plant from J +48 % to +0.1 %
+    and another from J +70 % to +18 %, but sent a third from +270 % to +690 % (the profile picked tau1
+    -68 %: with a noisy pressure difference as the input, a large J filters the noise).  Returns (theta with the mechanics' estimates, the refined OutputError,
+    the profile as [(tau1, cost)])."""
+    mfree = tuple(k for k in MECH_PARAMS if k in free)
+    if not mfree:
+        return dict(theta), None, []
+    mfx = MechanicsFixed(fx.prior)
+    mrecs = mechanics_records(recs)
+    th0 = {k: theta[k] for k in MECH_PARAMS}
+    th0.update(dead_band=0.0)
+    profile = []
+    if "tau1" in mfree:
+        grid = sorted(set(TAU1_GRID) | {float(theta["tau1"])})
+        inner = tuple(k for k in mfree if k != "tau1")
+        best = None
+        for t1 in grid:
+            th = dict(th0, tau1=t1, tau2=min(th0["tau2"], 0.5 * t1))
+            oe = output_error(mrecs, mfx, th, inner, sigma, L, 31, mfx.substeps, max_nfev=PROFILE_NFEV,
+                              budget=PROFILE_BUDGET, ftol=ftol, xtol=xtol, gtol=gtol, workers=workers)
+            profile.append((t1, oe.cost))
+            if log:
+                log(f"  mechanics profile: tau1 {t1:g} s/rad -> cost {oe.cost:.4g}")
+            if best is None or oe.cost < best.cost:
+                best = oe
+        th0 = {k: best.theta[k] for k in MECH_PARAMS}
+        th0.update(dead_band=0.0)
+    oe = output_error(mrecs, mfx, th0, mfree, sigma, L, 31, mfx.substeps, max_nfev=max_nfev, budget=budget,
+                      log=log, label="mechanics (the measured pressures drive it) ", ftol=ftol, xtol=xtol, gtol=gtol,
+                      workers=workers)
+    out = dict(theta)
+    out.update({k: oe.theta[k] for k in mfree})
+    if log:
+        log("  mechanics on the measured pressures: " + ", ".join(f"{k} {out[k]:.4g}" for k in mfree)
+            + f"; angle residual {oe.rms['angle'] / sigma[0]:.2f}x its noise")
+    return out, oe, profile
 
 
 def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, **kw) -> Result:
@@ -837,7 +941,7 @@ def identify_eha(recs: list, prior, free: tuple = EHA_PARAMS, **kw) -> Result:
 
 def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages: tuple = (10, 50, 100),
              substeps: int = 0, max_nfev: int = 100, budget: int = 60000, log=None, ftol: float = FTOL,
-             xtol: float = XTOL, gtol: float = GTOL, workers: int = 1) -> Result:
+             xtol: float = XTOL, gtol: float = GTOL, workers: int = 1, mechanics: bool = False) -> Result:
     """Equation error, then output error over segments of growing length (each stage starts from the
     last one's parameters and initial states: short segments keep the first stage near the equation
     error's convex problem, long ones see the slow dynamics; Bock's multiple shooting is used the same
@@ -865,6 +969,10 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
         theta["motor_tc"] = 0.0                 # none: the fit is the one without --motor-lag
         if log:
             log("the records show no drive lag beyond one sample (equation error): fitted without one")
+    mech, profile = None, []
+    if mechanics and isinstance(fx, EHAFixed) and not isinstance(fx, MechanicsFixed):
+        theta, mech, profile = mechanics_start(recs, fx, theta, sig, free, max_nfev=max_nfev, budget=budget,
+                                               log=log, ftol=ftol, xtol=xtol, gtol=gtol, workers=workers)
     for si, L in enumerate(stages):
         # the first of several stages holds the drive's lag at the equation error's: a 10-sample segment
         # cannot tell a lag from the chambers' stiffness (free there, the lag and beta_e x30 fitted the
@@ -884,7 +992,7 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
     fixed = fx.fixed_values()
     fixed.update({k: theta[k] for k in fx.params if k not in free})
     se = dict(last.se, **{k: math.inf for k in held})           # not fitted: no interval
-    return Result(theta, se, ee, out, noise, tuple(free), fixed, sig, dict(fx.units), dict(fx.docs))
+    return Result(theta, se, ee, out, noise, tuple(free), fixed, sig, dict(fx.units), dict(fx.docs), mech, profile)
 
 
 # ----------------------------------------------------------------------------- the valve system

@@ -441,7 +441,9 @@ def report_md(name: str, out: Path, idf: dict, params: dict) -> str:
 
 
 # ----------------------------------------------------------------------------- command
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``./ehs identify`` (the Monte-Carlo study, ehs_tools.ident_study, parses its
+    ``identify:`` options with it too: every plant of the study is fitted by this command line)."""
     ap = argparse.ArgumentParser(prog="ehs identify", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bags", nargs="+", help="bags to fit (ehs runs with the command, angle and pressures)")
@@ -476,17 +478,66 @@ def main(argv=None) -> int:
     ap.add_argument("--load-sign", type=float, default=None, choices=(1.0, -1.0))
     ap.add_argument("--motor-lag", action="store_true", help="eha: estimate the drive's first-order lag motor_tc "
                     "too (the pump speed a 5th state); without it the drive is a dead zone without dynamics")
+    ap.add_argument("--mechanics-start", action="store_true", help="eha: start the output error from the mechanics "
+                    "fitted alone on the measured pressures, tau1 profiled on a grid (ident.mechanics_start; measured "
+                    "mixed on the Monte-Carlo study: docs/identification.md)")
     ap.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def check_options(a) -> None:
+    """The numeric options' ranges: an IdentifyError naming the option."""
     if not 0 <= a.workers <= 64:
-        print(f"ehs identify: --workers {a.workers}: want 0 (one per core) to 64", file=sys.stderr)
-        return 2
+        raise IdentifyError(f"--workers {a.workers}: want 0 (one per core) to 64")
     for opt in ("ftol", "xtol", "gtol"):
         v = getattr(a, opt)
         if not (math.isfinite(v) and 0.0 < v < 1.0):
-            print(f"ehs identify: --{opt} {v}: want a tolerance in (0, 1)", file=sys.stderr)
-            return 2
+            raise IdentifyError(f"--{opt} {v}: want a tolerance in (0, 1)")
+    if not 1 <= a.max_nfev <= 100000:
+        raise IdentifyError(f"--max-nfev {a.max_nfev}: want 1 to 100000 evaluations per stage")
+    if not (math.isfinite(a.skip) and 0.0 <= a.skip <= 3600.0):
+        raise IdentifyError(f"--skip {a.skip}: want 0 to 3600 s")
+
+
+def model_of(a) -> tuple:
+    """(prior set's name, the model (ident.EHAFixed ...), the free parameters, the stages' segment lengths)
+    from the options, or an IdentifyError / ConfigError naming the option."""
+    if a.mechanics_start and a.model != "eha":
+        raise IdentifyError("--mechanics-start: the eha model's option (its torque balance on the measured pressures)")
+    prior_name = a.prior or {"eha": "eha_bench_derived", "valve": "table_3_1"}[a.model]
+    prior = load_param_set(prior_name, a.model)
+    if a.motor_lag and a.model not in ident.LAG_MODELS:
+        raise IdentifyError(f"--motor-lag: the {a.model} model has no drive lag to estimate")
+    fx = (ident.LAG_MODELS if a.motor_lag else ident.MODELS)[a.model](prior)
+    fix = tuple(x for x in a.fix.split(",") if x)
+    bad = [x for x in fix if x not in fx.params]
+    if bad:
+        raise IdentifyError(f"--fix: unknown parameter(s) {', '.join(bad)}; valid: {', '.join(fx.params)}")
+    free = tuple(k for k in fx.params if k not in fix)
+    try:
+        stages = tuple(int(x) for x in a.segments.split(","))
+    except ValueError:
+        raise IdentifyError(f"--segments {a.segments!r}: comma-separated segment lengths in samples") from None
+    if not stages or min(stages) < 2 or max(stages) > 100000:
+        raise IdentifyError("--segments: lengths of 2 to 100000 samples")
+    return prior_name, fx, free, stages
+
+
+def fit(a, recs: list, fx, free: tuple, stages: tuple, log=None) -> ident.Result:
+    """The output-error fit the options ask for (the command's and the study's one call)."""
+    return ident.identify(recs, fx, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev, log=log,
+                          ftol=a.ftol, xtol=a.xtol, gtol=a.gtol, workers=a.workers or ident.default_workers(),
+                          mechanics=a.mechanics_start)
+
+
+def main(argv=None) -> int:
+    a = build_parser().parse_args(argv)
+    try:
+        check_options(a)
+    except IdentifyError as e:
+        print(f"ehs identify: {e}", file=sys.stderr)
+        return 2
     out = Path(a.out)
     if out.suffix != ".yaml":
         print("ehs identify: --out must be a .yaml file (config/plants/NAME.yaml)", file=sys.stderr)
@@ -499,19 +550,7 @@ def main(argv=None) -> int:
     report = Path(a.report or f"runs/identify_{name}")
     log = (lambda s: print(s, file=sys.stderr, flush=True))
     try:
-        prior_name = a.prior or {"eha": "eha_bench_derived", "valve": "table_3_1"}[a.model]
-        prior = load_param_set(prior_name, a.model)
-        if a.motor_lag and a.model not in ident.LAG_MODELS:
-            raise IdentifyError(f"--motor-lag: the {a.model} model has no drive lag to estimate")
-        fx = (ident.LAG_MODELS if a.motor_lag else ident.MODELS)[a.model](prior)
-        fix = tuple(x for x in a.fix.split(",") if x)
-        bad = [x for x in fix if x not in fx.params]
-        if bad:
-            raise IdentifyError(f"--fix: unknown parameter(s) {', '.join(bad)}; valid: {', '.join(fx.params)}")
-        free = tuple(k for k in fx.params if k not in fix)
-        stages = tuple(int(x) for x in a.segments.split(","))
-        if not stages or min(stages) < 2:
-            raise IdentifyError("--segments: lengths of at least 2 samples")
+        prior_name, fx, free, stages = model_of(a)
         recs, excluded = [], {}
         for b in a.bags:
             recs += records_from_bag(b, a.skip, 4 * max(stages), a.model, excluded)
@@ -533,9 +572,7 @@ def main(argv=None) -> int:
         log(f"identify ({a.model}): {len(recs)} record(s), {sum(r.n for r in recs)} samples"
             + (f"; declared load {load[0]:g} kg on r = {load[1]:g} m" if a.model == "eha" else ""))
         t0 = time.perf_counter()
-        res = ident.identify(recs, fx, free=free, stages=stages, substeps=a.substeps, max_nfev=a.max_nfev, log=log,
-                             ftol=a.ftol, xtol=a.xtol, gtol=a.gtol,
-                             workers=a.workers or ident.default_workers())
+        res = fit(a, recs, fx, free, stages, log)
         log(f"identify: fitted in {time.perf_counter() - t0:.0f} s")
         judged = judge(res)
         vals = []
