@@ -121,7 +121,10 @@ def test_rt_loop_on_the_bridge_has_estop_and_reset_services(ros, tmp_path):
     # a watchdog fault of its own, never in the e-stop's
     final = out[out.index("bridge stopped ("):].split("\n")[0]
     assert "e-stop" not in final and ("(inactive)" in final or "watchdog" in final or "timeout" in final), final
-    assert rc == (0 if "(inactive)" in final else 4), (rc, final)      # a latched end is exit 4 (issue 36)
+    # a latched end is exit 4 (issue 36): the bridge's watchdog fault, or the loop's own missed-tick latch
+    # in a stall (CI: the bridge ended inactive, the loop latched: exit 4)
+    stalled = "loop latched:" in out and ("consecutive missed ticks" in out or "ticks missed" in out)
+    assert rc == (0 if "(inactive)" in final and not stalled else 4), (rc, final, stalled)
 
 
 @pytest.mark.ros

@@ -61,8 +61,10 @@ def test_a_bag_of_another_plant_exits_2_naming_the_mismatch(tmp_path, capsys):
         assert not out.exists()
     code = identify.main([str(tmp_path / "nobag"), "--out", str(tmp_path / "n.yaml")])
     assert code == 2 and "no such bag" in capsys.readouterr().err       # bad input: 2, as every bad input
-    for opt, v in (("--ftol", "0"), ("--xtol", "=-1e-8"), ("--gtol", "nan"), ("--ftol", "1")):
-        args = [opt + v] if v.startswith("=") else [opt, v]
+    for opt, v in (("--ftol", "0"), ("--xtol", "=-1e-8"), ("--gtol", "nan"), ("--ftol", "1"), ("--max-nfev", "0"),
+                   ("--skip", "=-1"), ("--segments", "10,x"), ("--segments", "1"), ("--mechanics-start", "valve")):
+        args = ([opt + v] if v.startswith("=") else ["--mechanics-start", "--model", v] if opt == "--mechanics-start"
+                else [opt, v])
         code = identify.main([str(eha), "--out", str(tmp_path / "t.yaml"), *args])
         assert code == 2 and opt in capsys.readouterr().err and not (tmp_path / "t.yaml").exists(), (opt, v)
 

@@ -33,7 +33,10 @@ from ehs_runtime.scenario import OBSERVER_NODE
 
 class ObserverNode(EhsNode, Node):
     SETTLE = 0.5   # s
-    DRAIN = 2.0    # s: after the run ended, give up on samples that do not come
+    # s: after the run ended, give up on samples or commands that do not come.  Longer than a reliable
+    # writer's repair of a lost packet: Fast DDS resends on its heartbeat, every 3 s by default (CI: a
+    # command delayed that way arrived after a 2-s drain had given up on it)
+    DRAIN = 10.0
 
     def __init__(self, name: str = OBSERVER_NODE, **node_options):
         super().__init__(name, **node_options)
@@ -98,6 +101,7 @@ class ObserverNode(EhsNode, Node):
             self._match_timer.cancel()
 
     def on_command(self, msg: ActuatorCommand):
+        self.t_last_sample = time.monotonic()          # the drain waits from the last arrival of either
         self.u_held = msg.value
         if self.lockstep:               # only lockstep pairs sample k with command k-1; real time holds the last
             self.cmds[msg.sample] = msg.value
