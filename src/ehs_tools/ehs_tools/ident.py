@@ -885,7 +885,7 @@ PROFILE_BUDGET, PROFILE_NFEV = 15000, 30         # samples and evaluations per g
 
 
 def mechanics_start(recs: list, fx, theta: dict, sigma: tuple, free: tuple, L: int = 100, max_nfev: int = 100,
-                    budget: int = 60000, log=None, ftol: float = FTOL, xtol: float = XTOL, gtol: float = GTOL,
+                    budget: int = 60000, window: int = 31, substeps: int = 0, log=None, ftol: float = FTOL, xtol: float = XTOL, gtol: float = GTOL,
                     workers: int = 1) -> tuple:
     """The start of the full output error for the mechanics' parameters (J, B, A_f, tau1, tau2, tau_g):
     :class:`MechanicsFixed` fitted to the angle, driven by the measured pressure difference.
@@ -904,6 +904,7 @@ def mechanics_start(recs: list, fx, theta: dict, sigma: tuple, free: tuple, L: i
     if not mfree:
         return dict(theta), None, []
     mfx = MechanicsFixed(fx.prior)
+    substeps = substeps or mfx.substeps
     mrecs = mechanics_records(recs)
     th0 = {k: theta[k] for k in MECH_PARAMS}
     th0.update(dead_band=0.0)
@@ -914,7 +915,7 @@ def mechanics_start(recs: list, fx, theta: dict, sigma: tuple, free: tuple, L: i
         best = None
         for t1 in grid:
             th = dict(th0, tau1=t1, tau2=min(th0["tau2"], 0.5 * t1))
-            oe = output_error(mrecs, mfx, th, inner, sigma, L, 31, mfx.substeps, max_nfev=PROFILE_NFEV,
+            oe = output_error(mrecs, mfx, th, inner, sigma, L, window, substeps, max_nfev=PROFILE_NFEV,
                               budget=PROFILE_BUDGET, ftol=ftol, xtol=xtol, gtol=gtol, workers=workers)
             profile.append((t1, oe.cost))
             if log:
@@ -923,7 +924,7 @@ def mechanics_start(recs: list, fx, theta: dict, sigma: tuple, free: tuple, L: i
                 best = oe
         th0 = {k: best.theta[k] for k in MECH_PARAMS}
         th0.update(dead_band=0.0)
-    oe = output_error(mrecs, mfx, th0, mfree, sigma, L, 31, mfx.substeps, max_nfev=max_nfev, budget=budget,
+    oe = output_error(mrecs, mfx, th0, mfree, sigma, L, window, substeps, max_nfev=max_nfev, budget=budget,
                       log=log, label="mechanics (the measured pressures drive it) ", ftol=ftol, xtol=xtol, gtol=gtol,
                       workers=workers)
     out = dict(theta)
@@ -972,7 +973,7 @@ def identify(recs: list, fx, free: tuple | None = None, window: int = 31, stages
     mech, profile = None, []
     if mechanics and isinstance(fx, EHAFixed) and not isinstance(fx, MechanicsFixed):
         theta, mech, profile = mechanics_start(recs, fx, theta, sig, free, max_nfev=max_nfev, budget=budget,
-                                               log=log, ftol=ftol, xtol=xtol, gtol=gtol, workers=workers)
+                                               window=window, substeps=substeps, log=log, ftol=ftol, xtol=xtol, gtol=gtol, workers=workers)
     for si, L in enumerate(stages):
         # the first of several stages holds the drive's lag at the equation error's: a 10-sample segment
         # cannot tell a lag from the chambers' stiffness (free there, the lag and beta_e x30 fitted the
